@@ -1,0 +1,183 @@
+"""The Franka Panda, loaded once: Pinocchio kinematics, coal capsules, meshes and the joint limits.
+
+Source: example-robot-data's ``panda_collision.urdf``, whose collision geometry is 13 cylinders (each with two
+end spheres). Each cylinder becomes ONE ``coal.Capsule(radius, 2 * halfLength)``: coal takes the full length,
+and a known upstream loader passes the half length, silently shortening every capsule (tested against the
+URDF). The two fingers are locked (default fully open, the conservative width), so the model has 7 joints.
+The robot base pose (cell file ``[robot] base_position_m`` / ``base_rpy_deg``) is baked into the model, so
+every placement this module returns is in the world frame.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import RobotBridgeError
+
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+EE_FRAME = "panda_hand_tcp"
+
+# libfranka include/franka/rate_limiting.h (FACTS.md "Robot and safety").
+V_MAX_RADPS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+A_MAX_RADPS2 = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+J_MAX_RADPS3 = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])
+# Franka's documented "ready" pose (elbow up, hand down).
+Q_READY_RAD = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+
+
+def share_dir() -> str:
+    """``.../cmeel.prefix/share``: the package dir for ``package://example-robot-data/...`` URIs."""
+    import pinocchio as pin
+
+    # pinocchio lives in cmeel.prefix/lib/python3.X/site-packages/pinocchio
+    prefix = os.path.abspath(os.path.join(os.path.dirname(pin.__file__), *[".."] * 4))
+    d = os.path.join(prefix, "share")
+    if not os.path.isdir(os.path.join(d, "example-robot-data")):
+        raise RobotBridgeError(f"example-robot-data not found under {d} (pip install example-robot-data)")
+    return d
+
+
+def collision_urdf_path() -> str:
+    return os.path.join(share_dir(), "example-robot-data", "robots", "panda_description", "urdf",
+                        "panda_collision.urdf")
+
+
+def _ro(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class PandaModel:
+    """An immutable Panda: Pinocchio ``model``, capsule ``capsules`` and mesh ``meshes`` geometry models.
+
+    Not thread-safe: ``ee_position_m`` uses one scratch ``pin.Data``; make your own with
+    ``model.createData()`` for anything concurrent. Limits are per joint (7,), SI units.
+    """
+
+    model: object  # pin.Model (7 arm joints, fingers locked, base pose applied)
+    capsules: object  # pin.GeometryModel: 13 coal.Capsule objects
+    meshes: object  # pin.GeometryModel: visual meshes (BVH), for comparison/benchmarks only
+    capsule_links: tuple[str, ...]  # link (frame) name of each capsule, same order as capsules
+    base_position_m: tuple[float, float, float]
+    base_rpy_deg: tuple[float, float, float]
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_max: np.ndarray
+    a_max: np.ndarray
+    j_max: np.ndarray
+    q_ready: np.ndarray
+    ee_frame_id: int
+    _data: object
+
+    @property
+    def nq(self) -> int:
+        return 7
+
+    def ee_position_m(self, q_rad) -> np.ndarray:
+        """World position (3,) in m of the hand TCP frame (``panda_hand_tcp``) at joint angles q (7,) rad."""
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(self.model, self._data, np.asarray(q_rad, dtype=float))
+        return self._data.oMf[self.ee_frame_id].translation.copy()
+
+    def frame_position_m(self, q_rad, frame: str) -> np.ndarray:
+        """World position (3,) in m of any named frame (e.g. ``panda_link4``) at q (7,) rad."""
+        import pinocchio as pin
+
+        if not self.model.existFrame(frame):
+            raise RobotBridgeError(f"unknown Panda frame {frame!r}")
+        pin.framesForwardKinematics(self.model, self._data, np.asarray(q_rad, dtype=float))
+        return self._data.oMf[self.model.getFrameId(frame)].translation.copy()
+
+    def within_limits(self, q_rad, tol_rad: float = 1e-6) -> bool:
+        q = np.asarray(q_rad, dtype=float)
+        return bool(q.shape == (7,) and np.all(q >= self.q_min - tol_rad) and np.all(q <= self.q_max + tol_rad))
+
+
+def base_placement(base_position_m, base_rpy_deg):
+    """SE3 world <- panda_link0 from a position (m) and roll/pitch/yaw (degrees, R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    import pinocchio as pin
+
+    rpy = np.radians(np.asarray(base_rpy_deg, dtype=float))
+    return pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.asarray(base_position_m, dtype=float))
+
+
+def urdf_cylinders(urdf_path: str) -> list[tuple[str, float, float]]:
+    """(link name, radius m, full length m) of every collision cylinder in the URDF, in file order."""
+    out = []
+    for link in ET.parse(urdf_path).getroot().iter("link"):
+        for col in link.iter("collision"):
+            cyl = col.find("geometry/cylinder")
+            if cyl is not None:
+                out.append((link.get("name"), float(cyl.get("radius")), float(cyl.get("length"))))
+    return out
+
+
+def load_panda(base_position_m=(0.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 0.0),
+               finger_opening_m: float = 0.04) -> PandaModel:
+    """The Panda with its base at ``base_position_m`` (m) / ``base_rpy_deg`` (deg) in the world. Cached per pose."""
+    key = (tuple(float(x) for x in base_position_m), tuple(float(x) for x in base_rpy_deg), float(finger_opening_m))
+    if len(key[0]) != 3 or len(key[1]) != 3 or not all(np.isfinite(key[0] + key[1])):
+        raise RobotBridgeError(f"robot base pose needs 3 finite numbers each, got {base_position_m}, {base_rpy_deg}")
+    return _load(*key)
+
+
+@functools.lru_cache(maxsize=8)
+def _load(base_position_m, base_rpy_deg, finger_opening_m) -> PandaModel:
+    import coal
+    import pinocchio as pin
+
+    urdf = collision_urdf_path()
+    full, col_full, vis_full = pin.buildModelsFromUrdf(urdf, package_dirs=[share_dir()])
+    q_ref = pin.neutral(full)
+    lock = []
+    for name in FINGER_JOINTS:
+        jid = full.getJointId(name)
+        q_ref[full.joints[jid].idx_q] = finger_opening_m
+        lock.append(jid)
+    model, (col, vis) = pin.buildReducedModel(full, [col_full, vis_full], lock, q_ref)
+    if model.nq != 7:
+        raise RobotBridgeError(f"expected a 7-joint Panda after locking the fingers, got nq={model.nq}")
+
+    # Bake the base pose in: everything attached to the universe joint moves with the base.
+    base = base_placement(base_position_m, base_rpy_deg)
+    for jid in range(1, model.njoints):
+        if model.parents[jid] == 0:
+            model.jointPlacements[jid] = base * model.jointPlacements[jid]
+    for f in model.frames:
+        if f.parentJoint == 0 and f.name != "universe":
+            f.placement = base * f.placement
+    for g_model in (col, vis):
+        for g in g_model.geometryObjects:
+            if g.parentJoint == 0:
+                g.placement = base * g.placement
+
+    capsules = pin.GeometryModel()
+    links = []
+    for g in col.geometryObjects:
+        if not isinstance(g.geometry, coal.Cylinder):
+            continue  # the end spheres are part of the capsule
+        r, hl = float(g.geometry.radius), float(g.geometry.halfLength)
+        cap = pin.GeometryObject(g.name + "_capsule", g.parentJoint, g.parentFrame,
+                                 g.placement, coal.Capsule(r, 2.0 * hl))  # full length, not hl
+        capsules.addGeometryObject(cap)
+        links.append(model.frames[g.parentFrame].name)
+    if len(links) != 13:
+        raise RobotBridgeError(f"expected 13 collision capsules in {urdf}, found {len(links)}")
+
+    lo = _ro(model.lowerPositionLimit)
+    hi = _ro(model.upperPositionLimit)
+    return PandaModel(
+        model=model, capsules=capsules, meshes=vis, capsule_links=tuple(links),
+        base_position_m=base_position_m, base_rpy_deg=base_rpy_deg,
+        q_min=lo, q_max=hi, v_max=_ro(V_MAX_RADPS), a_max=_ro(A_MAX_RADPS2), j_max=_ro(J_MAX_RADPS3),
+        q_ready=_ro(Q_READY_RAD), ee_frame_id=int(model.getFrameId(EE_FRAME)), _data=model.createData(),
+    )
