@@ -1,0 +1,283 @@
+"""The cell file (INTERFACES.md section 1): anchors, barometers, robot base pose, devices.
+
+`load_cell(path)` reads and validates it once into a frozen `Cell`; every problem is an `InputError` that
+names the file and the key. `Cell.to_toml()` writes it back (used by `calibrate` and by MCAP metadata).
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from hrc_localizer.errors import InputError
+
+ANCHOR_ID = re.compile(r"^[A-Za-z0-9_-]+$")
+DEFAULT_RANGE_SD_M = 0.10  # LOS ranging sd before calibration (FACTS: 0.05-0.15 m)
+# A learned model matches a cell when every anchor is within this distance of the one it was trained for.
+ANCHOR_MATCH_TOLERANCE_M = 0.05
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """One UWB anchor: world position (m), the constant range offset subtracted from every raw range (m),
+    the offset's standard deviation from calibration and the anchor's LOS range noise sd (m)."""
+
+    id: str
+    position_m: tuple[float, float, float]
+    range_offset_m: float = 0.0
+    range_offset_sd_m: float | None = None
+    range_sd_m: float = DEFAULT_RANGE_SD_M
+
+
+@dataclass(frozen=True)
+class BarometerConfig:
+    """`base_height_m`: world z of the fixed base barometer (None: no base barometer).
+    `start_height_m`: single-barometer mode, the tag's height during the first second of a log."""
+
+    base_height_m: float | None = None
+    start_height_m: float | None = None
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Panda base (panda_link0) pose in the world frame."""
+
+    base_position_m: tuple[float, float, float] = (0.0, 0.6, 0.75)
+    base_rpy_deg: tuple[float, float, float] = (0.0, 0.0, -90.0)
+
+
+@dataclass(frozen=True)
+class DeviceEntry:
+    """A serial device of the cell: port (e.g. /dev/ttyUSB0), baud rate and protocol name."""
+
+    name: str
+    port: str
+    baud: int
+    protocol: str
+
+
+@dataclass(frozen=True)
+class Cell:
+    name: str
+    anchors: tuple[Anchor, ...]
+    barometer: BarometerConfig = BarometerConfig()
+    robot: RobotConfig | None = None
+    devices: tuple[DeviceEntry, ...] = ()
+    source: str = field(default="", compare=False)  # file the cell was read from (for messages)
+
+    @property
+    def anchor_ids(self) -> tuple[str, ...]:
+        return tuple(a.id for a in self.anchors)
+
+    def anchor(self, anchor_id: str) -> Anchor:
+        for a in self.anchors:
+            if a.id == anchor_id:
+                return a
+        raise KeyError(anchor_id)
+
+    def positions_m(self) -> np.ndarray:
+        """(N, 3) anchor positions in `anchor_ids` order."""
+        return np.array([a.position_m for a in self.anchors], dtype=float)
+
+    def is_coplanar(self, tol_m: float = 0.15) -> bool:
+        """True when all anchors lie within `tol_m` of one plane (z then poorly observable from UWB)."""
+        p = self.positions_m()
+        if len(p) < 4:
+            return True
+        centred = p - p.mean(axis=0)
+        return float(np.linalg.svd(centred, compute_uv=False)[-1]) / math.sqrt(len(p)) < tol_m
+
+    def with_offsets(self, offsets: Mapping[str, tuple[float, float, float]]) -> "Cell":
+        """A copy with calibrated (offset_m, offset_sd_m, range_sd_m) per anchor id."""
+        anchors = []
+        for a in self.anchors:
+            if a.id in offsets:
+                off, off_sd, sd = offsets[a.id]
+                a = replace(a, range_offset_m=off, range_offset_sd_m=off_sd, range_sd_m=sd)
+            anchors.append(a)
+        return replace(self, anchors=tuple(anchors))
+
+    def to_toml(self) -> str:
+        lines = [f"name = {_toml_str(self.name)}", ""]
+        for a in self.anchors:
+            lines.append(f"[anchors.{a.id}]")
+            lines.append(f"position_m = {_toml_list(a.position_m)}")
+            if a.range_offset_m != 0.0 or a.range_offset_sd_m is not None:
+                lines.append(f"range_offset_m = {a.range_offset_m:.4f}")
+            if a.range_offset_sd_m is not None:
+                lines.append(f"range_offset_sd_m = {a.range_offset_sd_m:.4f}")
+            if a.range_sd_m != DEFAULT_RANGE_SD_M:
+                lines.append(f"range_sd_m = {a.range_sd_m:.4f}")
+            lines.append("")
+        b = self.barometer
+        if b.base_height_m is not None or b.start_height_m is not None:
+            lines.append("[barometer]")
+            if b.base_height_m is not None:
+                lines.append(f"base_height_m = {b.base_height_m!r}")
+            if b.start_height_m is not None:
+                lines.append(f"start_height_m = {b.start_height_m!r}")
+            lines.append("")
+        if self.robot is not None:
+            lines += ["[robot]", f"base_position_m = {_toml_list(self.robot.base_position_m)}",
+                      f"base_rpy_deg = {_toml_list(self.robot.base_rpy_deg)}", ""]
+        for d in self.devices:
+            lines += [f"[devices.{d.name}]", f"port = {_toml_str(d.port)}", f"baud = {d.baud}",
+                      f"protocol = {_toml_str(d.protocol)}", ""]
+        return "\n".join(lines)
+
+
+def _toml_str(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _toml_list(values) -> str:
+    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+
+# --- parsing -------------------------------------------------------------------------------------------
+
+def load_cell(path: str | Path) -> Cell:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("no such cell file", file=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a UTF-8 text file", file=path) from None
+    return parse_cell(text, source=str(path))
+
+
+def parse_cell(text: str, source: str = "<cell>") -> Cell:
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML ({exc})", file=source) from None
+    p = _Parser(source)
+    p.check_keys(doc, {"name", "anchors", "barometer", "robot", "devices"}, "")
+    name = p.string(doc, "name", "", default="cell")
+    anchors = p.anchors(doc.get("anchors"))
+    barometer = p.barometer(doc.get("barometer", {}))
+    robot = p.robot(doc["robot"]) if "robot" in doc else None
+    devices = p.devices(doc.get("devices", {}))
+    cell = Cell(name=name, anchors=anchors, barometer=barometer, robot=robot, devices=devices, source=source)
+    _check_geometry(cell, source)
+    return cell
+
+
+def _check_geometry(cell: Cell, source: str) -> None:
+    p = cell.positions_m()
+    centred = p - p.mean(axis=0)
+    singular = np.linalg.svd(centred, compute_uv=False)
+    # Horizontal geometry decides whether a 2D fix exists; collinear anchors give a mirror ambiguity.
+    horizontal = np.linalg.svd(centred[:, :2], compute_uv=False)
+    if singular[1] < 0.05 * max(singular[0], 1e-9) or horizontal[1] < 0.05 * max(horizontal[0], 1e-9):
+        raise InputError("anchors are (nearly) collinear in the horizontal plane: they cannot localise a tag",
+                         file=source, key="anchors")
+
+
+class _Parser:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, problem: str) -> InputError:
+        return InputError(problem, file=self.source, key=key)
+
+    def check_keys(self, table: Mapping[str, Any], allowed: set[str], prefix: str) -> None:
+        for k in table:
+            if k not in allowed:
+                full = f"{prefix}.{k}" if prefix else k
+                raise self.fail(full, f"unknown key (allowed here: {', '.join(sorted(allowed))})")
+
+    def table(self, value: Any, key: str) -> Mapping[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(key, "must be a table")
+        return value
+
+    def number(self, table: Mapping[str, Any], k: str, prefix: str, default: float | None = None,
+               minimum: float | None = None) -> float | None:
+        full = f"{prefix}.{k}"
+        if k not in table:
+            return default
+        v = table[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.fail(full, f"must be a finite number, got {v!r}")
+        if minimum is not None and v < minimum:
+            raise self.fail(full, f"must be >= {minimum}, got {v!r}")
+        return float(v)
+
+    def vector3(self, table: Mapping[str, Any], k: str, prefix: str, required: bool) -> tuple[float, float, float] | None:
+        full = f"{prefix}.{k}"
+        if k not in table:
+            if required:
+                raise self.fail(full, "missing (three numbers, metres)")
+            return None
+        v = table[k]
+        if (not isinstance(v, list) or len(v) != 3
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
+            raise self.fail(full, f"must be a list of three finite numbers, got {v!r}")
+        return (float(v[0]), float(v[1]), float(v[2]))
+
+    def string(self, table: Mapping[str, Any], k: str, prefix: str, default: str | None = None) -> str:
+        full = f"{prefix}.{k}" if prefix else k
+        if k not in table:
+            if default is None:
+                raise self.fail(full, "missing")
+            return default
+        if not isinstance(table[k], str):
+            raise self.fail(full, f"must be a string, got {table[k]!r}")
+        return table[k]
+
+    def anchors(self, value: Any) -> tuple[Anchor, ...]:
+        if value is None:
+            raise self.fail("anchors", "missing: the cell needs at least 3 [anchors.<ID>] tables")
+        table = self.table(value, "anchors")
+        anchors = []
+        for anchor_id, entry in table.items():
+            prefix = f"anchors.{anchor_id}"
+            if not ANCHOR_ID.match(anchor_id):
+                raise self.fail(prefix, "anchor ids are letters, digits, '_' or '-'")
+            entry = self.table(entry, prefix)
+            self.check_keys(entry, {"position_m", "range_offset_m", "range_offset_sd_m", "range_sd_m"}, prefix)
+            anchors.append(Anchor(
+                id=anchor_id,
+                position_m=self.vector3(entry, "position_m", prefix, required=True),
+                range_offset_m=self.number(entry, "range_offset_m", prefix, default=0.0),
+                range_offset_sd_m=self.number(entry, "range_offset_sd_m", prefix, minimum=0.0),
+                range_sd_m=self.number(entry, "range_sd_m", prefix, default=DEFAULT_RANGE_SD_M, minimum=1e-4),
+            ))
+        if len(anchors) < 3:
+            raise self.fail("anchors", f"needs at least 3 anchors, found {len(anchors)}")
+        return tuple(anchors)
+
+    def barometer(self, value: Any) -> BarometerConfig:
+        table = self.table(value, "barometer")
+        self.check_keys(table, {"base_height_m", "start_height_m"}, "barometer")
+        return BarometerConfig(base_height_m=self.number(table, "base_height_m", "barometer"),
+                               start_height_m=self.number(table, "start_height_m", "barometer"))
+
+    def robot(self, value: Any) -> RobotConfig:
+        table = self.table(value, "robot")
+        self.check_keys(table, {"base_position_m", "base_rpy_deg"}, "robot")
+        default = RobotConfig()
+        return RobotConfig(
+            base_position_m=self.vector3(table, "base_position_m", "robot", required=False) or default.base_position_m,
+            base_rpy_deg=self.vector3(table, "base_rpy_deg", "robot", required=False) or default.base_rpy_deg)
+
+    def devices(self, value: Any) -> tuple[DeviceEntry, ...]:
+        table = self.table(value, "devices")
+        out = []
+        for name, entry in table.items():
+            prefix = f"devices.{name}"
+            entry = self.table(entry, prefix)
+            self.check_keys(entry, {"port", "baud", "protocol"}, prefix)
+            baud = self.number(entry, "baud", prefix, default=115200, minimum=1)
+            if baud != int(baud):
+                raise self.fail(f"{prefix}.baud", "must be an integer")
+            out.append(DeviceEntry(name=name, port=self.string(entry, "port", prefix),
+                                   baud=int(baud), protocol=self.string(entry, "protocol", prefix)))
+        return tuple(out)

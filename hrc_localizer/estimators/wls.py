@@ -1,0 +1,126 @@
+"""Weighted least squares on the ranges (Gauss-Newton), the paper's traditional baseline.
+
+With a fused height the fix is 2-D (x, y) at that height, as in the paper ("combined with the
+multi-sensor fusion height"); without one, all three coordinates are solved (non-coplanar anchors).
+Weights are 1 / sd^2 of each anchor's range noise (cell file `range_sd_m`, written by `calibrate`).
+The covariance is (J^T W J)^-1 with the height variance in z.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrc_localizer.cell import Cell
+from hrc_localizer.estimate import LOST_VARIANCE_M2, Estimate, Status
+from hrc_localizer.frontend import TickInputs
+
+
+@dataclass(frozen=True)
+class GaussNewtonResult:
+    p_m: np.ndarray          # (3,)
+    cov_m2: np.ndarray       # (3, 3)
+    residuals_m: np.ndarray  # measured - predicted range per anchor used
+    converged: bool
+    condition: float         # ratio of largest to smallest eigenvalue of the information matrix
+
+
+def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
+                 z_fixed_m: float | None = None, iterations: int = 10, tol_m: float = 1e-4) -> GaussNewtonResult:
+    """Minimise sum(((|p - a_i| - r_i) / sd_i)^2). With `z_fixed_m` only x, y are free."""
+    p = np.array(p0_m, dtype=float)
+    if z_fixed_m is not None:
+        p[2] = z_fixed_m
+    free = slice(0, 2) if z_fixed_m is not None else slice(0, 3)
+    w = 1.0 / np.square(sd_m)
+    converged = False
+    info = np.eye(3)
+    for _ in range(iterations):
+        diff = p - anchors_m
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        dist = np.maximum(dist, 1e-6)
+        jac = (diff / dist[:, None])[:, free]
+        res = ranges_m - dist
+        info = jac.T @ (jac * w[:, None])
+        grad = jac.T @ (w * res)
+        try:
+            step = np.linalg.solve(info + 1e-9 * np.eye(info.shape[0]), grad)
+        except np.linalg.LinAlgError:
+            break
+        p[free] += step
+        if float(np.max(np.abs(step))) < tol_m:
+            converged = True
+            break
+    diff = p - anchors_m
+    dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", diff, diff)), 1e-6)
+    jac = (diff / dist[:, None])[:, free]
+    info = jac.T @ (jac * w[:, None])
+    eig = np.linalg.eigvalsh(info)
+    cond = float(eig[-1] / max(eig[0], 1e-12))
+    cov = np.zeros((3, 3))
+    cov[free, free] = np.linalg.pinv(info) if eig[0] > 1e-12 else np.eye(info.shape[0]) * LOST_VARIANCE_M2
+    return GaussNewtonResult(p, cov, ranges_m - dist, converged, cond)
+
+
+def linear_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, z_m: float | None) -> np.ndarray | None:
+    """Closed-form multilateration (differences of squared ranges) for a starting point; None when the
+    anchors do not determine it."""
+    if z_m is not None:
+        # ranges projected to the tag's height: horizontal problem
+        rh2 = ranges_m ** 2 - (z_m - anchors_m[:, 2]) ** 2
+        a = anchors_m[:, :2]
+        rhs = rh2[0] - rh2[1:] + np.sum(a[1:] ** 2, axis=1) - np.sum(a[0] ** 2)
+        mat = 2.0 * (a[1:] - a[0])
+        sol, *_ = np.linalg.lstsq(mat, rhs, rcond=None)
+        return np.array([sol[0], sol[1], z_m]) if np.all(np.isfinite(sol)) else None
+    if len(anchors_m) < 4:
+        return None
+    a = anchors_m
+    rhs = ranges_m[0] ** 2 - ranges_m[1:] ** 2 + np.sum(a[1:] ** 2, axis=1) - np.sum(a[0] ** 2)
+    mat = 2.0 * (a[1:] - a[0])
+    if np.linalg.matrix_rank(mat) < 3:
+        return None
+    sol, *_ = np.linalg.lstsq(mat, rhs, rcond=None)
+    return sol if np.all(np.isfinite(sol)) else None
+
+
+class WlsEstimator:
+    method = "wls"
+
+    def __init__(self, cell: Cell, max_condition: float = 1e4) -> None:
+        self.cell = cell
+        self.positions = {a.id: np.array(a.position_m) for a in cell.anchors}
+        self.centroid = cell.positions_m().mean(axis=0)
+        self.max_condition = max_condition
+        self._last: np.ndarray | None = None
+
+    def step(self, inputs: TickInputs) -> Estimate:
+        return self.solve(inputs.t_ns, inputs)
+
+    def solve(self, t_ns: int, inputs: TickInputs) -> Estimate:
+        obs = list(inputs.latest.values())
+        h = inputs.height
+        if len(obs) < 3:
+            return Estimate.lost(t_ns, self.method, f"{len(obs)} fresh ranges: too few for a fix", self._last)
+        anchors = np.array([self.positions[o.anchor_id] for o in obs])
+        ranges = np.array([o.range_m for o in obs])
+        sd = np.array([o.sd_m for o in obs])
+        z = h.z_m if h is not None else None
+        p0 = self._last if self._last is not None else linear_fix(anchors, ranges, z)
+        if p0 is None:
+            p0 = self.centroid.copy()
+            if z is not None:
+                p0[2] = z
+        fit = gauss_newton(anchors, ranges, sd, p0, z_fixed_m=z)
+        cov = fit.cov_m2
+        if h is not None:
+            cov[2, 2] = h.var_m2
+        reasons = []
+        status = Status.OK
+        if fit.condition > self.max_condition or not np.all(np.isfinite(fit.p_m)):
+            return Estimate.lost(t_ns, self.method, "geometry cannot support a fix", self._last)
+        if h is None and self.cell.is_coplanar():
+            reasons.append("coplanar anchors without barometer: z weakly observable")
+            status = Status.DEGRADED
+        self._last = fit.p_m
+        return Estimate(t_ns, fit.p_m, cov, status, self.method, "; ".join(reasons))

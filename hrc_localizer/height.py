@@ -1,0 +1,241 @@
+"""Tag height from barometers and the IMU (paper eq. 1-4 with ERRATA 1-2).
+
+- eq. (1), corrected: `h = T0/L * (1 - (P/P0)^(R L / (g M)))` (the printed P0/P gives negative heights).
+- eq. (2): dynamic EMA on the tag barometer; the fast weight is used when |v_z| > `v_threshold_mps`
+  (ERRATA 2: a measured v_z is never exactly 0 and can be negative).
+- eq. (3): fixed-weight EMA on the base barometer.
+- eq. (4): `H_tag = h_tag - h_base + H_base` (the pressure drift common to both barometers cancels).
+- single-barometer mode: `H_tag = h_tag - h_tag(first second) + start_height_m`.
+
+The paper's weights are per sample at its 20 Hz barometer rate; for other rates they are converted to the
+same time constant (`w' = 1 - (1 - w)^(dt / 50 ms)`), so a 50 Hz barometer is filtered as the paper's.
+
+v_z (ERRATA 2: the JY901 reports no velocity) is estimated by `VerticalSpeed`: the gravity-removed vertical
+specific force (world frame through the IMU quaternion when the log has one; otherwise along the
+low-pass-filtered gravity direction) is leaky-integrated and pulled toward the barometric height rate
+by a complementary gain. Without an IMU the same filter runs on the barometric rate alone (the documented
+fallback): it responds later, so the EMA switches to the fast weight about 0.5 s later than with an IMU.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from firmware_io.records import BaroSample, ImuSample
+
+# International standard atmosphere (ERRATA 1)
+T0_K = 288.15
+LAPSE_K_PER_M = 0.0065
+R_J_PER_MOL_K = 8.3144598
+G_MPS2 = 9.80665
+M_KG_PER_MOL = 0.0289644
+P0_PA = 101325.0
+BARO_EXPONENT = R_J_PER_MOL_K * LAPSE_K_PER_M / (G_MPS2 * M_KG_PER_MOL)  # 0.190263
+
+
+def pressure_to_height_m(pressure_pa: float, p0_pa: float = P0_PA) -> float:
+    """Height above the reference pressure level, metres (positive when pressure_pa < p0_pa)."""
+    return T0_K / LAPSE_K_PER_M * (1.0 - (pressure_pa / p0_pa) ** BARO_EXPONENT)
+
+
+def height_to_pressure_pa(height_m: float, p0_pa: float = P0_PA) -> float:
+    """Inverse of `pressure_to_height_m`."""
+    return p0_pa * (1.0 - height_m * LAPSE_K_PER_M / T0_K) ** (1.0 / BARO_EXPONENT)
+
+
+@dataclass(frozen=True)
+class HeightParams:
+    """Height fusion parameters. Weights are per 20 Hz sample as in the paper (eq. 2-3)."""
+
+    w_fast: float = 0.2
+    w_slow: float = 0.05
+    w_base: float = 0.05
+    v_threshold_mps: float = 0.15      # |v_z| above this: the tag is moving vertically (fast weight)
+    reference_period_s: float = 0.05   # the paper's 20 Hz barometer period the weights are defined for
+    start_window_s: float = 1.0        # single-barometer mode: averaging window for the height reference
+    raw_noise_sd_m: float = 0.10       # prior for one raw barometric height sample; refined online
+    single_baro_drift_mps: float = 0.002  # unmodelled indoor pressure drift (single-barometer mode), m/s
+    dynamic: bool = True               # False: fixed w_slow EMA (the plain reference)
+    # v_z estimator
+    gravity_tau_s: float = 2.0         # low-pass of the gravity direction (no quaternion)
+    vz_leak_tau_s: float = 2.0         # leaky integration of vertical acceleration
+    vz_baro_tau_s: float = 1.0         # complementary pull toward the barometric height rate
+    baro_rate_w: float = 0.3           # EMA weight of the height used for the barometric rate
+
+
+@dataclass(frozen=True)
+class HeightEstimate:
+    """Fused tag height (world z, m) with its variance (m^2) and the vertical speed estimate (m/s)."""
+
+    t_ns: int
+    z_m: float
+    var_m2: float
+    vz_mps: float
+    mode: str  # "dual" or "single"
+
+
+@dataclass(frozen=True)
+class RawHeight:
+    """One tag barometer sample turned into a world height with the same reference as the fused height
+    (base EMA subtracted, or the single-barometer start reference), unfiltered. For filters that model the
+    barometer themselves."""
+
+    t_ns: int
+    z_m: float
+    sd_m: float
+
+
+def ema_weight(w_per_reference: float, dt_s: float, reference_period_s: float) -> float:
+    """The per-sample EMA weight that gives the same time constant as `w_per_reference` at the paper's
+    sample period, for a sample interval of `dt_s`."""
+    dt_s = min(max(dt_s, 1e-4), 10 * reference_period_s)
+    return 1.0 - (1.0 - w_per_reference) ** (dt_s / reference_period_s)
+
+
+class Ema:
+    """An exponential moving average with a variable weight; also tracks the variance of its output for
+    white input noise of variance `noise_var` (recursion var' = (1-w)^2 var + w^2 noise_var)."""
+
+    def __init__(self) -> None:
+        self.value: float | None = None
+        self.var = 0.0
+
+    def update(self, x: float, w: float, noise_var: float) -> float:
+        if self.value is None:
+            self.value, self.var = x, noise_var
+        else:
+            self.value = w * x + (1.0 - w) * self.value
+            self.var = (1.0 - w) ** 2 * self.var + w * w * noise_var
+        return self.value
+
+
+class VerticalSpeed:
+    """Vertical speed estimate v_z (m/s) from IMU vertical acceleration and barometric height rate."""
+
+    def __init__(self, params: HeightParams) -> None:
+        self.p = params
+        self.vz_mps = 0.0
+        self._gravity: np.ndarray | None = None
+        self._last_imu_ns: int | None = None
+        self._rate_ema = Ema()
+        self._last_baro: tuple[int, float] | None = None
+
+    def vertical_accel(self, s: ImuSample, dt_s: float) -> float:
+        acc = np.asarray(s.acc_mps2, dtype=float)
+        if s.quat_wxyz is not None:
+            w, x, y, z = s.quat_wxyz
+            # third row of the rotation matrix sensor -> world: world z component of the specific force
+            row_z = np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+            return float(row_z @ acc) - G_MPS2
+        if self._gravity is None:
+            self._gravity = acc.copy()
+        else:
+            k = min(dt_s / self.p.gravity_tau_s, 1.0)
+            self._gravity += k * (acc - self._gravity)
+        g_norm = float(np.linalg.norm(self._gravity))
+        if g_norm < 1e-6:
+            return 0.0
+        return float(acc @ self._gravity) / g_norm - g_norm
+
+    def on_imu(self, s: ImuSample) -> None:
+        dt_s = 0.0 if self._last_imu_ns is None else (s.t_ns - self._last_imu_ns) * 1e-9
+        self._last_imu_ns = s.t_ns
+        a_z = self.vertical_accel(s, dt_s)
+        if 0.0 < dt_s < 0.5:
+            self.vz_mps = (self.vz_mps + a_z * dt_s) * math.exp(-dt_s / self.p.vz_leak_tau_s)
+
+    def on_baro_height(self, t_ns: int, h_m: float) -> None:
+        h = self._rate_ema.update(h_m, self.p.baro_rate_w, 0.0)
+        if self._last_baro is not None:
+            dt_s = (t_ns - self._last_baro[0]) * 1e-9
+            if 0.0 < dt_s < 0.5:
+                rate = (h - self._last_baro[1]) / dt_s
+                self.vz_mps += min(dt_s / self.p.vz_baro_tau_s, 1.0) * (rate - self.vz_mps)
+        self._last_baro = (t_ns, h)
+
+
+class HeightFusion:
+    """Stateful shell around eq. (1)-(4). Feed barometer and IMU samples in time order; `estimate()` gives
+    the fused height. `mode` is "dual" (tag + base barometer), "single" (tag barometer referenced to
+    `start_height_m`) or None when the configuration or data give no height."""
+
+    def __init__(self, base_height_m: float | None, start_height_m: float | None,
+                 params: HeightParams = HeightParams(), use_base: bool = True) -> None:
+        self.p = params
+        self.base_height_m = base_height_m
+        self.start_height_m = start_height_m
+        self.mode = "dual" if (base_height_m is not None and use_base) else ("single" if start_height_m is not None else None)
+        self.vz = VerticalSpeed(params)
+        self._tag, self._base = Ema(), Ema()
+        self._last_tag_ns: int | None = None
+        self._last_base_ns: int | None = None
+        self._raw_var = params.raw_noise_sd_m ** 2
+        self._last_raw: float | None = None
+        self._ref_sum, self._ref_n, self._ref_t0, self._ref_m = 0.0, 0, None, None
+        self._t_ns: int | None = None
+
+    # -- inputs
+    def on_imu(self, s: ImuSample) -> None:
+        self.vz.on_imu(s)
+
+    def on_baro(self, s: BaroSample) -> RawHeight | None:
+        """Consume one barometer sample; returns the tag sample as a referenced raw height when one exists."""
+        h = pressure_to_height_m(s.pressure_pa)
+        if s.location == "base":
+            dt = 0.05 if self._last_base_ns is None else (s.t_ns - self._last_base_ns) * 1e-9
+            self._last_base_ns = s.t_ns
+            self._base.update(h, ema_weight(self.p.w_base, dt, self.p.reference_period_s), self._raw_var)
+            return None
+        self._t_ns = s.t_ns
+        if self._last_raw is not None:
+            # Half the squared difference of consecutive samples estimates the white-noise variance
+            # (motion contributes little at 20-50 Hz); averaged slowly, bounded below by a 1 cm floor.
+            d2 = 0.5 * (h - self._last_raw) ** 2
+            self._raw_var = max(0.995 * self._raw_var + 0.005 * min(d2, 25 * self._raw_var), 1e-4)
+        self._last_raw = h
+        dt = 0.05 if self._last_tag_ns is None else (s.t_ns - self._last_tag_ns) * 1e-9
+        self._last_tag_ns = s.t_ns
+        moving = self.p.dynamic and abs(self.vz.vz_mps) > self.p.v_threshold_mps
+        w = ema_weight(self.p.w_fast if moving else self.p.w_slow, dt, self.p.reference_period_s)
+        self._tag.update(h, w, self._raw_var)
+        if self.mode == "single" and self._ref_m is None:
+            if self._ref_t0 is None:
+                self._ref_t0 = s.t_ns
+            if (s.t_ns - self._ref_t0) * 1e-9 <= self.p.start_window_s:
+                self._ref_sum += h
+                self._ref_n += 1
+            else:
+                self._ref_m = self._ref_sum / self._ref_n
+        offset = self._reference_offset()
+        if offset is None:
+            return None
+        z_raw = h + offset
+        self.vz.on_baro_height(s.t_ns, z_raw)
+        return RawHeight(s.t_ns, z_raw, math.sqrt(self._raw_var + self._base.var))
+
+    def _reference_offset(self) -> float | None:
+        """World z minus tag barometric height (None until the reference is known)."""
+        if self.mode == "dual":
+            if self._base.value is None:
+                return None
+            return self.base_height_m - self._base.value
+        if self.mode == "single":
+            ref = self._ref_m if self._ref_m is not None else (self._ref_sum / self._ref_n if self._ref_n else None)
+            return None if ref is None else self.start_height_m - ref
+        return None
+
+    # -- output
+    def estimate(self, t_ns: int) -> HeightEstimate | None:
+        offset = self._reference_offset()
+        if self._tag.value is None or offset is None:
+            return None
+        w = ema_weight(self.p.w_fast if abs(self.vz.vz_mps) > self.p.v_threshold_mps else self.p.w_slow,
+                       0.05, self.p.reference_period_s)
+        lag_m = abs(self.vz.vz_mps) * self.p.reference_period_s * (1 - w) / w  # EMA lag while moving
+        var = self._tag.var + self._base.var + lag_m ** 2
+        if self.mode == "single":
+            elapsed = max(0.0, (t_ns - (self._ref_t0 or t_ns)) * 1e-9)
+            var += self._raw_var / max(self._ref_n, 1) + (self.p.single_baro_drift_mps * elapsed) ** 2
+        return HeightEstimate(t_ns, self._tag.value + offset, var, self.vz.vz_mps, self.mode)
