@@ -1,0 +1,99 @@
+"""Hand-to-robot separation: minimum distance between a hand sphere and the robot geometry.
+
+One ``SeparationQuery`` owns a private copy of the geometry model (capsules by default, meshes for
+comparison), a hand sphere attached to the world and one collision pair per robot object, plus scratch
+Pinocchio data. ``compute`` runs kinematics + Jacobians once and returns the closest pair with witness
+points and the "approach row" g (1x7): g @ dq is the velocity (m/s) of the robot's witness point along the
+unit direction from robot to hand, for any joint velocity dq. Not thread-safe (scratch data).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import RobotBridgeError
+from .panda_model import PandaModel
+
+
+@dataclass(frozen=True)
+class PayloadCapsule:
+    """A carried object as a capsule along the hand z axis: radius_m, full length_m, centre in the hand frame."""
+
+    radius_m: float
+    length_m: float
+    center_in_hand_m: tuple[float, float, float] = (0.0, 0.0, 0.1)
+
+
+@dataclass(frozen=True, eq=False)
+class Closest:
+    """Closest robot/hand pair. distance_m < 0 means penetration. approach_row: (7,) see module doc."""
+
+    distance_m: float
+    witness_robot_m: np.ndarray
+    witness_hand_m: np.ndarray
+    normal: np.ndarray  # unit, robot -> hand
+    link: str
+    approach_row: np.ndarray
+
+
+class SeparationQuery:
+    """Distances from a hand sphere (radius ``hand_radius_m``) to the robot's ``geometry`` ("capsules"/"meshes")."""
+
+    def __init__(self, panda: PandaModel, hand_radius_m: float = 0.05, geometry: str = "capsules",
+                 payload: PayloadCapsule | None = None):
+        import coal
+        import pinocchio as pin
+
+        if geometry not in ("capsules", "meshes"):
+            raise RobotBridgeError(f"geometry must be 'capsules' or 'meshes', got {geometry!r}")
+        if not hand_radius_m >= 0.0:
+            raise RobotBridgeError(f"hand_radius_m must be >= 0, got {hand_radius_m}")
+        self._pin = pin
+        self.panda = panda
+        model = panda.model
+        gm = (panda.capsules if geometry == "capsules" else panda.meshes).copy()
+        if payload is not None:
+            hand_frame = model.getFrameId("panda_hand")
+            f = model.frames[hand_frame]
+            placement = f.placement * pin.SE3(np.eye(3), np.asarray(payload.center_in_hand_m, dtype=float))
+            gm.addGeometryObject(pin.GeometryObject("payload_capsule", f.parentJoint, hand_frame, placement,
+                                                    coal.Capsule(payload.radius_m, payload.length_m)))
+        n_robot = len(gm.geometryObjects)
+        self._links = tuple(
+            "payload" if g.name == "payload_capsule" else model.frames[g.parentFrame].name
+            for g in gm.geometryObjects)
+        self._joints = tuple(int(g.parentJoint) for g in gm.geometryObjects)
+        # radius 0 is legal in coal but a point has no interior; keep a tiny sphere for a stable normal.
+        self._hand = gm.addGeometryObject(pin.GeometryObject("hand", 0, 0, pin.SE3.Identity(),
+                                                             coal.Sphere(max(hand_radius_m, 1e-6))))
+        for i in range(n_robot):
+            gm.addCollisionPair(pin.CollisionPair(i, self._hand))
+        self._gm = gm
+        self._gd = pin.GeometryData(gm)
+        self._data = model.createData()
+        self.n_objects = n_robot
+
+    def compute(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> Closest:
+        """Closest pair at joint angles q (7,) rad and hand centre hand_p_m (3,) m. Inputs must be finite."""
+        pin = self._pin
+        model, data, gm, gd = self.panda.model, self._data, self._gm, self._gd
+        pin.computeJointJacobians(model, data, q_rad)  # also does the forward kinematics (oMi)
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        gd.oMg[self._hand].translation = hand_p_m
+        k = pin.computeDistances(gm, gd)
+        res = gd.distanceResults[k]
+        i = gm.collisionPairs[k].first
+        p_robot = np.array(res.getNearestPoint1())
+        p_hand = np.array(res.getNearestPoint2())
+        n = np.array(res.normal)  # coal: from object 1 (robot) to object 2 (hand)
+        jid = self._joints[i]
+        if jid == 0:
+            row = np.zeros(7)  # the base does not move
+        else:
+            J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            r = p_robot - data.oMi[jid].translation
+            # v_point = J_lin dq + (J_ang dq) x r  =>  n . v_point = (n J_lin + (r x n) J_ang) dq
+            row = n @ J[:3] + np.cross(r, n) @ J[3:]
+        return Closest(float(res.min_distance), p_robot, p_hand, n, self._links[i], row)
