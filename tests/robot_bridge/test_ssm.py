@@ -40,9 +40,9 @@ def test_fitted_braking_reproduces_the_simulated_stop():
 
 
 def test_braking_faster_than_constant_deceleration_is_fitted_conservatively():
-    # S_s < v0 T_s / 2 cannot be a delay + constant deceleration; keep S_s and over-estimate T_s.
+    # S_s < v0 T_s / 2 cannot be a delay + constant deceleration: the fit over-estimates both.
     b = fit_braking(0.8, 0.35, 0.12)
-    assert b.stop_distance_m(0.8) == pytest.approx(0.12)
+    assert b.stop_distance_m(0.8) >= 0.12
     assert b.stop_time_s(0.8) >= 0.35
 
 
