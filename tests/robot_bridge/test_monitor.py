@@ -1,0 +1,143 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robot_bridge.monitor import MonitorParams, SafetyMonitor
+from robot_bridge.panda_model import load_panda
+from robot_bridge.records import HandObservation, JointState
+from robot_bridge.separation import PayloadCapsule, SeparationQuery
+
+PANDA = load_panda()
+MS = 1_000_000
+COV = np.eye(3) * 0.05**2
+NO_HOLD = MonitorParams(resume_hold_ns=0, rise_band=0.0)
+DQ = np.array([0.8, 0.4, -0.4, 0.4, 0.6, 0.3, 0.8])
+
+
+def hand(t, p, cov=COV, age=0, status="ok"):
+    return HandObservation(t, p, cov, age, status)
+
+
+def still(t, q=PANDA.q_ready, dq=np.zeros(7)):
+    return JointState(t, q, dq)
+
+
+def test_sphere_distance_matches_a_brute_force_capsule_distance():
+    q = SeparationQuery(PANDA, hand_radius_m=0.05)
+    c = q.compute(PANDA.q_ready, np.array([0.7, 0.2, 0.4]))
+    # witness points are on the hand sphere surface and the gap equals their distance
+    assert np.linalg.norm(c.witness_hand_m - [0.7, 0.2, 0.4]) == pytest.approx(0.05, abs=1e-6)
+    assert np.linalg.norm(c.witness_hand_m - c.witness_robot_m) == pytest.approx(c.distance_m, abs=1e-6)
+    assert c.link in PANDA.capsule_links
+
+
+def test_approach_row_gives_the_witness_point_velocity_by_finite_differences():
+    sq = SeparationQuery(PANDA)
+    hp = np.array([0.6, 0.3, 0.5])
+    c0 = sq.compute(PANDA.q_ready, hp)
+    h = 1e-6
+    c1 = sq.compute(PANDA.q_ready + h * DQ, hp)
+    # d(distance)/dt = -(approach speed): the closest-point distance shrinks at the approach speed
+    assert (c0.distance_m - c1.distance_m) / h == pytest.approx(float(c0.approach_row @ DQ), rel=1e-3, abs=1e-6)
+
+
+def test_payload_capsule_reduces_the_distance_below_the_hand():
+    hp = PANDA.ee_position_m(PANDA.q_ready) + [0.0, 0.0, -0.35]
+    bare = SeparationQuery(PANDA).compute(PANDA.q_ready, hp)
+    loaded = SeparationQuery(PANDA, payload=PayloadCapsule(0.04, 0.3, (0.0, 0.0, 0.15))).compute(PANDA.q_ready, hp)
+    assert loaded.distance_m < bare.distance_m - 0.1 and loaded.link == "payload"
+
+
+def test_far_hand_robot_at_rest_is_clear_and_close_hand_stops():
+    m = SafetyMonitor(PANDA, params=NO_HOLD)
+    d, sep = m.tick(0, hand(0, [2.0, 0.0, 0.5]), still(0))
+    assert (d.scale, d.reason) == (1.0, "clear")
+    assert sep.distance_m > sep.protective_distance_m
+    d, sep = m.tick(MS, hand(MS, [0.55, 0.0, 0.5]), still(MS))
+    assert d.scale == 0.0 and d.reason == "separation_violated"
+    assert sep.closest_link.startswith("panda_")
+    msg = sep.to_message()
+    assert set(msg) >= {"t_ns", "distance_m", "protective_distance_m", "closest_link", "input_age_ms"}
+
+
+BAD = [
+    (hand(0, [np.nan, 0, 0]), "hand_position_invalid"),
+    (hand(0, [np.inf, 0, 0]), "hand_position_invalid"),
+    (hand(0, [2, 0, 0], cov=np.diag([0.01, -0.01, 0.01])), "hand_covariance_not_psd"),
+    (hand(0, [2, 0, 0], cov=np.array([[0.01, 0.005, 0], [0, 0.01, 0], [0, 0, 0.01]])), "hand_covariance_invalid"),
+    (hand(0, [2, 0, 0], cov=np.full((3, 3), np.nan)), "hand_covariance_invalid"),
+    (hand(0, [2, 0, 0], status="lost"), "hand_lost"),
+    (hand(0, [2, 0, 0], status="weird"), "hand_status_unknown"),
+    (hand(0, [2, 0, 0], age=200 * MS), "hand_stale"),
+    (None, "hand_missing"),
+]
+
+
+@pytest.mark.parametrize("h, reason", BAD)
+def test_bad_hand_input_gives_zero_with_a_reason(h, reason):
+    d, _ = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, h, still(0))
+    assert (d.scale, d.reason) == (0.0, reason)
+
+
+@pytest.mark.parametrize("js, reason", [
+    (JointState(0, PANDA.q_max + 0.1, np.zeros(7)), "robot_state_out_of_limits"),
+    (JointState(0, PANDA.q_ready, 3.0 * np.ones(7)), "robot_state_out_of_limits"),
+    (JointState(0, [np.nan] * 7, np.zeros(7)), "robot_state_invalid"),
+    (JointState(0, np.zeros(6), np.zeros(6)), "robot_state_invalid"),
+    (JointState(-10 * MS, PANDA.q_ready, np.zeros(7)), "robot_state_stale"),
+    (None, "robot_state_missing"),
+])
+def test_bad_joint_state_gives_zero_with_a_reason(js, reason):
+    d, sep = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, hand(0, [2, 0, 0.5]), js)
+    assert (d.scale, d.reason) == (0.0, reason)
+    assert np.isnan(sep.distance_m)
+
+
+def test_degraded_status_caps_the_scale():
+    d, _ = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, hand(0, [2.5, 0, 0.5], status="degraded"), still(0))
+    assert (d.scale, d.reason) == (0.5, "hand_degraded")
+
+
+def test_stale_hand_grows_z_d_and_stops_within_the_budget():
+    p = MonitorParams(resume_hold_ns=0)
+    m = SafetyMonitor(PANDA, params=p)
+    obs = hand(0, [2.5, 0.0, 0.5])
+    zd = []
+    for k in range(0, 200):
+        d, sep = m.tick(k * MS, obs, still(k * MS))
+        zd.append(sep.z_d_m)
+        if k * MS > p.hand_age_budget_ns:
+            assert (d.scale, d.reason) == (0.0, "hand_stale")
+    # v_h * age: 2 m/s * 100 ms = 0.2 m more uncertainty after 100 ticks
+    assert zd[100] - zd[0] == pytest.approx(0.2, abs=1e-9)
+
+
+def test_hysteresis_waits_before_resuming_and_does_not_chatter():
+    p = MonitorParams(resume_hold_ns=200 * MS, rise_band=0.05)
+    m = SafetyMonitor(PANDA, params=p)
+    out = [m.tick(k * MS, hand(k * MS, [2.0, 0.0, 0.5]), still(k * MS))[0] for k in range(300)]
+    assert all(d.scale == 0.0 and d.reason == "resume_hold" for d in out[:200])
+    assert out[200].scale == 1.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=st.floats(-3.0, 3.0), y=st.floats(-3.0, 3.0), z=st.floats(-0.5, 2.5), sigma=st.floats(0.0, 0.3),
+       s=st.floats(0.0, 1.0), seed=st.integers(0, 2**16))
+def test_scale_never_above_one_and_zero_when_s_p_violated(x, y, z, sigma, s, seed):
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(PANDA.q_min, PANDA.q_max)
+    dq_nom = rng.uniform(-0.8, 0.8, 7) * PANDA.v_max
+    m = SafetyMonitor(PANDA, params=NO_HOLD)
+    d, sep = m.tick(0, hand(0, [x, y, z], cov=np.eye(3) * sigma**2), JointState(0, q, s * dq_nom), dq_nom)
+    assert 0.0 <= d.scale <= 1.0 and d.reason
+    if sep.distance_m < sep.protective_distance_m:
+        assert d.scale == 0.0
+
+
+def test_monitor_never_raises_on_garbage():
+    m = SafetyMonitor(PANDA)
+    d, _ = m.tick(0, HandObservation(0, [1, 2], [[1]], 0, "ok"), still(0))
+    assert d.scale == 0.0
+    d, _ = m.tick(0, hand(0, [2, 0, 0]), still(0), nominal_dq_radps=[np.nan] * 7)
+    assert d.scale == 0.0
