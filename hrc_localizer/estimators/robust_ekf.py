@@ -1,0 +1,280 @@
+"""The recommended non-learned estimator: a robust extended Kalman filter.
+
+State `[p (3), v (3), b, o_1..o_N]`: position and velocity in the world frame (m, m/s), the barometer bias
+b (m: raw barometric height = z + b) and one residual range offset per anchor (m: range = |p - a_i| + o_i,
+after the calibrated offset of the cell file is removed). The offsets are *consider* states (Schmidt-Kalman): their
+estimate stays at zero and their gain is zero, but their uncertainty (the calibration's plus an unmodelled
+systematic part, `offset_sys_sd_m`) and its correlation with the position are carried. Estimating them
+freely was tried on the real UTIL log: they absorbed NLOS and motion errors and walked 10 sigma away. They
+are what keeps the covariance honest with coplanar anchors: a common range error of 3 cm moves a tag 1 m above the anchor
+plane by about 15 cm in z, so UWB alone must not look more certain than that about z. Every range is fused at its own timestamp (asynchronous, any subset of
+anchors); every tag barometer sample is fused as a raw height (the filter models the barometer itself
+instead of using the EMA output, whose lag and correlated error a Kalman filter cannot represent); the IMU
+sets the process noise: a still tag (small gyro rate and specific-force deviation) gets a small
+acceleration noise, a moving one a large one.
+
+Robustness, aware that NLOS errors are positive and heavy-tailed (FACTS):
+- gating on the normalised innovation e = nu / sqrt(S), asymmetric: a range far *longer* than predicted is
+  the typical NLOS case and is rejected beyond `gate_long`; a range far shorter beyond `gate_short`;
+- M-estimation inside the gate: an asymmetric Huber weight inflates the range variance by |e| / k once |e|
+  exceeds k (k smaller for long ranges), so a moderately biased range pulls less;
+- a robust start from a least-squares fix, velocity damping toward zero (a hand does not coast), and a reset
+  from a fresh least-squares fix when most ranges of the last `reset_window_s` were rejected (the
+  runaway seen on real data: rejections -> prediction only -> more rejections), reported as status.
+
+Status: `lost` before the first fix and when no range was accepted for `lost_after_s`; `degraded` after a
+reset, with fewer than 3 anchors accepted recently, or when the horizontal or vertical standard deviation
+exceeds `degraded_sd_m`; the covariance is the filter's, so it grows by itself when data stop.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrc_localizer.cell import Cell
+from hrc_localizer.estimate import Estimate, Status
+from hrc_localizer.estimators.wls import gauss_newton, linear_fix
+from hrc_localizer.frontend import RangeObs, TickInputs
+from hrc_localizer.height import G_MPS2
+
+IB = 6  # index of the barometer bias
+IO = 7  # index of the first anchor range offset
+
+
+@dataclass(frozen=True)
+class RobustEkfParams:
+    accel_sd_moving_mps2: float = 2.0     # white-noise acceleration while moving (per axis)
+    accel_sd_still_mps2: float = 0.3      # ... while the IMU says the tag is still
+    accel_sd_no_imu_mps2: float = 1.5     # ... when there is no IMU
+    still_gyro_radps: float = 0.15        # IMU stillness thresholds (rms over the tick)
+    still_acc_mps2: float = 0.4
+    velocity_tau_s: float = 1.5           # velocity damping time constant
+    baro_bias_rw_dual: float = 0.005      # barometer bias random walk, m/sqrt(s), dual barometers
+    baro_bias_rw_single: float = 0.10     # ... single barometer: indoor drift and flow effects are not cancelled
+                                          # (UTIL log: 0.2-0.3 m excursions within 10 s)
+    baro_bias_sd0_m: float = 0.10         # initial bias sd, dual barometers
+    baro_noise_floor_m: float = 0.05      # floor on a raw barometer height sd
+    offset_sys_sd_m: float = 0.04         # unmodelled systematic range error per anchor (antenna, delay)
+    huber_k_long: float = 1.5             # M-estimation threshold for ranges longer than predicted
+    huber_k_short: float = 2.5            # ... shorter than predicted
+    gate_long: float = 5.0                # rejection gates on the normalised innovation
+    gate_short: float = 4.0
+    gate_baro: float = 4.0
+    reset_window_s: float = 2.0
+    reset_reject_fraction: float = 0.6
+    reset_min_ranges: int = 8
+    lost_after_s: float = 1.5
+    degraded_sd_m: float = 0.35
+    min_recent_anchors: int = 3
+    recent_window_s: float = 1.0
+
+
+class RobustEkf:
+    method = "robust-ekf"
+
+    def __init__(self, cell: Cell, params: RobustEkfParams = RobustEkfParams()) -> None:
+        self.cell = cell
+        self.p = params
+        self.anchor_pos = {a.id: np.array(a.position_m, dtype=float) for a in cell.anchors}
+        self.anchor_index = {a.id: IO + i for i, a in enumerate(cell.anchors)}
+        self.offset_sd0 = np.array([math.hypot(a.range_offset_sd_m if a.range_offset_sd_m is not None else 0.1,
+                                               params.offset_sys_sd_m) for a in cell.anchors])
+        self.n = IO + len(cell.anchors)
+        self.coplanar = cell.is_coplanar()
+        self.x = np.zeros(self.n)
+        self.P = np.eye(self.n)
+        self.t_ns: int | None = None
+        self.initialised = False
+        self._accel_var = params.accel_sd_no_imu_mps2 ** 2
+        self._history: deque[tuple[int, str, bool]] = deque()  # (t_ns, anchor, accepted)
+        self._last_accept_ns: int | None = None
+        self._reset_ns: int | None = None
+        self._mode: str | None = None
+
+    # --- model ------------------------------------------------------------------------------------------
+    def _predict(self, t_ns: int) -> None:
+        dt = (t_ns - self.t_ns) * 1e-9
+        if dt <= 0.0:
+            return
+        self.t_ns = t_ns
+        damp = math.exp(-dt / self.p.velocity_tau_s)
+        x, P = self.x, self.P
+        # F = [[I, tau(1-damp) I, 0], [0, damp I, 0], [0, 0, 1]] applied block-wise (cheaper than 7x7 products)
+        c = self.p.velocity_tau_s * (1.0 - damp)
+        x[:3] += c * x[3:6]
+        x[3:6] *= damp
+        F = np.eye(self.n)
+        F[0, 3] = F[1, 4] = F[2, 5] = c
+        F[3, 3] = F[4, 4] = F[5, 5] = damp
+        P[:] = F @ P @ F.T
+        q = self._accel_var
+        qpp, qpv, qvv = q * dt ** 3 / 3.0, q * dt ** 2 / 2.0, q * dt
+        for k in range(3):
+            P[k, k] += qpp
+            P[k, k + 3] += qpv
+            P[k + 3, k] += qpv
+            P[k + 3, k + 3] += qvv
+        rw = self.p.baro_bias_rw_single if self._mode == "single" else self.p.baro_bias_rw_dual
+        P[IB, IB] += rw * rw * dt
+
+    def _scalar_update(self, h: np.ndarray, innovation: float, r_var: float) -> None:
+        Ph = self.P @ h
+        s = float(h @ Ph) + r_var
+        k = Ph / s
+        k[IO:] = 0.0  # Schmidt-Kalman: the range offsets are considered, not estimated
+        self.x += k * innovation
+        # Joseph form: valid for the suboptimal (Schmidt) gain, keeps P symmetric positive definite
+        ikh = np.eye(self.n) - np.outer(k, h)
+        self.P[:] = ikh @ self.P @ ikh.T + r_var * np.outer(k, k)
+
+    def _range_update(self, obs: RangeObs) -> bool:
+        a = self.anchor_pos[obs.anchor_id]
+        d = self.x[:3] - a
+        dist = math.sqrt(float(d @ d))
+        if dist < 1e-6:
+            return False
+        io = self.anchor_index[obs.anchor_id]
+        h = np.zeros(self.n)
+        h[:3] = d / dist
+        h[io] = 1.0
+        nu = obs.range_m - (dist + self.x[io])
+        r_var = obs.sd_m ** 2
+        s = float(h @ self.P @ h) + r_var
+        e = nu / math.sqrt(s)
+        if e > self.p.gate_long or e < -self.p.gate_short:
+            return False
+        k = self.p.huber_k_long if e > 0 else self.p.huber_k_short
+        if abs(e) > k:
+            r_var *= abs(e) / k
+        self._scalar_update(h, nu, r_var)
+        return True
+
+    def _baro_update(self, z_raw_m: float, sd_m: float) -> None:
+        h = np.zeros(self.n)
+        h[2] = 1.0
+        h[IB] = 1.0
+        nu = z_raw_m - (self.x[2] + self.x[IB])
+        r_var = max(sd_m, self.p.baro_noise_floor_m) ** 2
+        s = float(h @ self.P @ h) + r_var
+        if abs(nu) / math.sqrt(s) > self.p.gate_baro:
+            r_var *= (abs(nu) / math.sqrt(s) / self.p.gate_baro) ** 2  # inflate rather than drop: no runaway
+        self._scalar_update(h, nu, r_var)
+
+    def _set_process_noise(self, inputs: TickInputs) -> None:
+        if not inputs.new_imu:
+            return  # keep the last IMU-based value (or the no-IMU default)
+        acc = np.array([s.acc_mps2 for s in inputs.new_imu])
+        dev = np.abs(np.linalg.norm(acc, axis=1) - G_MPS2)
+        gyro = [s.gyro_radps for s in inputs.new_imu if s.gyro_radps is not None]
+        gyro_rms = float(np.sqrt(np.mean(np.sum(np.square(gyro), axis=1)))) if gyro else 0.0
+        still = float(np.sqrt(np.mean(dev ** 2))) < self.p.still_acc_mps2 and gyro_rms < self.p.still_gyro_radps
+        sd = self.p.accel_sd_still_mps2 if still else self.p.accel_sd_moving_mps2
+        self._accel_var = sd * sd
+
+    # --- initialisation and reset -------------------------------------------------------------------------
+    def _ls_fix(self, inputs: TickInputs) -> tuple[np.ndarray, np.ndarray] | None:
+        obs = list(inputs.latest.values())
+        if len(obs) < 3:
+            return None
+        anchors = np.array([self.anchor_pos[o.anchor_id] for o in obs])
+        ranges = np.array([o.range_m for o in obs])
+        sd = np.array([o.sd_m for o in obs])
+        z = inputs.height.z_m if inputs.height is not None else None
+        p0 = linear_fix(anchors, ranges, z)
+        if p0 is None:
+            p0 = anchors.mean(axis=0)
+            if z is not None:
+                p0[2] = z
+        fit = gauss_newton(anchors, ranges, sd, p0, z_fixed_m=z)
+        if not np.all(np.isfinite(fit.p_m)) or fit.condition > 1e4:
+            return None
+        cov = fit.cov_m2.copy()
+        cov[2, 2] = inputs.height.var_m2 if inputs.height is not None else max(cov[2, 2], 1.0)
+        return fit.p_m, cov
+
+    def _initialise(self, inputs: TickInputs) -> bool:
+        fix = self._ls_fix(inputs)
+        if fix is None:
+            return False
+        p, cov = fix
+        self.x[:] = 0.0
+        self.x[:3] = p
+        self.P[:] = 0.0
+        self.P[:3, :3] = cov + np.eye(3) * 0.05 ** 2
+        self.P[3:6, 3:6] = np.eye(3) * 0.5 ** 2
+        bias_sd = self.p.baro_bias_sd0_m if self._mode == "dual" else math.sqrt(max(cov[2, 2], 0.01))
+        self.P[IB, IB] = bias_sd ** 2
+        self.P[IO:, IO:] = np.diag(self.offset_sd0 ** 2)
+        self.t_ns = inputs.t_ns
+        self.initialised = True
+        self._history.clear()
+        return True
+
+    def _should_reset(self, t_ns: int) -> bool:
+        horizon = t_ns - int(self.p.reset_window_s * 1e9)
+        while self._history and self._history[0][0] < horizon:
+            self._history.popleft()
+        n = len(self._history)
+        if n < self.p.reset_min_ranges:
+            return False
+        rejected = sum(1 for _, _, ok in self._history if not ok)
+        return rejected / n >= self.p.reset_reject_fraction
+
+    # --- tick -------------------------------------------------------------------------------------------------
+    def step(self, inputs: TickInputs) -> Estimate:
+        t = inputs.t_ns
+        if inputs.height is not None:
+            self._mode = inputs.height.mode
+        self._set_process_noise(inputs)
+        if not self.initialised:
+            if not self._initialise(inputs):
+                return Estimate.lost(t, self.method, "initialising: no least-squares fix yet")
+            self._last_accept_ns = t
+            return self._output(t, "initialised from a least-squares fix", Status.DEGRADED)
+
+        events = sorted([(o.t_ns, 0, o) for o in inputs.new_ranges] + [(hh.t_ns, 1, hh) for hh in inputs.new_heights],
+                        key=lambda e: (e[0], e[1]))
+        for t_ev, kind, ev in events:
+            if t_ev > self.t_ns:
+                self._predict(t_ev)
+            if kind == 0:
+                ok = self._range_update(ev)
+                self._history.append((t_ev, ev.anchor_id, ok))
+                if ok:
+                    self._last_accept_ns = t_ev
+            elif self._mode is not None:
+                self._baro_update(ev.z_m, ev.sd_m)
+        self._predict(t)
+
+        if self._should_reset(t) and self._initialise(inputs):
+            self._reset_ns = t
+            self._last_accept_ns = t
+            return self._output(t, "reset: most ranges rejected, re-initialised from a least-squares fix", Status.DEGRADED)
+        return self._output(t)
+
+    def _output(self, t_ns: int, reason: str = "", status: Status = Status.OK) -> Estimate:
+        P = self.P[:3, :3]
+        reasons = [reason] if reason else []
+        since_accept = (t_ns - (self._last_accept_ns or t_ns)) * 1e-9
+        if since_accept > self.p.lost_after_s:
+            return Estimate(t_ns, self.x[:3].copy(), P.copy(), Status.LOST, self.method,
+                            f"no range accepted for {since_accept:.1f} s")
+        horizon = t_ns - int(self.p.recent_window_s * 1e9)
+        recent = {a for (tt, a, ok) in self._history if ok and tt >= horizon}
+        if len(recent) < self.p.min_recent_anchors and not reason:
+            status = Status.DEGRADED
+            reasons.append(f"{len(recent)} anchors accepted in the last {self.p.recent_window_s:.0f} s")
+        if self._reset_ns is not None and (t_ns - self._reset_ns) * 1e-9 < 1.0:
+            status = Status.DEGRADED
+        sd_h = math.sqrt(max(P[0, 0], P[1, 1]))
+        sd_z = math.sqrt(P[2, 2])
+        if max(sd_h, sd_z) > self.p.degraded_sd_m:
+            status = Status.DEGRADED
+            reasons.append(f"uncertain (sd xy {sd_h:.2f} m, z {sd_z:.2f} m)")
+        if self._mode is None and self.coplanar:
+            status = Status.DEGRADED
+            reasons.append("coplanar anchors without barometer: z weakly observable")
+        return Estimate(t_ns, self.x[:3].copy(), P.copy(), status, self.method, "; ".join(reasons))
