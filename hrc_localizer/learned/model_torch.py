@@ -150,7 +150,7 @@ def train(kind: str, n_anchors: int, train_w: Windows, val_w: Windows, params: T
             loss = loss_fn(model(*(x[idx] for x in xs)), y[idx])
             loss.backward()
             opt.step()
-            total += float(loss) * len(idx)
+            total += float(loss.detach()) * len(idx)
         result.train_loss.append(total / len(order))
         val = float(np.mean((predict(model, val_w) - val_y) ** 2))
         result.val_loss.append(val)
