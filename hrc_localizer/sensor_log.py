@@ -52,7 +52,7 @@ def _to_ns(t_s: float) -> int:
     return int(round(t_s * 1e9))
 
 
-def read_sensor_log(path: str | Path, cell: Cell | None = None) -> SensorLog:
+def read_sensor_log(path: str | Path, cell: Cell | None = None, require_ranges: bool = True) -> SensorLog:
     """Parse a CSV sensor log. With a cell, range columns of unknown anchors are ignored (and reported),
     and a log without ranges for the cell's anchors is rejected."""
     path = Path(path)
@@ -62,12 +62,12 @@ def read_sensor_log(path: str | Path, cell: Cell | None = None) -> SensorLog:
         raise InputError("no such sensor log", file=path) from None
     with f:
         try:
-            return _parse(path, f, cell)
+            return _parse(path, f, cell, require_ranges)
         except UnicodeDecodeError:
             raise InputError("not a UTF-8 text file", file=path) from None
 
 
-def _parse(path: Path, f, cell: Cell | None) -> SensorLog:
+def _parse(path: Path, f, cell: Cell | None, require_ranges: bool) -> SensorLog:
     line_no = 0
     header: list[str] | None = None
     for raw in f:
@@ -180,7 +180,7 @@ def _parse(path: Path, f, cell: Cell | None) -> SensorLog:
             records.append(TruthSample(t_ns, group_vals["true"]))
 
     sensors = [r for r in records if not isinstance(r, TruthSample)]
-    if not any(isinstance(r, RangeFrame) for r in sensors):
+    if require_ranges and not any(isinstance(r, RangeFrame) for r in sensors):
         raise InputError("the log holds no UWB ranges for the cell's anchors: no sensor can produce an estimate", file=path)
     return SensorLog(
         path=str(path), records=tuple(records), anchor_ids=tuple(anchors), ignored_columns=tuple(ignored),
