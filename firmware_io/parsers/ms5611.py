@@ -93,7 +93,9 @@ def compensate(c: tuple[int, ...] | list[int], d1: int, d2: int, second_order: b
     off = c2 * 65536 + _tdiv(c4 * dt, 128)
     sens = c1 * 32768 + _tdiv(c3 * dt, 256)
     t2 = 0
+    t2_f = 0.0
     if second_order and temp < 2000:
+        t2_f = dt * dt / float(1 << 31)
         t2 = _tdiv(dt * dt, 1 << 31)
         off2 = _tdiv(5 * (temp - 2000) ** 2, 2)
         sens2 = _tdiv(5 * (temp - 2000) ** 2, 4)
@@ -106,7 +108,7 @@ def compensate(c: tuple[int, ...] | list[int], d1: int, d2: int, second_order: b
     p_num = _tdiv(d1 * sens, 1 << 21) - off  # P = p_num / 2^15
     p = _tdiv(p_num, 1 << 15)
     # the float forms keep the fractions the integer path truncates in its last step
-    temp_f = (2000.0 + temp_num / float(1 << 23) - t2) / 100.0
+    temp_f = (2000.0 + temp_num / float(1 << 23) - t2_f) / 100.0
     p_f = (d1 * sens / float(1 << 21) - off) / float(1 << 15)
     return Ms5611Reading(temp, p, temp_f, p_f)
 

@@ -8,7 +8,7 @@ preceding bytes); multi-byte fields are little-endian, distances are signed 24-b
   voltage. A zero distance means that anchor was not ranged in this epoch and is left out.
 * **Node_Frame2** (mark 0x04, variable length, DR/DT mode): header 119 bytes with a u16 frame length at
   offset 2 and `valid_node_count` at offset 118, then per node 13 bytes `role, id, dis(int24 mm),
-  fp_rssi, rx_rssi (u8, value / -2 = dBm), system_time(u32), reserved(2)`, then the checksum.
+  fp_rssi, rx_rssi (u8, value / -2 = dBm; rx_rssi is kept), system_time(u32), reserved(2)`, then the checksum.
 
 Offsets used (bytes): Tag_Frame0: id 2, role 3, dis_arr 22..45, local_time 108, system_time 112,
 voltage 120; Node_Frame2: role 4, id 5, system_time 6, local_time 102, voltage 116, count 118.
@@ -50,6 +50,18 @@ def _p24(v: int) -> bytes:
 
 def _sum8(b: bytes | bytearray | memoryview) -> int:
     return sum(b) & 0xFF
+
+
+def _candidate_length(buf: bytearray, k: int) -> int:
+    """Frame length announced by a header at k (0 if the header or length is impossible or unknown yet)."""
+    mark = buf[k + 1]
+    if mark == TAG_FRAME0:
+        return TAG_FRAME0_LEN
+    if mark == NODE_FRAME2 and len(buf) - k >= 4:
+        length = buf[k + 2] | buf[k + 3] << 8
+        if NODE2_FIXED + 1 <= length <= NODE2_MAX_LEN and (length - NODE2_FIXED - 1) % NODE2_NODE == 0:
+            return length
+    return 0
 
 
 class NlinkParser:
@@ -99,7 +111,15 @@ class NlinkParser:
                 i += 1
                 continue
             if n - i < length:
-                break
+                # A false header can announce a long frame and stall a real one behind it until that
+                # many bytes arrive. If a complete, checksum-valid frame starts later in the buffer,
+                # the candidate here cannot be real (frames do not overlap): skip to that one.
+                k = self._next_complete(i + 1)
+                if k < 0:
+                    break
+                skip += k - i
+                i = k
+                continue
             frame = buf[i:i + length]
             if _sum8(memoryview(frame)[:-1]) != frame[-1]:
                 stats.bad_checksum += 1
@@ -127,6 +147,19 @@ class NlinkParser:
             out.append(skipped(PROTOCOL, t_ns, skip))
         return out
 
+    def _next_complete(self, start: int) -> int:
+        """Offset of the first header at or after `start` that begins a complete checksum-valid frame
+        within the buffer, or -1."""
+        buf = self._buf
+        n = len(buf)
+        k = buf.find(HEADER, start)
+        while 0 <= k and n - k >= 2:
+            length = _candidate_length(buf, k)
+            if length and n - k >= length and _sum8(memoryview(buf)[k:k + length - 1]) == buf[k + length - 1]:
+                return k
+            k = buf.find(HEADER, k + 1)
+        return -1
+
     def _decode(self, f: bytearray, mark: int, t_ns: int) -> RangeFrame | None:
         amap = self.anchor_map
         ranges: dict[str, float] = {}
@@ -144,7 +177,8 @@ class NlinkParser:
             o = NODE2_FIXED + NODE2_NODE * k
             name = anchors.name(str(f[o + 1]), amap)
             ranges[name] = _i24(f, o + 2) / 1000.0
-            rssi[name] = f[o + 6] / -2.0
+            if f[o + 6]:  # rx_rssi; 0 would be 0 dBm, which no UWB receiver reports: taken as absent
+                rssi[name] = f[o + 6] / -2.0
         return RangeFrame(t_ns=t_ns, ranges_m=ranges, rssi_dbm=rssi, source=self.source)
 
 

@@ -130,7 +130,14 @@ class TagFrameParser:
                 continue
             total = HEADER_LEN + buf[i + 2] + CRC_LEN
             if n - i < total:
-                break
+                # a false sync with a large len would stall a real frame behind it: if a complete
+                # CRC-valid frame starts later in the buffer, this candidate is not real
+                k = self._next_complete(i + 1)
+                if k < 0:
+                    break
+                skip += k - i
+                i = k
+                continue
             frame = memoryview(buf)[i:i + total]
             crc = frame[total - 2] | frame[total - 1] << 8
             if crc16(frame[2:total - 2]) != crc:
@@ -165,6 +172,18 @@ class TagFrameParser:
             stats.skipped_bytes += skip
             out.append(skipped(self.protocol, t_ns, skip))
         return out
+
+    def _next_complete(self, start: int) -> int:
+        buf = self._buf
+        n = len(buf)
+        k = buf.find(SYNC, start)
+        while 0 <= k and n - k >= 3:
+            total = HEADER_LEN + buf[k + 2] + CRC_LEN
+            if buf[k + 1] == self.kind and n - k >= total and \
+                    crc16(memoryview(buf)[k + 2:k + total - 2]) == (buf[k + total - 2] | buf[k + total - 1] << 8):
+                return k
+            k = buf.find(SYNC, k + 1)
+        return -1
 
     def _payload(self, p: bytes, seq: int, t_ns: int) -> list[object]:
         """Decode the blocks; the whole frame is rejected (nothing emitted) if any block is malformed."""
