@@ -19,7 +19,7 @@ from .errors import RobotBridgeError
 from .panda_model import PandaModel
 from .records import HAND_STATUSES, HandObservation, JointState, ScaleDecision, SeparationResult
 from .separation import PayloadCapsule, SeparationQuery
-from .ssm import (SsmParams, allowed_scale, fit_braking, protective_distance_m, z_d_from_covariance)
+from .ssm import SsmParams, allowed_scale, fit_braking, protective_distance_m
 from .stopping import StopPlanner
 
 
@@ -71,6 +71,9 @@ class SafetyMonitor:
         self.params = params
         self._query = SeparationQuery(panda, params.hand_radius_m, "capsules", payload)
         self._stops = StopPlanner(panda)
+        self._q_lo = panda.q_min - params.joint_tol_rad
+        self._q_hi = panda.q_max + params.joint_tol_rad
+        self._v_hi = panda.v_max * params.velocity_tol
         self._out = 0.0  # start stopped: the robot moves only after a first good tick (+ resume hold)
         self._ok_since_ns: int | None = None
 
@@ -98,15 +101,15 @@ class SafetyMonitor:
         if js is None:
             return 0.0, "robot_state_missing"
         q, dq = js.q_rad, js.dq_radps
-        if q.shape != (7,) or dq.shape != (7,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        # ndarray methods rather than np.all/np.any: this runs every millisecond.
+        if q.shape != (7,) or dq.shape != (7,) or not (np.isfinite(q).all() and np.isfinite(dq).all()):
             return 0.0, "robot_state_invalid"
-        if js.ddq_radps2 is not None and (js.ddq_radps2.shape != (7,) or not np.all(np.isfinite(js.ddq_radps2))):
+        if js.ddq_radps2 is not None and (js.ddq_radps2.shape != (7,) or not np.isfinite(js.ddq_radps2).all()):
             return 0.0, "robot_state_invalid"
         age = t_ns - int(js.t_ns)
         if age > p.robot_state_budget_ns or age < -p.robot_state_budget_ns:
             return 0.0, "robot_state_stale"
-        if (np.any(q < self.panda.q_min - p.joint_tol_rad) or np.any(q > self.panda.q_max + p.joint_tol_rad)
-                or np.any(np.abs(dq) > self.panda.v_max * p.velocity_tol)):
+        if ((q < self._q_lo) | (q > self._q_hi) | (np.abs(dq) > self._v_hi)).any():
             return 0.0, "robot_state_out_of_limits"
         return 1.0, "clear"
 
@@ -118,16 +121,17 @@ class SafetyMonitor:
         pos, cov = hand.p_m, hand.cov_m2
         since = t_ns - int(hand.t_ns)
         age = int(hand.age_ns) + max(since, 0)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+        if pos.shape != (3,) or not np.isfinite(pos).all():
             return 0.0, "hand_position_invalid", age, math.nan
-        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T, atol=p.psd_tol_m2):
+        if cov.shape != (3, 3) or not np.isfinite(cov).all() or float(np.abs(cov - cov.T).max()) > p.psd_tol_m2:
             return 0.0, "hand_covariance_invalid", age, math.nan
-        if float(np.linalg.eigvalsh(cov)[0]) < -p.psd_tol_m2:
+        lam = np.linalg.eigvalsh(cov)  # once: the smallest checks PSD, the largest gives Z_d
+        if float(lam[0]) < -p.psd_tol_m2:
             return 0.0, "hand_covariance_not_psd", age, math.nan
         if since < -1_000_000 or hand.age_ns < 0:
             return 0.0, "hand_time_invalid", age, math.nan
         # Fail-safe staleness: the hand may have moved v_h * age since it was measured.
-        z_d = z_d_from_covariance(cov, self.ssm) + self.ssm.v_h_mps * age * 1e-9
+        z_d = self.ssm.z_d_k * math.sqrt(max(float(lam[2]), 0.0)) + self.ssm.v_h_mps * age * 1e-9
         if hand.status == "lost":
             return 0.0, "hand_lost", age, z_d
         if hand.status not in HAND_STATUSES:
@@ -173,7 +177,7 @@ class SafetyMonitor:
         if not c.distance_m >= s_p:
             return 0.0, "separation_violated", sep
         dq_nom = dq if nominal_dq is None else np.asarray(nominal_dq, dtype=float)
-        if dq_nom.shape != (7,) or not np.all(np.isfinite(dq_nom)):
+        if dq_nom.shape != (7,) or not np.isfinite(dq_nom).all():
             return 0.0, "nominal_velocity_invalid", sep
         v_nom = float(c.approach_row @ dq_nom)
         if v_r >= self.params.approach_fit_min_mps:

@@ -95,5 +95,7 @@ class SeparationQuery:
             J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             r = p_robot - data.oMi[jid].translation
             # v_point = J_lin dq + (J_ang dq) x r  =>  n . v_point = (n J_lin + (r x n) J_ang) dq
-            row = n @ J[:3] + np.cross(r, n) @ J[3:]
+            # np.cross costs ~10 us of Python overhead for one 3-vector; write it out
+            rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
+            row = n @ J[:3] + rxn @ J[3:]
         return Closest(float(res.min_distance), p_robot, p_hand, n, self._links[i], row)

@@ -31,6 +31,7 @@ class StopPlanner:
 
         self._ruckig = ruckig
         self._a = np.asarray(panda.a_max) * acc_fraction
+        self._a_in = 0.999 * self._a
         inp = ruckig.InputParameter(7)
         inp.control_interface = ruckig.ControlInterface.Velocity
         inp.synchronization = ruckig.Synchronization.Phase  # falls back to Time when phase sync is impossible
@@ -45,10 +46,10 @@ class StopPlanner:
     def plan(self, q_rad, dq_radps, ddq_radps2):
         """A ruckig.Trajectory from the given state to standstill, or None when Ruckig cannot plan it."""
         inp = self._inp
-        inp.current_position = list(q_rad)
-        inp.current_velocity = list(dq_radps)
+        inp.current_position = q_rad
+        inp.current_velocity = dq_radps
         # A measured acceleration can sit a hair outside the limit; Ruckig rejects that, so clip it.
-        inp.current_acceleration = list(np.clip(ddq_radps2, -0.999 * self._a, 0.999 * self._a))
+        inp.current_acceleration = np.minimum(np.maximum(ddq_radps2, -self._a_in), self._a_in)
         traj = self._ruckig.Trajectory(7)
         try:
             res = self._otg.calculate(inp, traj)
