@@ -1,0 +1,17 @@
+"""The world simulator: the paper's cell (room, anchors, furniture, the worker's body, the Panda),
+line of sight decided by geometry, measurement models for UWB, barometers and IMU, and the scenario
+trajectories (drill tasks task1-3, robot-arm trajectories arm1-3). Emits firmware_io records plus
+ground truth. Scenario definitions and every parameter live in scenarios/data/*.toml.
+
+    import scenarios
+    run = scenarios.simulate("task1", seed=1)
+    run.records, run.truth, run.ranges.nlos_fraction()
+
+This package imports firmware_io and robot_bridge only, never hrc_localizer.
+"""
+from scenarios.config import list_scenarios
+from scenarios.runner import RangeLabels, SimulatedRun, simulate
+from scenarios.spec import CellSpec, default_cell_path, paper_cell
+
+__all__ = ["CellSpec", "RangeLabels", "SimulatedRun", "default_cell_path", "list_scenarios", "paper_cell",
+           "simulate"]
