@@ -1,0 +1,153 @@
+"""Per-stage timing of the 20 Hz localisation tick (a benchmark, never a test).
+
+Inputs: the embedded default scenario (task2 of the paper cell, seed 1) when the simulator is installed,
+else a seeded synthetic walk in the paper cell. The record stream is first turned into `TickInputs`
+(one per 50 ms tick), then each estimator is timed on the same ticks in order, so SGL, WLS, LS-KF and the
+recommended filter see identical data in one process. Benchmark code may read the clock.
+"""
+from __future__ import annotations
+
+import io
+import json
+import time
+from typing import Callable
+
+import numpy as np
+
+from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord, TruthSample
+from hrc_localizer.cell import Cell, parse_cell
+from hrc_localizer.estimators import make_estimator
+from hrc_localizer.frontend import Frontend
+from hrc_localizer.height import height_to_pressure_pa
+from hrc_localizer.pipeline import ticks
+
+PAPER_CELL = """name = "paper-lab"
+[anchors.A]
+position_m = [-2.485, -2.485, 1.914]
+[anchors.B]
+position_m = [2.485, -2.485, 1.914]
+[anchors.C]
+position_m = [2.485, 2.485, 1.914]
+[anchors.D]
+position_m = [-2.485, 2.485, 1.914]
+[barometer]
+base_height_m = 1.914
+"""
+
+
+def synthetic_records(cell: Cell, seconds: float = 60.0, seed: int = 1) -> list[SensorRecord]:
+    """A seeded walk inside the anchors with noisy synchronous ranges, two barometers and an IMU at 20 Hz."""
+    rng = np.random.default_rng(seed)
+    anchors = cell.positions_m()
+    out: list[SensorRecord] = []
+    n = int(seconds * 20)
+    t = np.arange(n) * 0.05
+    p = np.stack([1.5 * np.sin(0.2 * t), 1.0 * np.sin(0.13 * t + 1.0), 1.0 + 0.3 * np.sin(0.3 * t)], axis=1)
+    for k in range(n):
+        t_ns = int(round(t[k] * 1e9))
+        d = np.linalg.norm(anchors - p[k], axis=1) + rng.normal(0, 0.05, len(anchors))
+        out.append(RangeFrame(t_ns, {a: float(r) for a, r in zip(cell.anchor_ids, d)}))
+        out.append(BaroSample(t_ns, "tag", height_to_pressure_pa(p[k, 2]) + rng.normal(0, 1.2)))
+        out.append(BaroSample(t_ns, "base", height_to_pressure_pa(1.914) + rng.normal(0, 1.2)))
+        out.append(ImuSample(t_ns, (0.0, 0.0, 9.81 + rng.normal(0, 0.2)), (0.0, 0.0, 0.0)))
+        out.append(TruthSample(t_ns, tuple(p[k])))
+    return out
+
+
+def bench_data() -> tuple[Cell, list[SensorRecord], str]:
+    try:
+        import scenarios
+        from hrc_localizer.cell import load_cell
+        cell = load_cell(scenarios.default_cell_path())
+        run = scenarios.simulate("task2", 1, scenarios_cell(cell))
+        return cell, list(run.records), "simulated task2, seed 1"
+    except Exception:  # noqa: BLE001 - no simulator: the synthetic walk is the documented fallback
+        cell = parse_cell(PAPER_CELL, "<paper-lab>")
+        return cell, synthetic_records(cell), "synthetic walk (simulator unavailable)"
+
+
+def scenarios_cell(cell: Cell):
+    from hrc_localizer.scenario_bridge import to_cell_spec
+    return to_cell_spec(cell)
+
+
+def _time_sequence(step: Callable, items) -> list[int]:
+    clock = time.perf_counter_ns
+    out = []
+    for it in items:
+        t0 = clock()
+        step(it)
+        out.append(clock() - t0)
+    return out
+
+
+def _height_durations(cell: Cell, records: list[SensorRecord]) -> list[int]:
+    """Per tick: feeding that tick's barometer and IMU samples to the height fusion and reading it out."""
+    fe = Frontend(cell)
+    groups: list[tuple[int, list[SensorRecord]]] = []
+    for r in records:
+        if isinstance(r, (BaroSample, ImuSample)):
+            if not groups or r.t_ns - groups[-1][0] >= 50_000_000:
+                groups.append((r.t_ns, []))
+            groups[-1][1].append(r)
+
+    def step(group):
+        t_ns, recs = group
+        for r in recs:
+            (fe.height.on_baro if isinstance(r, BaroSample) else fe.height.on_imu)(r)
+        fe.height.estimate(t_ns)
+
+    return _time_sequence(step, groups)
+
+
+def _tick_with_logging(cell: Cell, records: list[SensorRecord]) -> list[int]:
+    """One whole 20 Hz tick: feed the tick's records, step the recommended estimator, serialise the
+    estimate and sensor records to JSON and write them to an MCAP writer (in memory)."""
+    from mcap.writer import Writer
+
+    from hrc_localizer.recommended import recommended_estimator
+    buf = io.BytesIO()
+    writer = Writer(buf)
+    writer.start()
+    schema = writer.register_schema("Estimate", "jsonschema", b"{}")
+    ch_est = writer.register_channel("/localizer/estimate", "json", schema)
+    ch_uwb = writer.register_channel("/sensors/uwb", "json", schema)
+    fe = Frontend(cell)
+    est, _ = recommended_estimator(cell)
+    per_tick: list[list[SensorRecord]] = [[]]
+    tick_t = [None]
+    for r in records:
+        if isinstance(r, TruthSample):
+            continue
+        if tick_t[-1] is None:
+            tick_t[-1] = r.t_ns
+        while r.t_ns > tick_t[-1]:
+            tick_t.append(tick_t[-1] + 50_000_000)
+            per_tick.append([])
+        per_tick[-1].append(r)
+
+    def step(item):
+        t_ns, recs = item
+        for r in recs:
+            fe.feed(r)
+            if isinstance(r, RangeFrame):
+                writer.add_message(ch_uwb, r.t_ns, json.dumps({"t_ns": r.t_ns, "ranges_m": dict(r.ranges_m)}).encode(), r.t_ns)
+        e = est.step(fe.tick(t_ns))
+        msg = {"t_ns": e.t_ns, "method": e.method, "p_m": e.p_m.tolist(), "cov_m2": e.cov_m2.ravel().tolist(),
+               "status": str(e.status)}
+        writer.add_message(ch_est, t_ns, json.dumps(msg).encode(), t_ns)
+
+    out = _time_sequence(step, list(zip(tick_t, per_tick)))
+    writer.finish()
+    return out
+
+
+def localizer_stages() -> tuple[dict[str, list[int]], str]:
+    cell, records, source = bench_data()
+    tick_inputs = list(ticks([r for r in records if not isinstance(r, TruthSample)], Frontend(cell)))
+    stages: dict[str, list[int]] = {"height": _height_durations(cell, records)}
+    for stage, method in (("sgl", "sgl"), ("wls", "wls"), ("lskf", "lskf"), ("recommended", "robust-ekf")):
+        est = make_estimator(method, cell)
+        stages[stage] = _time_sequence(est.step, tick_inputs)
+    stages["tick_localizer"] = _tick_with_logging(cell, records)
+    return stages, source
