@@ -181,3 +181,12 @@ def _load(base_position_m, base_rpy_deg, finger_opening_m) -> PandaModel:
         q_min=lo, q_max=hi, v_max=_ro(V_MAX_RADPS), a_max=_ro(A_MAX_RADPS2), j_max=_ro(J_MAX_RADPS3),
         q_ready=_ro(Q_READY_RAD), ee_frame_id=int(model.getFrameId(EE_FRAME)), _data=model.createData(),
     )
+
+
+def load_panda_from_cell(robot_table: dict | None) -> PandaModel:
+    """The Panda of a cell file's optional ``[robot]`` table (keys ``base_position_m``, ``base_rpy_deg``)."""
+    table = dict(robot_table or {})
+    unknown = set(table) - {"base_position_m", "base_rpy_deg"}
+    if unknown:
+        raise RobotBridgeError(f"[robot]: unknown key(s) {sorted(unknown)}")
+    return load_panda(table.get("base_position_m", (0.0, 0.0, 0.0)), table.get("base_rpy_deg", (0.0, 0.0, 0.0)))
