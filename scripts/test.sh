@@ -3,4 +3,4 @@
 # pytest exits 5 when it collects no test: that is a failure here, like any non-zero exit.
 set -euo pipefail
 . "$(dirname "$0")/_venv.sh" "test,train,plots"
-python -m pytest "$@"
+python -m pytest -q "$@"
