@@ -8,6 +8,6 @@ of every record completed by that call. `stats` counts frames, bad checksums and
 from __future__ import annotations
 
 from firmware_io.parsers.base import ParserStats
-from firmware_io.parsers.registry import PROTOCOLS, make_parser
+from firmware_io.parsers.registry import PROTOCOLS, make_parser, make_stream
 
-__all__ = ["ParserStats", "PROTOCOLS", "make_parser"]
+__all__ = ["ParserStats", "PROTOCOLS", "make_parser", "make_stream"]
