@@ -56,7 +56,7 @@ def uwb_ranges(rng: np.random.Generator, t_s: np.ndarray, true_range_m: np.ndarr
     """Raw UWB ranges from true ranges (T, K) and the obstacle kind of each (T, K) (world.LOS/BODY/...).
 
     raw = true + offset[k] + N(0, los_sigma) + NLOS bias, then dropouts, gross outliers, resolution.
-    The NLOS bias is log-normal, bias = exp(ln(median) + sigma * z), with z a unit AR(1) per anchor
+    The NLOS bias is log-normal, bias = min(exp(ln(median) + sigma * z), max_m), with z a unit AR(1) per anchor
     (time constant bias_corr_s): multipath changes smoothly as the hand moves, it is not white.
     """
     T, K = true_range_m.shape
@@ -70,7 +70,9 @@ def uwb_ranges(rng: np.random.Generator, t_s: np.ndarray, true_range_m: np.ndarr
     for code in (BODY, FURNITURE, METAL):
         m = kind == code
         model = p["nlos"][KIND_NAMES[code]]
-        bias[m] = np.exp(np.log(model["median_m"]) + model["sigma"] * z[m])
+        # Capped: the path actually detected is a reflection or a diffraction around the obstacle, whose
+        # excess length is bounded by the room and the obstacle's size.
+        bias[m] = np.minimum(np.exp(np.log(model["median_m"]) + model["sigma"] * z[m]), model["max_m"])
         drop_p[m] = model["dropout"]
     dropped = rng.random((T, K)) < drop_p
     # Bursts: an anchor leaves the network for a while (Poisson starts, exponential lengths).
