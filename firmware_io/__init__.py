@@ -11,6 +11,13 @@ from firmware_io.records import (
     SensorRecord,
 )
 from firmware_io.clock import Clock, ManualClock, MonotonicClock
+from firmware_io.errors import ParseError, ParseErrorEvent
+from firmware_io.config import DeviceConfig
+from firmware_io.capture import CaptureRecord
+from firmware_io.watchdog import Watchdog, WatchdogParams
+
+# Serial sources (`firmware_io.sources`: SerialSource, DeviceSet, DeviceDecoder) import pyserial and
+# start threads; import them explicitly where the runtime needs them.
 
 __all__ = [
     "BaroSample",
@@ -22,4 +29,10 @@ __all__ = [
     "Clock",
     "ManualClock",
     "MonotonicClock",
+    "ParseError",
+    "ParseErrorEvent",
+    "DeviceConfig",
+    "CaptureRecord",
+    "Watchdog",
+    "WatchdogParams",
 ]
