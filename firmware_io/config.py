@@ -35,7 +35,9 @@ class DeviceConfig:
     read_timeout_s   how long one blocking read waits before the reader loops (bounds stop latency)
     reconnect_s  pause between attempts to reopen a port that vanished
     read_size    the most bytes taken per read
-    stale_after_ms / expected_rate_hz / seq_modulus   watchdog settings (None: the watchdog's default)
+
+    Watchdog limits are per sensor stream (one tag port carries uwb, imu and baro_tag), not per port,
+    so they live in `watchdog.WatchdogParams`, not here.
     """
 
     name: str
@@ -47,9 +49,6 @@ class DeviceConfig:
     read_timeout_s: float = 0.05
     reconnect_s: float = 0.5
     read_size: int = 4096
-    stale_after_ms: float | None = None
-    expected_rate_hz: float | None = None
-    seq_modulus: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "anchor_map", MappingProxyType({str(k): str(v) for k, v in dict(self.anchor_map).items()}))

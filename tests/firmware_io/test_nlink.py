@@ -7,7 +7,7 @@ import struct
 import pytest
 
 from firmware_io.corrupt import corrupt_fraction, split_reads
-from firmware_io.errors import ParseError, ParseErrorEvent
+from firmware_io.errors import ParseError
 from firmware_io.parsers import nlink
 from firmware_io.records import RangeFrame
 
