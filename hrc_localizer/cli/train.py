@@ -55,17 +55,19 @@ def run(args) -> int:
         raise InputError(f"--stride must be >= 1, got {args.stride}")
     if not args.out.endswith(".onnx"):
         raise InputError(f"--out must name a .onnx file, got {args.out!r}")
+    import scenarios
+
     cell = load_cell(args.cell)
-    plan = tr.DataPlan(logs=tuple(args.log), stride=args.stride)
+    known = list(scenarios.list_scenarios())
     if args.scenarios:
-        import scenarios
-        known = set(scenarios.list_scenarios())
         chosen = tuple(s.strip() for s in args.scenarios.split(",") if s.strip())
         unknown = [s for s in chosen if s not in known]
         if unknown or not chosen:
             raise InputError(f"unknown scenario(s) {', '.join(unknown) or '(none given)'} "
                              f"(choose from {', '.join(sorted(known))})")
-        plan = tr.DataPlan(scenarios=chosen, logs=tuple(args.log), stride=args.stride)
+    else:
+        chosen = tuple(s for s in tr.DataPlan().scenarios if s in known)
+    plan = tr.DataPlan(scenarios=chosen, logs=tuple(args.log), stride=args.stride)
     progress = _progress()
     data = tr.build_dataset(cell, plan, progress=progress)
     res = tr.train_model(cell, data, args.model, args.out, epochs=args.epochs, seed=args.seed,

@@ -21,17 +21,18 @@ def find_model(cell, kind: str, directory: str | Path | None = None) -> Path | N
 
 
 def _factory(kind: str) -> Callable[..., Any]:
-    def make(cell, model: str | Path | None = None, **_ignored):
+    def make(cell, model: str | Path | None = None, model_path: str | Path | None = None, **_ignored):
         # Imported here so that listing methods does not load ONNX Runtime.
         from hrc_localizer.learned.runtime import GeoLstmEstimator, LstmEstimator
         cls = GeoLstmEstimator if kind == "geo-lstm" else LstmEstimator
-        return cls(cell, model=model)
+        return cls(cell, model=model if model is not None else model_path)
     return make
 
 
 def register(estimators: dict) -> None:
     """Add `lstm` and `geo-lstm` to an estimator registry (name -> (factory(cell, model=None, **kw), text)).
-    `model` is the `--model MODEL.onnx` path; without it the shipped model matching the cell is used."""
+    `model` (or `model_path`) is the `--model MODEL.onnx` path; without it the shipped model matching the
+    cell is used. Other keyword arguments are ignored."""
     estimators["lstm"] = (_factory("lstm"), "range-only LSTM ([10]) via ONNX Runtime (--model or the shipped model)")
     estimators["geo-lstm"] = (_factory("geo-lstm"), "Geo-LSTM (ranges + SGL prior) via ONNX Runtime "
                                                     "(--model or the shipped model)")

@@ -44,22 +44,40 @@ class Dataset:
 
 def cell_spec(cell: Cell):
     """The simulator's `CellSpec` for a localiser `Cell` (anchor positions, base barometer, robot pose)."""
-    from scenarios.spec import CellSpec
-    robot = cell.robot
-    kw = {} if robot is None else {"robot_base_position_m": robot.base_position_m,
-                                   "robot_base_rpy_deg": robot.base_rpy_deg}
-    return CellSpec(anchors={a.id: a.position_m for a in cell.anchors}, base_height_m=cell.barometer.base_height_m,
-                    name=cell.name, **kw)
+    from hrc_localizer.scenario_bridge import to_cell_spec
+    return to_cell_spec(cell)
 
 
-def simulate_records(spec, scenario: str, seed: int):
+def simulate_run(spec, scenario: str, seed: int) -> tuple[list, dict[str, tuple[float, float, float]] | None]:
+    """(time-ordered records with truth, calibrated offsets) of one simulated run. The offsets are what
+    `simulate` writes into the run's cell file - (offset_m, offset_sd_m, range_sd_m) per anchor - so the
+    network sees ranges corrected exactly as `locate` corrects them with that cell file."""
     import scenarios
-    return list(scenarios.simulate(scenario, seed, cell=spec).records)
+    run = scenarios.simulate(scenario, seed, cell=spec)
+    offsets = {a: (float(o), float(run.calibration_sd_m), float(run.range_sd_m))
+               for a, o in run.calibrated_offsets_m.items()}
+    return list(run.records), offsets
+
+
+def simulator_fingerprint() -> str:
+    """sha256 over the simulator's code and data files (scenarios/*.py, scenarios/data/*): tells whether a
+    shipped model was trained on the simulator as it is now."""
+    import hashlib
+
+    import scenarios
+    root = Path(scenarios.__file__).parent
+    h = hashlib.sha256()
+    for f in sorted([*root.glob("*.py"), *(root / "data").glob("*")]):
+        if f.is_file():
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
 
 
 def build_dataset(cell: Cell, plan: DataPlan = DataPlan(), progress: Callable | None = None,
-                  simulate: Callable = simulate_records) -> Dataset:
-    """Simulate every (scenario, seed) of the plan for `cell` and extract features; read the logs."""
+                  simulate: Callable = simulate_run) -> Dataset:
+    """Simulate every (scenario, seed) of the plan for `cell` and extract features; read the logs.
+    `simulate(spec, scenario, seed)` returns (records, offsets or None); each simulated run is
+    featurised with the cell carrying that run's calibrated range offsets, the logs with `cell` itself."""
     from hrc_localizer.sensor_log import read_sensor_log
     start = time.perf_counter()  # diagnostic only (dataset time in the manifest)
     spec = cell_spec(cell)
@@ -71,7 +89,9 @@ def build_dataset(cell: Cell, plan: DataPlan = DataPlan(), progress: Callable | 
     it = progress(jobs, desc="simulate", unit="run") if progress else jobs
     train, val = [], []
     for scenario, seed, part in it:
-        rf = run_features(f"{scenario}/seed{seed}", simulate(spec, scenario, seed), cell, ids, norm)
+        records, offsets = simulate(spec, scenario, seed)
+        run_cell = cell.with_offsets(offsets) if offsets else cell
+        rf = run_features(f"{scenario}/seed{seed}", records, run_cell, ids, norm)
         (train if part == "train" else val).append(rf)
     for path in plan.logs:
         log = read_sensor_log(path, cell)
@@ -139,7 +159,8 @@ def train_model(cell: Cell, data: Dataset, kind: str, out: str | Path, epochs: i
         cell=cell_signature(cell),
         residual_cov_m2=(err.T @ err / len(err)).tolist(),
         training={
-            "scenarios": list(data.plan.scenarios), "train_seeds": list(data.plan.train_seeds),
+            "scenarios": list(data.plan.scenarios), "simulator_sha256": _fingerprint_or_none(),
+            "train_seeds": list(data.plan.train_seeds),
             "val_seeds": list(data.plan.val_seeds), "logs": [Path(p).name for p in data.plan.logs],
             "window_stride": data.plan.stride, "rate_hz": RATE_HZ,
             "epochs": epochs, "batch": params.batch, "optimizer": "Adam", "lr": params.lr, "loss": "MSE",
@@ -154,6 +175,13 @@ def train_model(cell: Cell, data: Dataset, kind: str, out: str | Path, epochs: i
     manifest_path(out).write_text(manifest.to_json(), encoding="utf-8")
     plot, msg = plot_loss(res.train_loss, res.val_loss, out.with_suffix(".loss.png"), f"{kind} ({cell.name})")
     return Trained(out, manifest, res.train_loss, res.val_loss, plot, msg)
+
+
+def _fingerprint_or_none() -> str | None:
+    try:
+        return simulator_fingerprint()
+    except ImportError:
+        return None
 
 
 def _torch_version() -> str:

@@ -15,7 +15,7 @@ def synthetic_dataset(train_seeds=(1, 2), val_seeds=(3,), duration_s=20.0):
     from hrc_localizer.learned import training as tr
     plan = tr.DataPlan(scenarios=("synthetic",), train_seeds=train_seeds, val_seeds=val_seeds)
     return tr.build_dataset(synthetic.paper_cell(), plan,
-                            simulate=lambda spec, scenario, seed: synthetic.records(seed, duration_s))
+                            simulate=lambda spec, scenario, seed: (synthetic.records(seed, duration_s), None))
 
 
 @pytest.fixture(scope="session")
