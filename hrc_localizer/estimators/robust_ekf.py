@@ -1,8 +1,9 @@
 """The recommended non-learned estimator: a robust extended Kalman filter.
 
-State `[p (3), v (3), b, o_1..o_N]`: position and velocity in the world frame (m, m/s), the barometer bias
-b (m: raw barometric height = z + b) and one residual range offset per anchor (m: range = |p - a_i| + o_i,
-after the calibrated offset of the cell file is removed). The offsets are *consider* states (Schmidt-Kalman): their
+State `[p (3), v (3), b, o_tag, o_1..o_N]`: position and velocity in the world frame (m, m/s), the barometer
+bias b (m: raw barometric height = z + b), a range offset common to every range (the tag's antenna delay,
+which drifts with temperature and orientation) and one residual range offset per anchor (m: range =
+|p - a_i| + o_tag + o_i, after the calibrated offset of the cell file is removed). The offsets are *consider* states (Schmidt-Kalman): their
 estimate stays at zero and their gain is zero, but their uncertainty (the calibration's plus an unmodelled
 systematic part, `offset_sys_sd_m`) and its correlation with the position are carried. Estimating them
 freely was tried on the real UTIL log: they absorbed NLOS and motion errors and walked 10 sigma away. They
@@ -41,7 +42,8 @@ from hrc_localizer.frontend import RangeObs, TickInputs
 from hrc_localizer.height import G_MPS2
 
 IB = 6  # index of the barometer bias
-IO = 7  # index of the first anchor range offset
+IT = 7  # index of the common (tag) range offset
+IO = 8  # index of the first anchor range offset
 
 
 @dataclass(frozen=True)
@@ -55,9 +57,10 @@ class RobustEkfParams:
     baro_bias_rw_dual: float = 0.005      # barometer bias random walk, m/sqrt(s), dual barometers
     baro_bias_rw_single: float = 0.10     # ... single barometer: indoor drift and flow effects are not cancelled
                                           # (UTIL log: 0.2-0.3 m excursions within 10 s)
-    baro_bias_sd0_m: float = 0.10         # initial bias sd, dual barometers
+    baro_bias_sd0_m: float = 0.05         # initial bias sd, dual barometers (zeroed side by side; FACTS: +-0.05 m)
     baro_noise_floor_m: float = 0.05      # floor on a raw barometer height sd
     offset_sys_sd_m: float = 0.04         # unmodelled systematic range error per anchor (antenna, delay)
+    tag_offset_sd_m: float = 0.02         # common range offset of the tag (antenna delay drift)
     huber_k_long: float = 1.5             # M-estimation threshold for ranges longer than predicted
     huber_k_short: float = 2.5            # ... shorter than predicted
     gate_long: float = 5.0                # rejection gates on the normalised innovation
@@ -83,6 +86,7 @@ class RobustEkf:
         self.offset_sd0 = np.array([math.hypot(a.range_offset_sd_m if a.range_offset_sd_m is not None else 0.1,
                                                params.offset_sys_sd_m) for a in cell.anchors])
         self.n = IO + len(cell.anchors)
+        self.consider_sd0 = np.concatenate([[params.tag_offset_sd_m], self.offset_sd0])
         self.coplanar = cell.is_coplanar()
         self.x = np.zeros(self.n)
         self.P = np.eye(self.n)
@@ -124,7 +128,7 @@ class RobustEkf:
         Ph = self.P @ h
         s = float(h @ Ph) + r_var
         k = Ph / s
-        k[IO:] = 0.0  # Schmidt-Kalman: the range offsets are considered, not estimated
+        k[IT:] = 0.0  # Schmidt-Kalman: the range offsets are considered, not estimated
         self.x += k * innovation
         # Joseph form: valid for the suboptimal (Schmidt) gain, keeps P symmetric positive definite
         ikh = np.eye(self.n) - np.outer(k, h)
@@ -140,7 +144,8 @@ class RobustEkf:
         h = np.zeros(self.n)
         h[:3] = d / dist
         h[io] = 1.0
-        nu = obs.range_m - (dist + self.x[io])
+        h[IT] = 1.0
+        nu = obs.range_m - dist  # the considered offsets stay at zero
         r_var = obs.sd_m ** 2
         s = float(h @ self.P @ h) + r_var
         e = nu / math.sqrt(s)
@@ -207,7 +212,7 @@ class RobustEkf:
         self.P[3:6, 3:6] = np.eye(3) * 0.5 ** 2
         bias_sd = self.p.baro_bias_sd0_m if self._mode == "dual" else math.sqrt(max(cov[2, 2], 0.01))
         self.P[IB, IB] = bias_sd ** 2
-        self.P[IO:, IO:] = np.diag(self.offset_sd0 ** 2)
+        self.P[IT:, IT:] = np.diag(self.consider_sd0 ** 2)
         self.t_ns = inputs.t_ns
         self.initialised = True
         self._history.clear()
