@@ -13,10 +13,11 @@ def true_ranges(anchors_m: np.ndarray, tag_m: np.ndarray) -> np.ndarray:
 
 
 def obstacle_kind(anchors_m: np.ndarray, tag_m: np.ndarray, boxes: Boxes, cap_a: np.ndarray | None = None,
-                  cap_b: np.ndarray | None = None, cap_radius: np.ndarray | None = None) -> np.ndarray:
+                  cap_b: np.ndarray | None = None, cap_radius: np.ndarray | None = None,
+                  cap_kind: np.ndarray | None = None) -> np.ndarray:
     """(T, K) obstacle code of each range: LOS (0) when the segment anchor -> tag is clear, otherwise the
-    most severe kind it crosses (BODY < FURNITURE < METAL). Capsules (T, M, 3) move with time and count
-    as BODY."""
+    most severe kind it crosses (BODY < FURNITURE < METAL). Capsules (T, M, 3) move with time; their
+    kinds `cap_kind` (M,) default to BODY."""
     T, K = len(tag_m), len(anchors_m)
     start = np.broadcast_to(anchors_m[None, :, :], (T, K, 3))
     end = np.broadcast_to(tag_m[:, None, :], (T, K, 3))
@@ -26,5 +27,6 @@ def obstacle_kind(anchors_m: np.ndarray, tag_m: np.ndarray, boxes: Boxes, cap_a:
         kind = np.max(np.where(hits, boxes.kind[None, None, :], LOS), axis=-1)
     if cap_a is not None and cap_a.shape[1]:
         caps = segment_hits_capsules(start, end, cap_a[:, None], cap_b[:, None], cap_radius)  # (T, K, M)
-        kind = np.maximum(kind, np.where(caps.any(axis=-1), BODY, LOS))
+        codes = np.full(cap_a.shape[1], BODY) if cap_kind is None else np.asarray(cap_kind)
+        kind = np.maximum(kind, np.max(np.where(caps, codes, LOS), axis=-1))
     return kind

@@ -20,7 +20,7 @@ from scenarios.geometry import obstacle_kind, true_ranges
 from scenarios.measurement import barometers, imu, uwb_ranges
 from scenarios.spec import CellSpec, paper_cell
 from scenarios.trajectories import worker_motion
-from scenarios.world import KIND_NAMES, LOS, Boxes, concat, furniture_boxes, placement_for, robot_table_box
+from scenarios.world import BODY, KIND_NAMES, LOS, Boxes, Placement, concat, furniture_boxes, placement_for, robot_table_box
 
 _DERIV_STEP_S = 1e-3  # central differences of the analytic motions (exact to ~1e-6 for these smooth paths)
 
@@ -139,7 +139,7 @@ def _worker(scn, duration, rng, cell, room_lo, room_hi):
 
     def capsules(t):
         caps = body_capsules(body, motion.posture, motion.origin(t), motion.yaw(t), motion.tag(t))
-        return caps.a, caps.b, caps.radius
+        return caps.a, caps.b, caps.radius, np.full(len(caps.radius), BODY)
 
     return _Motion(motion.tag, motion.tag_rotation, capsules), placement, None
 
@@ -147,8 +147,8 @@ def _worker(scn, duration, rng, cell, room_lo, room_hi):
 def _world_boxes(scn, cell, placement, room_lo, room_hi) -> Boxes:
     world = config.load_data("world")
     boxes = furniture_boxes(world.get("box", []) + scn.get("box", []), placement, room_lo, room_hi)
-    identity = lambda p: np.asarray(p, float)  # noqa: E731 - the robot table is already in cell coordinates
-    identity.scale = 1.0
+    centre = tuple((room_lo[:2] + room_hi[:2]) / 2)
+    identity = Placement(centre, centre, 1.0)  # the robot table is already in cell coordinates
     table = furniture_boxes([robot_table_box(cell, world["robot_table"])], identity, room_lo, room_hi)
     return concat(boxes, table)
 
@@ -182,8 +182,7 @@ def simulate(name: str, seed: int = 0, cell: CellSpec | None = None, **overrides
     uwb_rate = timing["tick_hz"] if up["mode"] == "synchronous" else up["round_robin_rate_hz"]
     t_u = np.arange(0.0, duration, 1.0 / uwb_rate) + timing["uwb_phase_s"]
     tag_u = motion.tag(t_u)
-    caps = motion.capsules(t_u)
-    kind = obstacle_kind(anchors, tag_u, boxes, *caps) if caps is not None else obstacle_kind(anchors, tag_u, boxes)
+    kind = obstacle_kind(anchors, tag_u, boxes, *motion.capsules(t_u))
     d_true = true_ranges(anchors, tag_u)
     meas = uwb_ranges(rng["uwb"], t_u, d_true, kind, up)
     t_u_ns = _stamp(rng["timing"], t_u, timing["jitter_sd_s"])
