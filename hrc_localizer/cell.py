@@ -14,6 +14,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from firmware_io.config import ConfigError, DeviceConfig
 from hrc_localizer.errors import InputError
 
 ANCHOR_ID = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -52,22 +53,12 @@ class RobotConfig:
 
 
 @dataclass(frozen=True)
-class DeviceEntry:
-    """A serial device of the cell: port (e.g. /dev/ttyUSB0), baud rate and protocol name."""
-
-    name: str
-    port: str
-    baud: int
-    protocol: str
-
-
-@dataclass(frozen=True)
 class Cell:
     name: str
     anchors: tuple[Anchor, ...]
     barometer: BarometerConfig = BarometerConfig()
     robot: RobotConfig | None = None
-    devices: tuple[DeviceEntry, ...] = ()
+    devices: tuple[DeviceConfig, ...] = ()  # serial devices for live mode ([devices.<name>] tables)
     source: str = field(default="", compare=False)  # file the cell was read from (for messages)
 
     @property
@@ -127,7 +118,12 @@ class Cell:
                       f"base_rpy_deg = {_toml_list(self.robot.base_rpy_deg)}", ""]
         for d in self.devices:
             lines += [f"[devices.{d.name}]", f"port = {_toml_str(d.port)}", f"baud = {d.baud}",
-                      f"protocol = {_toml_str(d.protocol)}", ""]
+                      f"protocol = {_toml_str(d.protocol)}"]
+            if d.location is not None:
+                lines.append(f"location = {_toml_str(d.location)}")
+            if d.anchor_map:
+                lines.append("anchor_map = { " + ", ".join(f"{_toml_str(k)} = {_toml_str(v)}" for k, v in d.anchor_map.items()) + " }")
+            lines.append("")
         return "\n".join(lines)
 
 
@@ -268,16 +264,13 @@ class _Parser:
             base_position_m=self.vector3(table, "base_position_m", "robot", required=False) or default.base_position_m,
             base_rpy_deg=self.vector3(table, "base_rpy_deg", "robot", required=False) or default.base_rpy_deg)
 
-    def devices(self, value: Any) -> tuple[DeviceEntry, ...]:
+    def devices(self, value: Any) -> tuple[DeviceConfig, ...]:
+        """`[devices.<name>]` tables: port, baud, protocol (+ optional keys of firmware_io's DeviceConfig)."""
         table = self.table(value, "devices")
         out = []
         for name, entry in table.items():
-            prefix = f"devices.{name}"
-            entry = self.table(entry, prefix)
-            self.check_keys(entry, {"port", "baud", "protocol"}, prefix)
-            baud = self.number(entry, "baud", prefix, default=115200, minimum=1)
-            if baud != int(baud):
-                raise self.fail(f"{prefix}.baud", "must be an integer")
-            out.append(DeviceEntry(name=name, port=self.string(entry, "port", prefix),
-                                   baud=int(baud), protocol=self.string(entry, "protocol", prefix)))
+            try:
+                out.append(DeviceConfig.from_table(name, self.table(entry, f"devices.{name}")))
+            except (ConfigError, TypeError) as exc:
+                raise self.fail(f"devices.{name}", str(exc)) from None
         return tuple(out)
