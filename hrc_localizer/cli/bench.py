@@ -74,9 +74,17 @@ def run(args) -> int:
         a, b = stages.get(slow, {}), stages.get(fast, {})
         if "median_us" in a and "median_us" in b:
             print(f"{label}: {a['median_us'] / b['median_us']:.1f}x (median), {a['p99_us'] / b['p99_us']:.1f}x (p99)")
+    extra = {}
+    try:
+        from firmware_io.bench import throughput
+        extra["parse_throughput"] = tp = throughput()
+        print(f"parsing: {tp['measured_combined_bytes_per_s'] / 1e6:.1f} MB/s for the tag + base mix = "
+              f"{tp['factor_vs_line_rate']:.0f}x their combined line rate at 921600 baud (target >= 10x)")
+    except ImportError as exc:
+        notes.append(f"parse throughput: skipped ({exc})")
     for n in notes:
         print(n)
     if args.json:
-        Path(args.json).write_text(json.dumps({"machine": machine, "stages": stages, "notes": notes}, indent=1))
+        Path(args.json).write_text(json.dumps({"machine": machine, "stages": stages, "notes": notes, **extra}, indent=1))
         note(f"wrote {args.json}")
     return 0
