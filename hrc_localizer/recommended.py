@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimators import Estimator, make_estimator
+from hrc_localizer.estimators.fused import EkfWithLearned
 
 RECOMMENDED = "recommended"
 
@@ -15,11 +16,12 @@ RECOMMENDED = "recommended"
 def recommended_estimator(cell: Cell, model_path: str | None = None) -> tuple[Estimator, str]:
     """(estimator, one-line description of the choice)."""
     try:
-        from hrc_localizer.learned import fused_estimator  # optional: learned models
+        from hrc_localizer.learned import find_model
     except ImportError:
-        fused_estimator = None
-    if fused_estimator is not None:
-        fused = fused_estimator(cell, model_path)
-        if fused is not None:
-            return fused
+        find_model = None
+    path = model_path or (find_model(cell, "geo-lstm") if find_model is not None else None)
+    if path is not None:
+        learned = make_estimator("geo-lstm", cell, model=path)
+        fused = EkfWithLearned(make_estimator("robust-ekf", cell), learned)
+        return fused, f"{fused.method} (Geo-LSTM model {path}, sha256 {learned.sha256[:12]})"
     return make_estimator("robust-ekf", cell), "robust-ekf (no learned model trained for this cell: running without one)"

@@ -49,3 +49,14 @@ def make_estimator(name: str, cell: Cell, **kwargs) -> Estimator:
     if name not in ESTIMATORS:
         raise InputError(f"unknown method '{name}' (choose from {', '.join(ESTIMATORS)})")
     return ESTIMATORS[name][0](cell, **kwargs)
+
+
+def _register_learned() -> None:
+    try:
+        from hrc_localizer.learned import register
+    except ImportError:  # a build without the learned package: the classical methods only
+        return
+    register(ESTIMATORS)
+
+
+_register_learned()

@@ -168,6 +168,29 @@ class RobustEkf:
             r_var *= (abs(nu) / math.sqrt(s) / self.p.gate_baro) ** 2  # inflate rather than drop: no runaway
         self._scalar_update(h, nu, r_var)
 
+    def fuse_position(self, p_m: np.ndarray, cov_m2: np.ndarray, gate_chi2: float = 16.27) -> bool:
+        """Fuse an external 3D position measurement (for example a learned model's output) at the filter's
+        current time; gated on its squared Mahalanobis innovation (16.27: chi-square 3 dof, 99.9 %).
+        Returns whether it was accepted."""
+        if not self.initialised or not np.all(np.isfinite(p_m)):
+            return False
+        H = np.zeros((3, self.n))
+        H[:, :3] = np.eye(3)
+        nu = p_m - self.x[:3]
+        S = self.P[:3, :3] + cov_m2
+        try:
+            d2 = float(nu @ np.linalg.solve(S, nu))
+        except np.linalg.LinAlgError:
+            return False
+        if d2 > gate_chi2:
+            return False
+        K = np.linalg.solve(S, H @ self.P).T  # P H^T S^-1 (S symmetric)
+        K[IT:] = 0.0
+        self.x += K @ nu
+        ikh = np.eye(self.n) - K @ H
+        self.P[:] = ikh @ self.P @ ikh.T + K @ cov_m2 @ K.T
+        return True
+
     def _set_process_noise(self, inputs: TickInputs) -> None:
         if not inputs.new_imu:
             return  # keep the last IMU-based value (or the no-IMU default)
@@ -259,6 +282,10 @@ class RobustEkf:
             self._last_accept_ns = t
             return self._output(t, "reset: most ranges rejected, re-initialised from a least-squares fix", Status.DEGRADED)
         return self._output(t)
+
+    def output(self, t_ns: int) -> Estimate:
+        """The estimate at the filter's current state (after `step` and any `fuse_position`)."""
+        return self._output(t_ns)
 
     def _output(self, t_ns: int, reason: str = "", status: Status = Status.OK) -> Estimate:
         P = self.P[:3, :3]
