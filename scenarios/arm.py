@@ -3,8 +3,8 @@
 Joint-space trajectories through the scenario's joint waypoints are generated with Ruckig (community
 version: one time-optimal segment per pair of waypoints, at rest at each waypoint) under a stated
 fraction of the Panda's libfranka limits; forward kinematics of robot_bridge's Panda model turns them
-into the tag (TCP) pose. The Panda's own links (except the hand that carries the tag) are metal
-occluders for the line-of-sight test.
+into the tag (TCP) pose. The Panda's own links (except the hand that carries the tag) are
+occluders (kind ROBOT) for the line-of-sight test.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import Any, Mapping
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenarios.world import METAL, Placement
+from scenarios.world import ROBOT, Placement
 
 # The tag module is strapped to the hand: its own flange, hand and fingers cannot block it.
 TAG_MOUNT_LINKS = frozenset({"panda_link7", "panda_hand", "panda_leftfinger", "panda_rightfinger"})
@@ -130,7 +130,7 @@ class _ArmMotion:
 
     def capsules(self, t):
         a, b = self.kin.capsules(self.traj.sample(t)[0])
-        return a, b, self.kin.radius, np.full(len(self.kin.radius), METAL)
+        return a, b, self.kin.radius, np.full(len(self.kin.radius), ROBOT)
 
 
 def arm_motion(scn: Mapping[str, Any], duration_s: float, cell, rng: np.random.Generator, room_lo, room_hi):

@@ -16,7 +16,7 @@ def obstacle_kind(anchors_m: np.ndarray, tag_m: np.ndarray, boxes: Boxes, cap_a:
                   cap_b: np.ndarray | None = None, cap_radius: np.ndarray | None = None,
                   cap_kind: np.ndarray | None = None) -> np.ndarray:
     """(T, K) obstacle code of each range: LOS (0) when the segment anchor -> tag is clear, otherwise the
-    most severe kind it crosses (BODY < FURNITURE < METAL). Capsules (T, M, 3) move with time; their
+    most severe kind it crosses (BODY < ROBOT < FURNITURE < METAL). Capsules (T, M, 3) move with time; their
     kinds `cap_kind` (M,) default to BODY."""
     T, K = len(tag_m), len(anchors_m)
     start = np.broadcast_to(anchors_m[None, :, :], (T, K, 3))

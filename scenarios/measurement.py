@@ -13,7 +13,7 @@ from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 from scenarios.trajectories import min_jerk_profile
-from scenarios.world import BODY, FURNITURE, KIND_NAMES, METAL
+from scenarios.world import KIND_NAMES, LOS
 
 G0 = 9.80665          # m/s^2, standard gravity
 M_AIR = 0.0289644     # kg/mol
@@ -67,7 +67,7 @@ def uwb_ranges(rng: np.random.Generator, t_s: np.ndarray, true_range_m: np.ndarr
     z = ar1(rng, T, K, dt, p["bias_corr_s"])
     bias = np.zeros((T, K))
     drop_p = np.full((T, K), float(p["dropout_los"]))
-    for code in (BODY, FURNITURE, METAL):
+    for code in (c for c in KIND_NAMES if c != LOS):
         m = kind == code
         model = p["nlos"][KIND_NAMES[code]]
         # Capped: the path actually detected is a reflection or a diffraction around the obstacle, whose

@@ -16,9 +16,9 @@ from scenarios.spec import PAPER_ROOM_MAX_M, PAPER_ROOM_MIN_M, CellSpec
 
 # Codes of the obstacle kinds in the per-range labels (0 = line of sight). The order is the severity:
 # when several obstacles block one range the worst one decides the NLOS bias model.
-LOS, BODY, FURNITURE, METAL = 0, 1, 2, 3
-KIND_NAMES = {LOS: "los", BODY: "body", FURNITURE: "furniture", METAL: "metal"}
-MATERIAL_CODES = {"body": BODY, "furniture": FURNITURE, "wood": FURNITURE, "metal": METAL}
+LOS, BODY, ROBOT, FURNITURE, METAL = 0, 1, 2, 3, 4
+KIND_NAMES = {LOS: "los", BODY: "body", ROBOT: "robot", FURNITURE: "furniture", METAL: "metal"}
+MATERIAL_CODES = {"body": BODY, "robot": ROBOT, "furniture": FURNITURE, "wood": FURNITURE, "metal": METAL}
 
 
 @dataclass(frozen=True, eq=False)

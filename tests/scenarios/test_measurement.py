@@ -1,0 +1,100 @@
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from scenarios import config
+from scenarios.measurement import barometers, imu, uwb_ranges
+from scenarios.world import BODY, FURNITURE, LOS, METAL
+
+PARAMS = config.load_data("sensors")
+
+
+def _uwb(**changes):
+    p = dict(PARAMS["uwb"])
+    p.update(changes)
+    return p
+
+
+def test_los_noise_sd_matches_the_parameter():
+    rng = np.random.default_rng(0)
+    T, K = 20000, 4
+    t = np.arange(T) * 0.05
+    true = np.full((T, K), 4.0)
+    m = uwb_ranges(rng, t, true, np.full((T, K), LOS), _uwb(outlier_prob=0.0, dropout_los=0.0, burst_rate_per_min=0.0))
+    resid = m.measured_m - true - m.offset_m
+    assert abs(np.std(resid) - PARAMS["uwb"]["los_sigma_m"]) < 0.004
+    assert abs(np.mean(resid)) < 0.003
+    # the 1 mm resolution of Table I
+    assert np.allclose(np.round(m.measured_m * 1000), m.measured_m * 1000, atol=1e-6)
+
+
+def test_nlos_bias_is_positive_heavy_tailed_and_ordered_by_obstacle():
+    rng = np.random.default_rng(1)
+    T = 30000
+    t = np.arange(T) * 0.05
+    kinds = np.array([BODY, FURNITURE, METAL, LOS])
+    m = uwb_ranges(rng, t, np.full((T, 4), 4.0), np.broadcast_to(kinds, (T, 4)), _uwb())
+    bias = m.nlos_bias_m
+    assert np.all(bias[:, :3] > 0) and np.all(bias[:, 3] == 0)
+    med = np.median(bias[:, :3], axis=0)
+    for j, name in enumerate(("body", "furniture", "metal")):
+        model = PARAMS["uwb"]["nlos"][name]
+        assert abs(med[j] - model["median_m"]) < 0.25 * model["median_m"]
+        assert np.percentile(bias[:, j], 95) > 2.5 * med[j]       # heavy tail
+        assert bias[:, j].max() <= model["max_m"] + 1e-12
+    assert med[0] < med[2]
+    assert np.percentile(bias[:, 2], 99) > 2.0                     # metal: a tail of metres
+
+
+def test_offsets_outliers_and_dropouts_at_their_rates():
+    rng = np.random.default_rng(2)
+    T = 40000
+    m = uwb_ranges(rng, np.arange(T) * 0.05, np.full((T, 4), 4.0), np.full((T, 4), LOS), _uwb(burst_rate_per_min=0.0))
+    p = PARAMS["uwb"]
+    assert np.all((m.offset_m >= p["offset_min_m"]) & (m.offset_m <= p["offset_max_m"]))
+    assert abs(m.outlier.mean() - p["outlier_prob"]) < 0.001
+    assert abs(m.dropped.mean() - p["dropout_los"]) < 0.001
+    absurd = m.measured_m[m.outlier]
+    assert np.all((absurd < 0) | (absurd >= p["outlier_far_min_m"]))
+
+
+def test_round_robin_reports_one_anchor_per_frame_in_turn():
+    rng = np.random.default_rng(3)
+    T = 40
+    m = uwb_ranges(rng, np.arange(T) * 0.05, np.full((T, 4), 4.0), np.full((T, 4), LOS), _uwb(mode="round_robin"))
+    assert np.all(m.scheduled.sum(axis=1) == 1)
+    assert np.array_equal(np.argmax(m.scheduled, axis=1), np.arange(T) % 4)
+
+
+def test_pressure_drift_is_common_and_cancels_in_the_difference():
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 600, 0.05)
+    p = dict(PARAMS["baro"], step_rate_per_min=3.0)
+    b = barometers(rng, t, np.full(len(t), 1.914), 1.914, p)
+    diff = b.tag_pa - b.base_pa
+    # the drift moves each barometer by many Pa, the difference only by the two noises (plus a constant)
+    assert np.ptp(b.base_pa) > 8 * p["noise_pa"]
+    assert abs(np.std(diff) - np.sqrt(2 * p["noise_pa"] ** 2 + 1 / 6)) < 0.15  # noise + 1 Pa quantisation
+    assert np.allclose(b.tag_pa, np.round(b.tag_pa))  # 0.01 mbar steps
+
+
+def test_pressure_falls_with_height_by_about_12_pa_per_metre():
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 60, 0.05)
+    p = dict(PARAMS["baro"], drift_sd_pa=0.0, trend_sd_pa_per_min=0.0, step_rate_per_min=0.0)
+    low = barometers(rng, t, np.full(len(t), 0.3), None, p).tag_pa.mean()
+    high = barometers(rng, t, np.full(len(t), 2.3), None, p).tag_pa.mean()
+    assert 22.0 < low - high < 25.0
+
+
+def test_imu_at_rest_measures_gravity_in_the_sensor_frame():
+    rng = np.random.default_rng(6)
+    T = 2000
+    t = np.arange(T) * 0.05
+    tilt = Rotation.from_euler("x", np.full((T, 1), 30.0), degrees=True)
+    m = imu(rng, t, np.zeros((T, 3)), tilt, np.zeros((T, 3)), PARAMS["imu"])
+    g = PARAMS["imu"]["gravity_mps2"]
+    expected = tilt.inv().apply([0.0, 0.0, g])
+    assert np.allclose(m.acc_mps2.mean(axis=0) - m.acc_bias_mps2, expected[0], atol=0.01)
+    assert np.all(np.abs(m.acc_bias_mps2) <= PARAMS["imu"]["acc_bias_max_g"] * g)
+    assert np.allclose(m.gyro_radps.mean(axis=0), m.gyro_bias_radps, atol=2e-3)
+    assert np.allclose(np.linalg.norm(m.quat_wxyz, axis=1), 1.0, atol=1e-3)

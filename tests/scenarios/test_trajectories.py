@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+
+import scenarios
+
+DRILL = ("task1", "task2", "task3")
+
+
+@pytest.mark.parametrize("name", DRILL + ("arm1", "arm2", "arm3"))
+def test_tag_stays_inside_the_room(run, name):
+    r = run(name, 1)
+    lo, hi = r.cell.room_box()
+    p = r.truth[1]
+    assert np.all(p >= lo) and np.all(p <= hi)
+
+
+@pytest.mark.parametrize("name", DRILL)
+def test_hand_motion_is_smooth_and_human(run, name):
+    r = run(name, 2)
+    t = r.truth[0] / 1e9
+    p = r.truth[1]
+    v = np.gradient(p, t, axis=0)
+    a = np.gradient(v, t, axis=0)
+    speed = np.linalg.norm(v, axis=1)
+    assert speed.max() < 1.5            # a careful reach with a drill, m/s
+    assert np.linalg.norm(a, axis=1).max() < 10.0
+    assert speed.mean() > 0.05          # but it does move
+
+
+def test_task1_keeps_the_hand_height_and_moves_along_x(run):
+    p = run("task1", 1).truth[1]
+    assert np.ptp(p[:, 2]) < 0.1
+    assert np.ptp(p[:, 0]) > 0.5
+    assert np.ptp(p[:, 0]) > 4 * np.ptp(p[:, 1])
+
+
+def test_task3_raises_the_tool_along_z_above_the_anchors(run):
+    p = run("task3", 1).truth[1]
+    assert np.ptp(p[:, 2]) > 0.8
+    assert p[:, 2].max() > 1.914 + 0.2
+    assert np.ptp(p[:, 2]) > 4 * max(np.ptp(p[:, 0]), np.ptp(p[:, 1]))
+
+
+def test_durations_are_those_of_a_recorded_run(run):
+    for name in DRILL:
+        t = run(name, 1).truth[0]
+        assert 40.0 <= (t[-1] - t[0]) / 1e9 <= 90.0
+
+
+def test_a_small_custom_cell_keeps_everything_inside_its_room():
+    cell = scenarios.CellSpec(anchors={"n1": (-1.5, -1.2, 2.2), "n2": (1.5, -1.2, 2.3), "n3": (1.5, 1.2, 2.2),
+                                       "n4": (-1.5, 1.2, 2.4), "n5": (0.0, 0.0, 2.5)},
+                              base_height_m=2.2, robot_base_position_m=(0.5, 0.3, 0.8), name="small")
+    lo, hi = cell.room_box()
+    for name in DRILL:
+        r = scenarios.simulate(name, 1, cell)
+        assert np.all(r.truth[1] >= lo) and np.all(r.truth[1] <= hi)
+        assert r.ranges.anchor_ids == ("n1", "n2", "n3", "n4", "n5")
+        frames = [x for x in r.records if type(x).__name__ == "RangeFrame"]
+        assert set().union(*(f.ranges_m.keys() for f in frames)) == {"n1", "n2", "n3", "n4", "n5"}
+
+
+def test_a_cell_without_base_barometer_gets_no_base_samples():
+    paper = scenarios.paper_cell()
+    cell = scenarios.CellSpec(anchors=paper.anchors, base_height_m=None)
+    r = scenarios.simulate("task2", 1, cell, duration_s=5.0)
+    assert {x.location for x in r.records if type(x).__name__ == "BaroSample"} == {"tag"}
+
+
+def test_cell_spec_validation():
+    with pytest.raises(ValueError, match="at least 3"):
+        scenarios.CellSpec(anchors={"a": (0, 0, 2), "b": (1, 0, 2)})
+    with pytest.raises(ValueError, match="finite"):
+        scenarios.CellSpec(anchors={"a": (0, 0, 2), "b": (1, 0, 2), "c": (float("nan"), 1, 2)})
