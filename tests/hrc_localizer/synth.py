@@ -39,9 +39,11 @@ MIXED_ANCHORS: dict[str, Vec3] = {
 
 def make_cell(anchors: Mapping[str, Sequence[float]], *, base_height_m: float | None = PAPER_BASE_HEIGHT_M,
               start_height_m: float | None = None, offsets_m: Mapping[str, float] | None = None,
-              range_sd_m: float | None = None, name: str = "synth") -> Cell:
+              range_sd_m: float | None = None, offset_sd_m: float | None = None, name: str = "synth") -> Cell:
+    """A cell for these anchors. `offset_sd_m` says the offsets are calibrated to that sd (None: uncalibrated)."""
     offsets_m = offsets_m or {}
     kw = {} if range_sd_m is None else {"range_sd_m": range_sd_m}
+    kw["range_offset_sd_m"] = offset_sd_m
     return Cell(name=name, anchors=tuple(Anchor(k, tuple(float(x) for x in v), offsets_m.get(k, 0.0), **kw)
                                          for k, v in anchors.items()),
                 barometer=BarometerConfig(base_height_m, start_height_m), source="<synth>")
@@ -125,7 +127,9 @@ class SynthConfig:
     # UWB
     range_rate_hz: float = 20.0          # frames per second
     round_robin: bool = False            # one anchor per frame, cycling, instead of all anchors per frame
-    range_sd_m: float = 0.0
+    range_sd_m: float = 0.0              # white range noise
+    range_corr_sd_m: float = 0.0         # time-correlated range error per anchor (multipath: first-order
+    range_corr_tau_s: float = 2.0        # Gauss-Markov with this sd and correlation time)
     nlos_prob: float = 0.0               # probability that a range carries a positive NLOS bias
     nlos_mean_m: float = 0.5             # mean of the exponential NLOS bias
     outlier_prob: float = 0.0            # gross outliers: uniformly distributed in [0, 2 * true + 5] m
@@ -172,6 +176,9 @@ def generate(anchors: Mapping[str, Sequence[float]], trajectory: Trajectory,
     pos = {k: np.asarray(v, dtype=float) for k, v in anchors.items()}
     out: list[tuple[int, int, SensorRecord]] = []  # (t_ns, kind order, record)
 
+    corr = {a: c.range_corr_sd_m * float(rng.normal()) for a in ids}
+    last_t: float | None = None
+
     def in_outage(a: str, t: float) -> bool:
         return any(t0 <= t < t1 for t0, t1 in c.outages.get(a, ()))
 
@@ -181,6 +188,11 @@ def generate(anchors: Mapping[str, Sequence[float]], trajectory: Trajectory,
         if c.ranges_until_s is not None and t >= c.ranges_until_s:
             break
         p = trajectory.position(t)
+        if last_t is not None and c.range_corr_sd_m > 0.0:
+            phi = math.exp(-(t - last_t) / c.range_corr_tau_s)
+            for a in ids:
+                corr[a] = phi * corr[a] + c.range_corr_sd_m * math.sqrt(1 - phi * phi) * float(rng.normal())
+        last_t = t
         chosen = [ids[k % len(ids)]] if c.round_robin else ids
         ranges, rssi = {}, {}
         for a in chosen:
@@ -194,7 +206,7 @@ def generate(anchors: Mapping[str, Sequence[float]], trajectory: Trajectory,
             if drop or in_outage(a, t):
                 continue
             true = float(np.linalg.norm(p - pos[a]))
-            r = true + c.offsets_m.get(a, 0.0) + c.range_sd_m * noise + (nlos_bias if nlos else 0.0)
+            r = true + c.offsets_m.get(a, 0.0) + c.range_sd_m * noise + corr[a] + (nlos_bias if nlos else 0.0)
             if outlier:
                 r = outlier_u * (2 * true + 5.0)
             ranges[a] = r
