@@ -46,6 +46,20 @@ IT = 7  # index of the common (tag) range offset
 IO = 8  # index of the first anchor range offset
 
 
+def _pattern(cells: list[tuple[int, int]]) -> np.ndarray:
+    m = np.zeros((IT, IT))
+    for i, j in cells:
+        m[i, j] = 1.0
+    return m
+
+
+# where the process noise enters the estimated block [p, v, b]
+_Q_PP = _pattern([(k, k) for k in range(3)])
+_Q_PV = _pattern([(k, k + 3) for k in range(3)] + [(k + 3, k) for k in range(3)])
+_Q_VV = _pattern([(k + 3, k + 3) for k in range(3)])
+_Q_B = _pattern([(IB, IB)])
+
+
 @dataclass(frozen=True)
 class RobustEkfParams:
     accel_sd_moving_mps2: float = 2.0     # white-noise acceleration while moving (per axis)
@@ -106,23 +120,18 @@ class RobustEkf:
         self.t_ns = t_ns
         damp = math.exp(-dt / self.p.velocity_tau_s)
         x, P = self.x, self.P
-        # F = [[I, tau(1-damp) I, 0], [0, damp I, 0], [0, 0, 1]] applied block-wise (cheaper than 7x7 products)
+        # F = I except p += c v and v *= damp; P <- F P F^T applied to the rows, then the columns (O(n^2))
         c = self.p.velocity_tau_s * (1.0 - damp)
         x[:3] += c * x[3:6]
         x[3:6] *= damp
-        F = np.eye(self.n)
-        F[0, 3] = F[1, 4] = F[2, 5] = c
-        F[3, 3] = F[4, 4] = F[5, 5] = damp
-        P[:] = F @ P @ F.T
+        P[:3, :] += c * P[3:6, :]
+        P[3:6, :] *= damp
+        P[:, :3] += c * P[:, 3:6]
+        P[:, 3:6] *= damp
+        # white-noise acceleration on [p, v] and the barometer bias random walk, one matrix add
         q = self._accel_var
-        qpp, qpv, qvv = q * dt ** 3 / 3.0, q * dt ** 2 / 2.0, q * dt
-        for k in range(3):
-            P[k, k] += qpp
-            P[k, k + 3] += qpv
-            P[k + 3, k] += qpv
-            P[k + 3, k + 3] += qvv
         rw = self.p.baro_bias_rw_single if self._mode == "single" else self.p.baro_bias_rw_dual
-        P[IB, IB] += rw * rw * dt
+        P[:IT, :IT] += (q * dt ** 3 / 3.0) * _Q_PP + (q * dt ** 2 / 2.0) * _Q_PV + (q * dt) * _Q_VV + (rw * rw * dt) * _Q_B
 
     def _scalar_update(self, h: np.ndarray, innovation: float, r_var: float) -> None:
         Ph = self.P @ h
@@ -130,9 +139,10 @@ class RobustEkf:
         k = Ph / s
         k[IT:] = 0.0  # Schmidt-Kalman: the range offsets are considered, not estimated
         self.x += k * innovation
-        # Joseph form: valid for the suboptimal (Schmidt) gain, keeps P symmetric positive definite
-        ikh = np.eye(self.n) - np.outer(k, h)
-        self.P[:] = ikh @ self.P @ ikh.T + r_var * np.outer(k, k)
+        # Joseph form (I - k h) P (I - k h)^T + r k k^T expanded for a scalar measurement: valid for the
+        # suboptimal (Schmidt) gain, symmetric by construction, O(n^2)
+        kp = np.outer(k, Ph)
+        self.P += s * np.outer(k, k) - kp - kp.T
 
     def _range_update(self, obs: RangeObs) -> bool:
         a = self.anchor_pos[obs.anchor_id]
