@@ -1,0 +1,62 @@
+"""`benchmark`: the Table III reproduction on simulated held-out runs (see docs/benchmark.md)."""
+from __future__ import annotations
+
+import shlex
+import sys
+
+from hrc_localizer.cli._common import note
+from hrc_localizer.errors import InputError
+
+COMMAND = "benchmark"
+HELP = "Table III reproduction: every method on held-out simulated runs -> results.json, table.md, errors.png"
+DESCRIPTION = """Simulate a suite on held-out seeds, localise every run with every method (using the cell file
+an integrator would have after calibration), score each tick against truth with the benchmark's own
+metric code, and write DIR/results.json, DIR/table.md (Table III form, with the paper's numbers and a
+pass/fail line per target), DIR/errors.png (box plots, Fig. 11) and DIR/trajectories.png.
+
+Suites: drill-tasks (task1..3; a run = one seed, the three tasks pooled, like the paper's Seq 1-3),
+arm-trajectories (arm1..3; a run = one trajectory, its seeds pooled).
+Seeds a shipped model trained or validated on are refused unless --allow-training-seeds.
+"""
+
+
+def add_arguments(p) -> None:
+    from hrc_localizer.benchmark import DEFAULT_SEEDS, METHODS, SUITES
+    p.add_argument("--suite", required=True, choices=list(SUITES), help="which suite to run")
+    p.add_argument("--seeds", default=f"{DEFAULT_SEEDS[0]}..{DEFAULT_SEEDS[-1]}",
+                   help=f"N..M (inclusive) or N,M,K (default {DEFAULT_SEEDS[0]}..{DEFAULT_SEEDS[-1]}: held out)")
+    p.add_argument("--methods", default=",".join(METHODS),
+                   help=f"comma list, subset of {','.join(METHODS)} (default: all)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--allow-training-seeds", action="store_true",
+                   help="run on seeds a model trained on (warns loudly; numbers are then not held out)")
+    p.add_argument("--no-plots", action="store_true", help="skip errors.png and trajectories.png")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _methods(text: str) -> list[str]:
+    from hrc_localizer.benchmark import METHODS
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in names if m not in METHODS]
+    if not names or bad:
+        raise InputError(f"--methods: unknown {', '.join(bad) or '(empty)'} (choose from {', '.join(METHODS)})")
+    if len(set(names)) != len(names):
+        raise InputError("--methods: a method is repeated")
+    return names
+
+
+def run(args) -> int:
+    from hrc_localizer.benchmark import benchmark, parse_seeds
+    seeds = parse_seeds(args.seeds)
+    methods = _methods(args.methods)
+    command = f"hrc-localizer benchmark {' '.join(shlex.quote(a) for a in sys.argv[2:])}"
+    res = benchmark(args.suite, seeds, args.out, methods, allow_training_seeds=args.allow_training_seeds,
+                    plots=not args.no_plots, progress=not args.quiet, command=command, note=note)
+    for t in res["targets"]:
+        word = "N/A " if t["pass"] is None else ("PASS" if t["pass"] else "FAIL")
+        v = t["value"]
+        shown = "–" if v is None else (f"{v:.3f}" if "coverage" in t["target"] else f"{v:+.1%}")
+        note(f"{word} {t['target']}: {shown}" + (f" ({t['note']})" if t["note"] else ""))
+    for name, path in res["paths"].items():
+        print(path)
+    return 0
