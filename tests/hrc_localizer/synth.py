@@ -223,10 +223,10 @@ def generate(anchors: Mapping[str, Sequence[float]], trajectory: Trajectory,
             p0 = P0_PA + (c.drift_pa(t) if c.drift_pa is not None else 0.0)
             z = float(trajectory.position(t)[2])
             n_tag, n_base = rng.normal(0.0, 1.0, 2)
-            out.append((t_ns, 1, BaroSample(t_ns, "tag", height_to_pressure_pa(z, p0) + c.baro_sd_pa * n_tag, 25.0)))
+            out.append((t_ns, 1, BaroSample(t_ns, "tag", float(height_to_pressure_pa(z, p0) + c.baro_sd_pa * n_tag), 25.0)))
             if c.baro == "dual":
-                out.append((t_ns, 2, BaroSample(t_ns, "base", height_to_pressure_pa(c.base_height_m, p0)
-                                                + c.baro_sd_pa * n_base, 25.0)))
+                out.append((t_ns, 2, BaroSample(t_ns, "base", float(height_to_pressure_pa(c.base_height_m, p0)
+                                                      + c.baro_sd_pa * n_base), 25.0)))
 
     # IMU
     if c.imu_rate_hz is not None:
