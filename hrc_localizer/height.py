@@ -169,6 +169,8 @@ class HeightFusion:
         self.mode = "dual" if (base_height_m is not None and use_base) else ("single" if start_height_m is not None else None)
         self.vz = VerticalSpeed(params)
         self._tag, self._base = Ema(), Ema()
+        self._air_temp = Ema()
+        self._temp_scale = 1.0  # T_air / T_std at the base; 1 without a base temperature
         self._last_tag_ns: int | None = None
         self._last_base_ns: int | None = None
         self._raw_var = params.raw_noise_sd_m ** 2
@@ -186,7 +188,11 @@ class HeightFusion:
         if s.location == "base":
             dt = 0.05 if self._last_base_ns is None else (s.t_ns - self._last_base_ns) * 1e-9
             self._last_base_ns = s.t_ns
-            self._base.update(h, ema_weight(self.p.w_base, dt, self.p.reference_period_s), self._raw_var)
+            w = ema_weight(self.p.w_base, dt, self.p.reference_period_s)
+            self._base.update(h, w, self._raw_var)
+            if s.temp_c is not None and -40.0 < s.temp_c < 85.0:  # MS5611 operating range
+                self._air_temp.update(s.temp_c + 273.15, w, 0.0)
+                self._temp_scale = self._air_temp.value / (T0_K - LAPSE_K_PER_M * self._base.value)
             return None
         self._t_ns = s.t_ns
         if self._last_raw is not None:
@@ -208,19 +214,29 @@ class HeightFusion:
                 self._ref_n += 1
             else:
                 self._ref_m = self._ref_sum / self._ref_n
-        offset = self._reference_offset()
-        if offset is None:
+        world = self._to_world(h)
+        if world is None:
             return None
-        z_raw = h + offset
+        z_raw = world
         self.vz.on_baro_height(s.t_ns, z_raw)
         return RawHeight(s.t_ns, z_raw, math.sqrt(self._raw_var + self._base.var))
 
-    def _reference_offset(self) -> float | None:
-        """World z minus tag barometric height (None until the reference is known)."""
+    def _to_world(self, h_tag_m: float) -> float | None:
+        """World z of a tag barometric (standard-atmosphere) height; None until the reference is known.
+
+        In dual mode the difference to the base is scaled by T_air / T_std: the standard atmosphere assumes
+        15 C at sea level, a warmer room has a thinner pressure gradient (2.7 % more metres per pascal at
+        23 C). The base barometer's own temperature is the air temperature (the tag's sensor sits on a warm
+        hand, so its temperature is not used)."""
         if self.mode == "dual":
             if self._base.value is None:
                 return None
-            return self.base_height_m - self._base.value
+            return self.base_height_m + self._temp_scale * (h_tag_m - self._base.value)
+        offset = self._reference_offset()
+        return None if offset is None else h_tag_m + offset
+
+    def _reference_offset(self) -> float | None:
+        """Single-barometer mode: world z minus tag barometric height (None until the reference is known)."""
         if self.mode == "single":
             ref = self._ref_m if self._ref_m is not None else (self._ref_sum / self._ref_n if self._ref_n else None)
             return None if ref is None else self.start_height_m - ref
@@ -228,8 +244,10 @@ class HeightFusion:
 
     # -- output
     def estimate(self, t_ns: int) -> HeightEstimate | None:
-        offset = self._reference_offset()
-        if self._tag.value is None or offset is None:
+        if self._tag.value is None:
+            return None
+        z = self._to_world(self._tag.value)
+        if z is None:
             return None
         w = ema_weight(self.p.w_fast if abs(self.vz.vz_mps) > self.p.v_threshold_mps else self.p.w_slow,
                        0.05, self.p.reference_period_s)
@@ -238,4 +256,4 @@ class HeightFusion:
         if self.mode == "single":
             elapsed = max(0.0, (t_ns - (self._ref_t0 or t_ns)) * 1e-9)
             var += self._raw_var / max(self._ref_n, 1) + (self.p.single_baro_drift_mps * elapsed) ** 2
-        return HeightEstimate(t_ns, self._tag.value + offset, var, self.vz.vz_mps, self.mode)
+        return HeightEstimate(t_ns, z, var, self.vz.vz_mps, self.mode)

@@ -39,7 +39,7 @@ from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.estimators.wls import gauss_newton, linear_fix
 from hrc_localizer.frontend import RangeObs, TickInputs
-from hrc_localizer.height import G_MPS2
+from hrc_localizer.height import G_MPS2, HeightParams, VerticalSpeed
 
 IB = 6  # index of the barometer bias
 IT = 7  # index of the common (tag) range offset
@@ -53,10 +53,10 @@ def _pattern(cells: list[tuple[int, int]]) -> np.ndarray:
     return m
 
 
-# where the process noise enters the estimated block [p, v, b]
-_Q_PP = _pattern([(k, k) for k in range(3)])
-_Q_PV = _pattern([(k, k + 3) for k in range(3)] + [(k + 3, k) for k in range(3)])
-_Q_VV = _pattern([(k + 3, k + 3) for k in range(3)])
+# where the process noise enters the estimated block [p, v, b]: horizontal axes, vertical axis, bias
+_Q_PP_H, _Q_PP_Z = _pattern([(0, 0), (1, 1)]), _pattern([(2, 2)])
+_Q_PV_H, _Q_PV_Z = _pattern([(0, 3), (3, 0), (1, 4), (4, 1)]), _pattern([(2, 5), (5, 2)])
+_Q_VV_H, _Q_VV_Z = _pattern([(3, 3), (4, 4)]), _pattern([(5, 5)])
 _Q_B = _pattern([(IB, IB)])
 
 
@@ -67,6 +67,7 @@ class RobustEkfParams:
     accel_sd_no_imu_mps2: float = 1.5     # ... when there is no IMU
     still_gyro_radps: float = 0.15        # IMU stillness thresholds (rms over the tick)
     still_acc_mps2: float = 0.4
+    vertical_accel_gain: float = 2.0      # vertical process noise sd = gain x rms vertical acceleration (IMU)
     velocity_tau_s: float = 1.5           # velocity damping time constant
     baro_bias_rw_dual: float = 0.005      # barometer bias random walk, m/sqrt(s), dual barometers
     baro_bias_rw_single: float = 0.10     # ... single barometer: indoor drift and flow effects are not cancelled
@@ -80,6 +81,7 @@ class RobustEkfParams:
     gate_long: float = 5.0                # rejection gates on the normalised innovation
     gate_short: float = 4.0
     gate_baro: float = 4.0
+    nlos_tau_s: float = 2.0               # adaptive per-anchor range variance (0 disables)
     reset_window_s: float = 2.0
     reset_reject_fraction: float = 0.6
     reset_min_ranges: int = 8
@@ -106,11 +108,13 @@ class RobustEkf:
         self.P = np.eye(self.n)
         self.t_ns: int | None = None
         self.initialised = False
-        self._accel_var = params.accel_sd_no_imu_mps2 ** 2
+        self._accel_var_h = self._accel_var_z = params.accel_sd_no_imu_mps2 ** 2
+        self._vertical = VerticalSpeed(HeightParams())  # only for its gravity-removed vertical acceleration
         self._history: deque[tuple[int, str, bool]] = deque()  # (t_ns, anchor, accepted)
         self._last_accept_ns: int | None = None
         self._reset_ns: int | None = None
         self._mode: str | None = None
+        self._anchor_excess: dict[str, tuple[int, float]] = {}  # anchor -> (t_ns, error variance estimate)
 
     # --- model ------------------------------------------------------------------------------------------
     def _predict(self, t_ns: int) -> None:
@@ -129,9 +133,11 @@ class RobustEkf:
         P[:, :3] += c * P[:, 3:6]
         P[:, 3:6] *= damp
         # white-noise acceleration on [p, v] and the barometer bias random walk, one matrix add
-        q = self._accel_var
+        qh, qz = self._accel_var_h, self._accel_var_z
         rw = self.p.baro_bias_rw_single if self._mode == "single" else self.p.baro_bias_rw_dual
-        P[:IT, :IT] += (q * dt ** 3 / 3.0) * _Q_PP + (q * dt ** 2 / 2.0) * _Q_PV + (q * dt) * _Q_VV + (rw * rw * dt) * _Q_B
+        d3, d2 = dt ** 3 / 3.0, dt ** 2 / 2.0
+        P[:IT, :IT] += (qh * d3 * _Q_PP_H + qz * d3 * _Q_PP_Z + qh * d2 * _Q_PV_H + qz * d2 * _Q_PV_Z
+                        + qh * dt * _Q_VV_H + qz * dt * _Q_VV_Z + (rw * rw * dt) * _Q_B)
 
     def _scalar_update(self, h: np.ndarray, innovation: float, r_var: float) -> None:
         Ph = self.P @ h
@@ -156,8 +162,9 @@ class RobustEkf:
         h[io] = 1.0
         h[IT] = 1.0
         nu = obs.range_m - dist  # the considered offsets stay at zero
-        r_var = obs.sd_m ** 2
-        s = float(h @ self.P @ h) + r_var
+        hph = float(h @ self.P @ h)
+        r_var = self._adapted_range_var(obs, nu, hph)
+        s = hph + r_var
         e = nu / math.sqrt(s)
         if e > self.p.gate_long or e < -self.p.gate_short:
             return False
@@ -166,6 +173,21 @@ class RobustEkf:
             r_var *= abs(e) / k
         self._scalar_update(h, nu, r_var)
         return True
+
+    def _adapted_range_var(self, obs: RangeObs, nu: float, hph: float) -> float:
+        """Innovation-based adaptive range variance per anchor: an exponential average (time constant
+        `nlos_tau_s`) of nu^2 - h P h^T estimates the anchor's actual error variance; the range variance is
+        the larger of that and the nominal one. An anchor behind a body or furniture (NLOS for seconds,
+        positive bias of decimetres) then weighs less for as long as it stays biased."""
+        nominal = obs.sd_m ** 2
+        if self.p.nlos_tau_s <= 0:
+            return nominal
+        last_t, excess = self._anchor_excess.get(obs.anchor_id, (obs.t_ns, 0.0))
+        w = 1.0 - math.exp(-max(obs.t_ns - last_t, 0) * 1e-9 / self.p.nlos_tau_s) if obs.t_ns > last_t else 0.05
+        sample = min(nu * nu - hph, 100.0 * nominal)  # one gross outlier must not dominate the average
+        excess += w * (sample - excess)
+        self._anchor_excess[obs.anchor_id] = (obs.t_ns, excess)
+        return max(nominal, excess)
 
     def _baro_update(self, z_raw_m: float, sd_m: float) -> None:
         h = np.zeros(self.n)
@@ -210,7 +232,13 @@ class RobustEkf:
         gyro_rms = float(np.sqrt(np.mean(np.sum(np.square(gyro), axis=1)))) if gyro else 0.0
         still = float(np.sqrt(np.mean(dev ** 2))) < self.p.still_acc_mps2 and gyro_rms < self.p.still_gyro_radps
         sd = self.p.accel_sd_still_mps2 if still else self.p.accel_sd_moving_mps2
-        self._accel_var = sd * sd
+        self._accel_var_h = sd * sd
+        # vertical: from the measured gravity-removed vertical acceleration (a hand moving sideways keeps
+        # its height, and the barometer alone is too noisy to follow z with a large process noise)
+        a_z = [self._vertical.vertical_accel(s, 0.05) for s in inputs.new_imu]
+        a_z_rms = float(np.sqrt(np.mean(np.square(a_z))))
+        sd_z = min(max(self.p.vertical_accel_gain * a_z_rms, self.p.accel_sd_still_mps2), self.p.accel_sd_moving_mps2)
+        self._accel_var_z = sd_z * sd_z
 
     # --- initialisation and reset -------------------------------------------------------------------------
     def _ls_fix(self, inputs: TickInputs) -> tuple[np.ndarray, np.ndarray] | None:
@@ -242,6 +270,7 @@ class RobustEkf:
         self.x[:3] = p
         self.P[:] = 0.0
         self.P[:3, :3] = cov + np.eye(3) * 0.05 ** 2
+        self.P[2, 2] = max(self.P[2, 2], 0.5 ** 2)  # let the barometer samples, not one EMA value, set z
         self.P[3:6, 3:6] = np.eye(3) * 0.5 ** 2
         bias_sd = self.p.baro_bias_sd0_m if self._mode == "dual" else math.sqrt(max(cov[2, 2], 0.01))
         self.P[IB, IB] = bias_sd ** 2
