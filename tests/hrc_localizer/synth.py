@@ -144,6 +144,7 @@ class SynthConfig:
     baro_rate_hz: float = 20.0
     baro_sd_pa: float = 0.0
     drift_pa: Callable[[float], float] | None = None  # common change of the reference pressure (Pa) at t
+    baro_temp_c: float | None = None     # temperature in the samples (None: none; the air is the standard atmosphere)
     # IMU
     imu_rate_hz: float | None = 100.0
     imu_acc_sd_mps2: float = 0.0
@@ -223,10 +224,10 @@ def generate(anchors: Mapping[str, Sequence[float]], trajectory: Trajectory,
             p0 = P0_PA + (c.drift_pa(t) if c.drift_pa is not None else 0.0)
             z = float(trajectory.position(t)[2])
             n_tag, n_base = rng.normal(0.0, 1.0, 2)
-            out.append((t_ns, 1, BaroSample(t_ns, "tag", float(height_to_pressure_pa(z, p0) + c.baro_sd_pa * n_tag), 25.0)))
+            out.append((t_ns, 1, BaroSample(t_ns, "tag", float(height_to_pressure_pa(z, p0) + c.baro_sd_pa * n_tag), c.baro_temp_c)))
             if c.baro == "dual":
                 out.append((t_ns, 2, BaroSample(t_ns, "base", float(height_to_pressure_pa(c.base_height_m, p0)
-                                                      + c.baro_sd_pa * n_base), 25.0)))
+                                                      + c.baro_sd_pa * n_base), c.baro_temp_c)))
 
     # IMU
     if c.imu_rate_hz is not None:

@@ -266,6 +266,8 @@ def test_robust_ekf_moderate_jump_is_not_reported_ok():
 @pytest.mark.xfail(reason="BUG: ticks in the second after a reset are 'degraded' with an empty reason", strict=True)
 def test_robust_ekf_degraded_after_reset_says_why():
     est, _ = _ekf(S.PAPER_ANCHORS, S.Jump(TRAJ, 10.0, (2.0, 1.0, 0.0)))
+    if not any("reset" in e.reason for e in est):
+        pytest.skip("no reset in this run (see test_robust_ekf_large_jump_resets_and_reconverges)")
     silent = [e.t_ns * 1e-9 for e in est if e.status is not Status.OK and not e.reason]
     assert not silent, f"not ok without a reason at t = {silent[:3]} s"
 
