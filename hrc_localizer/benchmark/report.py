@@ -64,12 +64,27 @@ def _scenario_fingerprints(run: BenchmarkRun) -> dict:
     return out
 
 
+def _git_state() -> dict:
+    """Commit of the source tree and the tracked files modified in it (numbers depend on both)."""
+    import subprocess
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return {}
+    if head.returncode != 0:
+        return {}
+    return {"commit": head.stdout.strip(), "modified": [ln[3:] for ln in dirty.stdout.splitlines()]}
+
+
 def results_dict(run: BenchmarkRun, scores: dict, targets: list[dict], command: str = "") -> dict:
     return _clean({
         "suite": run.suite.name, "suite_description": run.suite.description,
         "seeds": run.seeds, "scenarios": list(run.suite.scenarios),
         "command": command, "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "versions": _versions(), "scenario_data_sha256": _scenario_fingerprints(run),
+        "versions": _versions(), "git": _git_state(), "scenario_data_sha256": _scenario_fingerprints(run),
         "reference_methods": list(REFERENCES),
         "methods": {m: run.info[m].__dict__ for m in run.methods},
         "seed_warnings": run.seed_warnings,
@@ -133,6 +148,17 @@ def table_markdown(run: BenchmarkRun, scores: dict, targets: list[dict], command
            f"runs grouped by {run.suite.group_by}.", ""]
     if command:
         out += [f"Command: `{command}`", ""]
+    git = _git_state()
+    if git:
+        mod = git["modified"]
+        out += [f"Source: commit {git['commit'][:10]}" + (f" with {len(mod)} modified tracked files "
+                                                          f"({', '.join(mod[:6])}{', ...' if len(mod) > 6 else ''})"
+                                                          if mod else " (clean)"), ""]
+    for m in methods:
+        for kind, sha in run.info[m].model_sha256.items():
+            tr = run.info[m].model_training.get(kind, {})
+            out += [f"- model of {DISPLAY.get(m, m)}: {kind} sha256 {sha[:12]}, trained on seeds "
+                    f"{tr.get('train_seeds')} (validation {tr.get('val_seeds')}), {tr.get('epochs')} epochs"]
     for w in run.seed_warnings:
         out += [f"**{w}**", ""]
     skipped = [m for m in methods if run.info[m].status != "ok"]

@@ -56,6 +56,7 @@ class MethodInfo:
     reason: str = ""
     description: str = ""
     model_sha256: dict[str, str] = field(default_factory=dict)
+    model_training: dict[str, dict] = field(default_factory=dict)  # manifest "training" block per model
 
 
 @dataclass
@@ -98,6 +99,17 @@ def _sha256s(est) -> dict[str, str]:
         for k, v in getattr(obj, "__dict__", {}).items():
             if hasattr(v, "step") and hasattr(v, "method"):
                 stack.append((k, v))
+    return out
+
+
+def _trainings(est) -> dict[str, dict]:
+    """{model kind: manifest training block (scenarios, seeds, epochs)} of the learned models in `est`."""
+    out = {}
+    for obj in [est, *[v for v in getattr(est, "__dict__", {}).values() if hasattr(v, "step")]]:
+        man = getattr(getattr(obj, "model", None), "manifest", None)
+        if man is not None and isinstance(getattr(man, "training", None), dict):
+            out[man.kind] = {k: man.training.get(k) for k in ("scenarios", "train_seeds", "val_seeds", "epochs",
+                                                              "logs") if k in man.training}
     return out
 
 
@@ -171,6 +183,7 @@ def run_suite(suite: Suite, seeds: Sequence[int], methods: Sequence[str] = METHO
                     continue
                 mi.description = mi.description or desc
                 mi.model_sha256.update(_sha256s(est))
+                mi.model_training.update(_trainings(est))
                 unit.traces[method] = _trace(localize(sensor, cell, est), tt, tp)
             units.append(unit)
     return BenchmarkRun(suite, seeds, list(methods), info, units, groups)
