@@ -26,7 +26,9 @@ METHODS = ("wls", "sgl", "lskf", "lstm", "geo-lstm")
 
 def evaluate_runs(cell: Cell, scenario_names: Sequence[str], seeds: Sequence[int],
                   methods: Sequence[str] = METHODS, models: dict[str, str] | None = None) -> dict:
-    """{scenario: {method: {"per_seed": [rmse_3d_m...], "rmse_3d_m": pooled, "coverage_95": pooled}}}."""
+    """{scenario: {method: {"per_seed": [rmse_3d_m...], "rmse_3d_m": pooled, "coverage_95": pooled}},
+    "sequences": {"seeds": seeds, method: [RMSE pooled over the scenarios of each seed]}} - the paper's
+    "Seq k" of Table III is one experiment holding all three drill tasks."""
     import scenarios
     from hrc_localizer.learned import register
     from hrc_localizer.scenario_bridge import to_cell_spec
@@ -49,29 +51,42 @@ def evaluate_runs(cell: Cell, scenario_names: Sequence[str], seeds: Sequence[int
                 res[m]["sq"].append((mm["rmse_3d_m"] ** 2, mm["n_scored"]))
                 res[m]["cov_in"].append((mm.get("coverage_95", float("nan")), mm["n_scored"]))
         out[name] = {}
+        out.setdefault("_sq", {})[name] = {m: res[m]["sq"] for m in methods}
         for m in methods:
             sq = np.array(res[m]["sq"])
             cv = np.array(res[m]["cov_in"])
             out[name][m] = {"per_seed": res[m]["per_seed"],
                             "rmse_3d_m": round(float(np.sqrt(np.sum(sq[:, 0] * sq[:, 1]) / np.sum(sq[:, 1]))), 4),
                             "coverage_95": round(float(np.sum(cv[:, 0] * cv[:, 1]) / np.sum(cv[:, 1])), 3)}
+    sq = out.pop("_sq")
+    # The paper's "Seq k" is one experiment holding all three tasks: pool the tasks of each seed.
+    out["sequences"] = {m: [round(float(np.sqrt(sum(sq[n][m][i][0] * sq[n][m][i][1] for n in sq)
+                                              / sum(sq[n][m][i][1] for n in sq))), 4) for i in range(len(seeds))]
+                        for m in methods}
+    out["sequences"]["seeds"] = list(seeds)
     return out
 
 
 def table(results: dict, ours: str = "geo-lstm") -> str:
     """Markdown: pooled 3D RMSE per scenario and method, and Geo-LSTM's improvement over each."""
+    seqs = dict(results.get("sequences", {}))
+    seeds = seqs.pop("seeds", [])
+    results = {k: v for k, v in results.items() if k != "sequences"}
     methods = list(next(iter(results.values())))
     lines = ["| scenario | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
     for name, r in results.items():
         lines.append(f"| {name} | " + " | ".join(f"{r[m]['rmse_3d_m']:.3f}" for m in methods) + " |")
+    for i, seed in enumerate(seeds):
+        lines.append(f"| seed {seed}, all scenarios | " + " | ".join(f"{seqs[m][i]:.3f}" for m in methods) + " |")
     if ours in methods:
         lines += ["", f"improvement of {ours} ((other - {ours}) / other):", ""]
         lines.append("| scenario | " + " | ".join(m for m in methods if m != ours) + " |")
         lines.append("|---" * len(methods) + "|")
-        for name, r in results.items():
-            g = r[ours]["rmse_3d_m"]
-            lines.append(f"| {name} | " + " | ".join(f"{(r[m]['rmse_3d_m'] - g) / r[m]['rmse_3d_m']:+.1%}"
-                                                     for m in methods if m != ours) + " |")
+        rows = [(name, {m: r[m]["rmse_3d_m"] for m in methods}) for name, r in results.items()]
+        rows += [(f"seed {seed}, all", {m: seqs[m][i] for m in methods}) for i, seed in enumerate(seeds)]
+        for name, r in rows:
+            g = r[ours]
+            lines.append(f"| {name} | " + " | ".join(f"{(r[m] - g) / r[m]:+.1%}" for m in methods if m != ours) + " |")
     return "\n".join(lines)
 
 
@@ -101,6 +116,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(table(res))
     print("\nper-seed 3D RMSE (m):")
     for name, r in res.items():
+        if name == "sequences":
+            continue
         for m, v in r.items():
             print(f"  {name:6s} {m:9s} {v['per_seed']}  coverage_95 {v['coverage_95']}")
     if a.json:

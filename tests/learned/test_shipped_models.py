@@ -1,0 +1,56 @@
+"""The models shipped in models/ for the paper cell: verified manifests, lookup, a live output on a
+simulated run the models were not trained on (seed 100, the benchmark's first seed)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrc_localizer.cell import load_cell
+from hrc_localizer.estimate import Status
+from hrc_localizer.learned import find_model
+from hrc_localizer.learned.dataset import TEST_SEED_MIN
+from hrc_localizer.learned.manifest import models_dir, verified_manifest
+
+KINDS = ("lstm", "geo-lstm")
+
+
+@pytest.fixture(scope="module")
+def paper_cell():
+    import scenarios
+    return load_cell(scenarios.default_cell_path())
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_shipped_model_verifies_and_is_found_for_the_paper_cell(kind, paper_cell):
+    path = models_dir() / f"{kind}-paper-lab.onnx"
+    assert path.is_file(), f"{path} is not shipped"
+    m = verified_manifest(path, paper_cell, kind)
+    assert find_model(paper_cell, kind) == path
+    assert m.window_t == 10 and m.anchor_ids == ["A", "B", "C", "D"]
+    t = m.training
+    assert t["epochs"] >= 1 and t["batch"] == 30 and t["hidden"] == 32
+    assert max(t["train_seeds"] + t["val_seeds"]) < TEST_SEED_MIN
+    assert not set(t["train_seeds"]) & set(t["val_seeds"])
+    assert np.all(np.linalg.eigvalsh(np.array(m.residual_cov_m2)) > 0)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_shipped_model_tracks_a_held_out_run(kind, paper_cell):
+    """Not a tuning target, a liveness check: on 15 s of task2 seed 100 the output moves with the hand,
+    stays in the room and its error is far below that of a dead (constant) output."""
+    import scenarios
+    from firmware_io.records import TruthSample
+    from hrc_localizer.estimators import ESTIMATORS
+    from hrc_localizer.evaluate import Track, metrics
+    from hrc_localizer.learned import register
+    from hrc_localizer.pipeline import localize
+    run = scenarios.simulate("task2", TEST_SEED_MIN, duration_s=15)
+    cell = paper_cell.with_offsets({a: (o, run.calibration_sd_m, run.range_sd_m)
+                                    for a, o in run.calibrated_offsets_m.items()})
+    reg = {}
+    register(reg)
+    est = localize([r for r in run.records if not isinstance(r, TruthSample)], cell, reg[kind][0](cell))
+    assert sum(e.status == Status.OK for e in est) > 0.9 * len(est)
+    p = np.array([e.p_m for e in est])
+    assert np.all(p >= np.array([-3.6, -2.6, -0.1])) and np.all(p <= np.array([3.6, 2.6, 2.7]))
+    assert metrics(Track.from_estimates(est), *run.truth)["rmse_3d_m"] < 0.3
