@@ -39,23 +39,28 @@ def plot_errors(run: BenchmarkRun, scores: dict, path: str | Path) -> Path:
     plt = _plt()
     runs = scores["runs"]
     fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 4.2), sharey=True, squeeze=False)
-    for ax, (label, keys), r in zip(axes[0], run.groups, runs):
+    panels = []
+    for (label, keys), r in zip(run.groups, runs):
         names, data, stars = [], [], []
         for m in run.methods:
             e = _group_errors(run, keys, m)
-            if e is None:
+            if e is None or len(e) == 0:
                 continue
             names.append(DISPLAY.get(m, m))
             data.append(e)
             p = r["metrics"].get(m, {}).get("ranksum_p_vs_geo-lstm")
             stars.append("***" if p is not None and p < SIGNIFICANT_P else "")
-        ax.boxplot(data, showfliers=False, whis=(5, 95))
-        ax.set_xticks(range(1, len(names) + 1), names, rotation=45, ha="right")
-        top = max((float(np.percentile(d, 95)) for d in data), default=1.0)
+        panels.append((label, names, data, stars))
+    # one shared y scale: up to the largest P95 whisker of any panel, stars just above it
+    top = max((float(np.percentile(d, 95)) for _, _, data, _ in panels for d in data), default=1.0)
+    for ax, (label, names, data, stars) in zip(axes[0], panels):
+        if data:
+            ax.boxplot(data, showfliers=False, whis=(5, 95))
+            ax.set_xticks(range(1, len(names) + 1), names, rotation=45, ha="right")
         for i, s in enumerate(stars):
             if s:
-                ax.text(i + 1, top * 1.04, s, ha="center", va="bottom", fontsize=9)
-        ax.set_ylim(0, top * 1.15)
+                ax.text(i + 1, top * 1.03, s, ha="center", va="bottom", fontsize=9)
+        ax.set_ylim(0, top * 1.12)
         ax.set_title(label, fontsize=10)
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel("3D error (m); whiskers P5-P95")
