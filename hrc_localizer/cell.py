@@ -5,6 +5,7 @@ names the file and the key. `Cell.to_toml()` writes it back (used by `calibrate`
 """
 from __future__ import annotations
 
+import json
 import math
 import re
 import tomllib
@@ -128,7 +129,8 @@ class Cell:
 
 
 def _toml_str(s: str) -> str:
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A TOML basic string: JSON's escapes (quotes, backslash, control characters) are valid TOML."""
+    return json.dumps(s, ensure_ascii=False)
 
 
 def _toml_list(values) -> str:

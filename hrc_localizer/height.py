@@ -249,9 +249,10 @@ class HeightFusion:
         z = self._to_world(self._tag.value)
         if z is None:
             return None
-        w = ema_weight(self.p.w_fast if abs(self.vz.vz_mps) > self.p.v_threshold_mps else self.p.w_slow,
-                       0.05, self.p.reference_period_s)
-        lag_m = abs(self.vz.vz_mps) * self.p.reference_period_s * (1 - w) / w  # EMA lag while moving
+        moving = abs(self.vz.vz_mps) > self.p.v_threshold_mps
+        w = self.p.w_fast if moving else self.p.w_slow
+        # EMA lag while moving vertically; below the threshold v_z is mostly estimator noise, not motion
+        lag_m = abs(self.vz.vz_mps) * self.p.reference_period_s * (1 - w) / w if moving else 0.0
         var = self._tag.var + self._base.var + lag_m ** 2
         if self.mode == "single":
             elapsed = max(0.0, (t_ns - (self._ref_t0 or t_ns)) * 1e-9)

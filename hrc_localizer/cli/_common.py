@@ -1,6 +1,7 @@
 """Helpers shared by the subcommands."""
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -30,10 +31,11 @@ def load_inputs(log_path: str, cell_path: str) -> tuple[Cell, SensorLog]:
 
 
 def positive(value: str) -> float:
+    """argparse type: a positive finite number (argparse turns the error into a one-line usage error)."""
     try:
         v = float(value)
     except ValueError:
-        raise InputError(f"{value!r} is not a number") from None
-    if not v > 0:
-        raise InputError(f"{value!r} must be positive")
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"{value!r} must be a positive number")
     return v

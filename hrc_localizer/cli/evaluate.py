@@ -9,7 +9,7 @@ from hrc_localizer.evaluate import metrics
 from hrc_localizer.sensor_log import read_sensor_log
 
 COMMAND = "evaluate"
-HELP = "3D/per-axis RMSE, median, IQR, P95, P99, max, fraction > 0.3 m and 95 % covariance coverage"
+HELP = "3D/per-axis RMSE, median, IQR, P95, P99, max, fraction > 0.3 m and 95-percent covariance coverage"
 DESCRIPTION = HELP + """
 
 coverage_95 is the fraction of scored ticks whose squared Mahalanobis error (error^T cov^-1 error) is at

@@ -1,31 +1,55 @@
-"""The recommended estimator with a learned model: the robust EKF, with the Geo-LSTM's output fused as a
-3D position measurement once per tick.
+"""The recommended estimator with a learned model: the robust EKF and the Geo-LSTM, combined per tick by
+covariance intersection.
 
-The network sees the same ranges the filter already used, so its errors are correlated with the filter's;
-fusing it at its validation covariance would count that information twice. Its covariance is therefore
-inflated by `learned_cov_inflation` (2: the conservative weight that covariance intersection gives two
-equally informative, fully correlated sources) before fusion, and gated (chi-square, 3 dof, 99.9 %).
+The two outputs are fused, not the network's output fed back into the filter state: the network sees the
+same ranges the filter used, so their errors are correlated by an unknown amount, and a network outside
+its training distribution (a trajectory unlike the training tasks) must not be able to drag the filter
+away from its ranges (fed back, a biased output made the filter reject its own ranges, then accept more of
+the biased output). Covariance intersection is consistent for any correlation:
+
+    P^-1 = w P_ekf^-1 + (1 - w) P_net^-1,   p = P (w P_ekf^-1 p_ekf + (1 - w) P_net^-1 p_net)
+
+with the fast trace-based weight w = tr(P_net) / (tr(P_ekf) + tr(P_net)) (Niehsen 2002). The network's
+output is used only when it agrees with the filter (squared Mahalanobis distance of the difference under
+P_ekf + P_net at most `gate_chi2`, 16.27 = chi-square 3 dof at 99.9 %) and neither is lost.
 """
 from __future__ import annotations
+
+import numpy as np
 
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.estimators.robust_ekf import RobustEkf
 from hrc_localizer.frontend import TickInputs
 
 
+def covariance_intersection(p1: np.ndarray, c1: np.ndarray, p2: np.ndarray, c2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    t1, t2 = float(np.trace(c1)), float(np.trace(c2))
+    w = t2 / (t1 + t2)
+    i1, i2 = np.linalg.inv(c1), np.linalg.inv(c2)
+    cov = np.linalg.inv(w * i1 + (1.0 - w) * i2)
+    return cov @ (w * i1 @ p1 + (1.0 - w) * i2 @ p2), cov
+
+
 class EkfWithLearned:
-    def __init__(self, ekf: RobustEkf, learned, learned_cov_inflation: float = 2.0) -> None:
+    def __init__(self, ekf: RobustEkf, learned, gate_chi2: float = 16.27) -> None:
         self.ekf = ekf
         self.learned = learned
-        self.inflation = learned_cov_inflation
+        self.gate_chi2 = gate_chi2
         self.method = f"{ekf.method}+{learned.method}"
 
     def step(self, inputs: TickInputs) -> Estimate:
         g = self.learned.step(inputs)
         e = self.ekf.step(inputs)
-        if e.status is Status.LOST or g.status is Status.LOST:
-            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, e.reason)
-        accepted = self.ekf.fuse_position(g.p_m, g.cov_m2 * self.inflation)
-        out = self.ekf.output(inputs.t_ns)
-        reason = out.reason if accepted else "; ".join(x for x in (out.reason, f"{self.learned.method} output gated out") if x)
-        return Estimate(out.t_ns, out.p_m, out.cov_m2, out.status, self.method, reason)
+        reason = e.reason
+        if e.status is Status.LOST or g.status is Status.LOST or not np.all(np.isfinite(g.p_m)):
+            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, reason)
+        diff = g.p_m - e.p_m
+        try:
+            d2 = float(diff @ np.linalg.solve(e.cov_m2 + g.cov_m2, diff))
+            if d2 > self.gate_chi2:
+                raise np.linalg.LinAlgError
+            p, cov = covariance_intersection(e.p_m, e.cov_m2, g.p_m, g.cov_m2)
+        except np.linalg.LinAlgError:
+            note = f"{self.learned.method} output disagrees with the filter: not used"
+            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, "; ".join(x for x in (reason, note) if x))
+        return Estimate(e.t_ns, p, cov, e.status, self.method, reason)

@@ -37,7 +37,7 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators.wls import gauss_newton, linear_fix
+from hrc_localizer.estimators.wls import gauss_newton, mirror_inflated, start_point
 from hrc_localizer.frontend import RangeObs, TickInputs
 from hrc_localizer.height import G_MPS2, HeightParams, VerticalSpeed
 
@@ -74,18 +74,22 @@ class RobustEkfParams:
                                           # (UTIL log: 0.2-0.3 m excursions within 10 s)
     baro_bias_sd0_m: float = 0.05         # initial bias sd, dual barometers (zeroed side by side; FACTS: +-0.05 m)
     baro_noise_floor_m: float = 0.05      # floor on a raw barometer height sd
-    offset_sys_sd_m: float = 0.04         # unmodelled systematic range error per anchor (antenna, delay)
+    offset_sys_sd_m: float = 0.03         # unmodelled systematic range error per anchor (antenna, delay)
     tag_offset_sd_m: float = 0.02         # common range offset of the tag (antenna delay drift)
     huber_k_long: float = 1.5             # M-estimation threshold for ranges longer than predicted
     huber_k_short: float = 2.5            # ... shorter than predicted
     gate_long: float = 5.0                # rejection gates on the normalised innovation
     gate_short: float = 4.0
     gate_baro: float = 4.0
+    gate_on_nominal: bool = True
     nlos_tau_s: float = 2.0               # adaptive per-anchor range variance (0 disables)
-    reset_window_s: float = 2.0
+    nlos_inflate_ratio: float = 2.0       # ... used once it exceeds this multiple of the nominal variance
+    reset_window_s: float = 1.0
     reset_reject_fraction: float = 0.6
+    degraded_reject_fraction: float = 0.15  # recent rejections above this: status degraded
     reset_min_ranges: int = 8
     lost_after_s: float = 1.5
+    height_wait_s: float = 2.0            # at start, wait this long for the barometric height
     degraded_sd_m: float = 0.35
     min_recent_anchors: int = 3
     recent_window_s: float = 1.0
@@ -104,6 +108,10 @@ class RobustEkf:
         self.n = IO + len(cell.anchors)
         self.consider_sd0 = np.concatenate([[params.tag_offset_sd_m], self.offset_sd0])
         self.coplanar = cell.is_coplanar()
+        self.plane_z_m = float(cell.positions_m()[:, 2].mean())
+        b = cell.barometer
+        self.expects_height = b.base_height_m is not None or b.start_height_m is not None
+        self._first_tick_ns: int | None = None
         self.x = np.zeros(self.n)
         self.P = np.eye(self.n)
         self.t_ns: int | None = None
@@ -163,10 +171,13 @@ class RobustEkf:
         h[IT] = 1.0
         nu = obs.range_m - dist  # the considered offsets stay at zero
         hph = float(h @ self.P @ h)
+        # the gate uses the nominal noise: an adapted (inflated) variance must not wave a jump through
+        e = nu / math.sqrt(hph + obs.sd_m ** 2)
+        if self.p.gate_on_nominal and (e > self.p.gate_long or e < -self.p.gate_short):
+            return False
         r_var = self._adapted_range_var(obs, nu, hph)
-        s = hph + r_var
-        e = nu / math.sqrt(s)
-        if e > self.p.gate_long or e < -self.p.gate_short:
+        e = nu / math.sqrt(hph + r_var)
+        if not self.p.gate_on_nominal and (e > self.p.gate_long or e < -self.p.gate_short):
             return False
         k = self.p.huber_k_long if e > 0 else self.p.huber_k_short
         if abs(e) > k:
@@ -187,7 +198,9 @@ class RobustEkf:
         sample = min(nu * nu - hph, 100.0 * nominal)  # one gross outlier must not dominate the average
         excess += w * (sample - excess)
         self._anchor_excess[obs.anchor_id] = (obs.t_ns, excess)
-        return max(nominal, excess)
+        # inflate only on clear evidence: the average of an unbiased anchor scatters around the nominal
+        # variance, and taking max() of the two would inflate every anchor a little
+        return excess if excess > self.p.nlos_inflate_ratio * nominal else nominal
 
     def _baro_update(self, z_raw_m: float, sd_m: float) -> None:
         h = np.zeros(self.n)
@@ -199,29 +212,6 @@ class RobustEkf:
         if abs(nu) / math.sqrt(s) > self.p.gate_baro:
             r_var *= (abs(nu) / math.sqrt(s) / self.p.gate_baro) ** 2  # inflate rather than drop: no runaway
         self._scalar_update(h, nu, r_var)
-
-    def fuse_position(self, p_m: np.ndarray, cov_m2: np.ndarray, gate_chi2: float = 16.27) -> bool:
-        """Fuse an external 3D position measurement (for example a learned model's output) at the filter's
-        current time; gated on its squared Mahalanobis innovation (16.27: chi-square 3 dof, 99.9 %).
-        Returns whether it was accepted."""
-        if not self.initialised or not np.all(np.isfinite(p_m)):
-            return False
-        H = np.zeros((3, self.n))
-        H[:, :3] = np.eye(3)
-        nu = p_m - self.x[:3]
-        S = self.P[:3, :3] + cov_m2
-        try:
-            d2 = float(nu @ np.linalg.solve(S, nu))
-        except np.linalg.LinAlgError:
-            return False
-        if d2 > gate_chi2:
-            return False
-        K = np.linalg.solve(S, H @ self.P).T  # P H^T S^-1 (S symmetric)
-        K[IT:] = 0.0
-        self.x += K @ nu
-        ikh = np.eye(self.n) - K @ H
-        self.P[:] = ikh @ self.P @ ikh.T + K @ cov_m2 @ K.T
-        return True
 
     def _set_process_noise(self, inputs: TickInputs) -> None:
         if not inputs.new_imu:
@@ -249,12 +239,7 @@ class RobustEkf:
         ranges = np.array([o.range_m for o in obs])
         sd = np.array([o.sd_m for o in obs])
         z = inputs.height.z_m if inputs.height is not None else None
-        p0 = linear_fix(anchors, ranges, z)
-        if p0 is None:
-            p0 = anchors.mean(axis=0)
-            if z is not None:
-                p0[2] = z
-        fit = gauss_newton(anchors, ranges, sd, p0, z_fixed_m=z)
+        fit = gauss_newton(anchors, ranges, sd, start_point(anchors, ranges, z), z_fixed_m=z)
         if not np.all(np.isfinite(fit.p_m)) or fit.condition > 1e4:
             return None
         cov = fit.cov_m2.copy()
@@ -262,6 +247,13 @@ class RobustEkf:
         return fit.p_m, cov
 
     def _initialise(self, inputs: TickInputs) -> bool:
+        if inputs.height is None and self.expects_height:
+            # wait for the barometric height: started from UWB alone, the barometer bias would be set
+            # from a (coplanar, NLOS-biased) UWB z and keep that error for the whole run
+            if self._first_tick_ns is None:
+                self._first_tick_ns = inputs.t_ns
+            if (inputs.t_ns - self._first_tick_ns) * 1e-9 < self.p.height_wait_s:
+                return False
         fix = self._ls_fix(inputs)
         if fix is None:
             return False
@@ -270,7 +262,6 @@ class RobustEkf:
         self.x[:3] = p
         self.P[:] = 0.0
         self.P[:3, :3] = cov + np.eye(3) * 0.05 ** 2
-        self.P[2, 2] = max(self.P[2, 2], 0.5 ** 2)  # let the barometer samples, not one EMA value, set z
         self.P[3:6, 3:6] = np.eye(3) * 0.5 ** 2
         bias_sd = self.p.baro_bias_sd0_m if self._mode == "dual" else math.sqrt(max(cov[2, 2], 0.01))
         self.P[IB, IB] = bias_sd ** 2
@@ -298,7 +289,8 @@ class RobustEkf:
         self._set_process_noise(inputs)
         if not self.initialised:
             if not self._initialise(inputs):
-                return Estimate.lost(t, self.method, "initialising: no least-squares fix yet")
+                why = "waiting for the barometric height" if inputs.height is None and self.expects_height else "no least-squares fix yet"
+                return Estimate.lost(t, self.method, f"initialising: {why}")
             self._last_accept_ns = t
             return self._output(t, "initialised from a least-squares fix", Status.DEGRADED)
 
@@ -322,10 +314,6 @@ class RobustEkf:
             return self._output(t, "reset: most ranges rejected, re-initialised from a least-squares fix", Status.DEGRADED)
         return self._output(t)
 
-    def output(self, t_ns: int) -> Estimate:
-        """The estimate at the filter's current state (after `step` and any `fuse_position`)."""
-        return self._output(t_ns)
-
     def _output(self, t_ns: int, reason: str = "", status: Status = Status.OK) -> Estimate:
         P = self.P[:3, :3]
         reasons = [reason] if reason else []
@@ -334,18 +322,26 @@ class RobustEkf:
             return Estimate(t_ns, self.x[:3].copy(), P.copy(), Status.LOST, self.method,
                             f"no range accepted for {since_accept:.1f} s")
         horizon = t_ns - int(self.p.recent_window_s * 1e9)
-        recent = {a for (tt, a, ok) in self._history if ok and tt >= horizon}
+        window = [(a, ok) for (tt, a, ok) in self._history if tt >= horizon]
+        recent = {a for a, ok in window if ok}
+        rejected = sum(1 for _, ok in window if not ok)
+        if len(window) >= 4 and rejected / len(window) > self.p.degraded_reject_fraction:
+            status = Status.DEGRADED
+            reasons.append(f"{rejected} of {len(window)} recent ranges rejected")
         if len(recent) < self.p.min_recent_anchors and not reason:
             status = Status.DEGRADED
             reasons.append(f"{len(recent)} anchors accepted in the last {self.p.recent_window_s:.0f} s")
-        if self._reset_ns is not None and (t_ns - self._reset_ns) * 1e-9 < 1.0:
+        if self._reset_ns is not None and (t_ns - self._reset_ns) * 1e-9 < 1.0 and not reason:
             status = Status.DEGRADED
+            reasons.append("re-converging after a reset")
         sd_h = math.sqrt(max(P[0, 0], P[1, 1]))
         sd_z = math.sqrt(P[2, 2])
         if max(sd_h, sd_z) > self.p.degraded_sd_m:
             status = Status.DEGRADED
             reasons.append(f"uncertain (sd xy {sd_h:.2f} m, z {sd_z:.2f} m)")
+        cov = P.copy()
         if self._mode is None and self.coplanar:
             status = Status.DEGRADED
             reasons.append("coplanar anchors without barometer: z weakly observable")
-        return Estimate(t_ns, self.x[:3].copy(), P.copy(), status, self.method, "; ".join(reasons))
+            cov = mirror_inflated(cov, self.x[:3], self.plane_z_m)
+        return Estimate(t_ns, self.x[:3].copy(), cov, status, self.method, "; ".join(reasons))

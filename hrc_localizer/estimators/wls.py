@@ -84,13 +84,37 @@ def linear_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, z_m: float | None) -
     return sol if np.all(np.isfinite(sol)) else None
 
 
+def mirror_inflated(cov_m2: np.ndarray, p_m: np.ndarray, plane_z_m: float) -> np.ndarray:
+    """Coplanar anchors see a tag and its mirror image in the anchor plane identically: without another
+    height source, z is only known up to that reflection, so its variance is at least the squared
+    distance to the plane."""
+    cov = cov_m2.copy()
+    cov[2, 2] = max(cov[2, 2], (p_m[2] - plane_z_m) ** 2)
+    return cov
+
+
+def start_point(anchors_m: np.ndarray, ranges_m: np.ndarray, z_m: float | None) -> np.ndarray:
+    """A Gauss-Newton starting point: the closed-form fix when the anchors determine one, else the anchor
+    centroid, moved 1 m off the anchor plane toward the room (below anchors mounted high, above anchors
+    near the floor) when z is free, because in the plane itself the z Jacobian is zero."""
+    p0 = linear_fix(anchors_m, ranges_m, z_m)
+    if p0 is not None:
+        return p0
+    p0 = anchors_m.mean(axis=0)
+    if z_m is not None:
+        p0[2] = z_m
+    else:
+        p0[2] += -1.0 if p0[2] > 1.0 else 1.0
+    return p0
+
+
 class WlsEstimator:
     method = "wls"
 
     def __init__(self, cell: Cell, max_condition: float = 1e4) -> None:
         self.cell = cell
         self.positions = {a.id: np.array(a.position_m) for a in cell.anchors}
-        self.centroid = cell.positions_m().mean(axis=0)
+        self.plane_z_m = float(cell.positions_m()[:, 2].mean())
         self.max_condition = max_condition
         self._last: np.ndarray | None = None
 
@@ -106,11 +130,9 @@ class WlsEstimator:
         ranges = np.array([o.range_m for o in obs])
         sd = np.array([o.sd_m for o in obs])
         z = h.z_m if h is not None else None
-        p0 = self._last if self._last is not None else linear_fix(anchors, ranges, z)
-        if p0 is None:
-            p0 = self.centroid.copy()
-            if z is not None:
-                p0[2] = z
+        p0 = self._last if self._last is not None else start_point(anchors, ranges, z)
+        if z is not None:
+            p0 = np.array([p0[0], p0[1], z])
         fit = gauss_newton(anchors, ranges, sd, p0, z_fixed_m=z)
         cov = fit.cov_m2
         if h is not None:
@@ -122,5 +144,6 @@ class WlsEstimator:
         if h is None and self.cell.is_coplanar():
             reasons.append("coplanar anchors without barometer: z weakly observable")
             status = Status.DEGRADED
+            cov = mirror_inflated(cov, fit.p_m, self.plane_z_m)
         self._last = fit.p_m
         return Estimate(t_ns, fit.p_m, cov, status, self.method, "; ".join(reasons))

@@ -127,9 +127,6 @@ def test_locate_unknown_method(files, capsys):
 
 
 @pytest.mark.parametrize("rate", ["-3", "abc"])
-@pytest.mark.xfail(reason="BUG: `locate --rate-hz -3` (or `abc`) raises InputError out of cli.main: the argparse type "
-                          "function `positive` raises InputError (not ArgumentTypeError/ValueError) and parse_args runs "
-                          "outside main's try, so the user sees a traceback", strict=True)
 def test_locate_bad_rate(rate, files, capsys):
     (files / "log.csv").write_text(GOOD + "\n")
     try:

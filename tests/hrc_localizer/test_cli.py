@@ -118,8 +118,6 @@ def test_help_exits_zero(sub, capsys):
     assert "usage" in capsys.readouterr().out.lower()
 
 
-@pytest.mark.xfail(reason="BUG: `hrc-localizer --help` crashes with TypeError '%c requires int or char': the evaluate "
-                          "subcommand's HELP contains '95 % covariance' and argparse %-formats help strings", strict=True)
 def test_top_level_help(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--help"])

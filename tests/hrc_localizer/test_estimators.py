@@ -158,9 +158,6 @@ def test_height_variance_never_overconfident_static_tag(imu):
 
 
 @pytest.mark.parametrize("imu", [100.0, None], ids=["imu", "no-imu"])
-@pytest.mark.xfail(reason="BUG: HeightFusion.estimate adds an EMA-lag variance (|v_z| * 0.95 s)^2 from the noise-driven "
-                          "v_z (~0.04 m/s rms) of a STATIC tag: reported variance ~1.9e-3 m^2 vs actual ~4.8e-4 m^2 "
-                          "(4x) with 1.2 Pa barometer noise", strict=True)
 def test_height_variance_consistent_static_tag(imu):
     assert 0.6 < _static_height_ratio(imu) < 1.5
 
@@ -254,8 +251,6 @@ def test_robust_ekf_large_jump_resets_and_reconverges():
     assert all(e.status is Status.OK for e in est if e.t_ns >= 14e9)
 
 
-@pytest.mark.xfail(reason="BUG: after a 1.28 m teleport at t=10 s robust-ekf keeps status 'ok' for ~1 s with a "
-                          "1.0-1.25 m error (xy cov trace 0.005-0.03 m^2) and never reports a reset", strict=True)
 def test_robust_ekf_moderate_jump_is_not_reported_ok():
     est, err = _ekf(S.PAPER_ANCHORS, S.Jump(TRAJ, 10.0, (1.0, -0.8, 0.0)))
     t = np.array([e.t_ns for e in est]) * 1e-9
@@ -263,7 +258,6 @@ def test_robust_ekf_moderate_jump_is_not_reported_ok():
     assert not bad_ok, f"ok with a large error at {bad_ok[:3]}"
 
 
-@pytest.mark.xfail(reason="BUG: ticks in the second after a reset are 'degraded' with an empty reason", strict=True)
 def test_robust_ekf_degraded_after_reset_says_why():
     est, _ = _ekf(S.PAPER_ANCHORS, S.Jump(TRAJ, 10.0, (2.0, 1.0, 0.0)))
     if not any("reset" in e.reason for e in est):
@@ -273,9 +267,6 @@ def test_robust_ekf_degraded_after_reset_says_why():
 
 
 @pytest.mark.parametrize("method", ["robust-ekf", "wls"])
-@pytest.mark.xfail(reason="BUG: coplanar anchors without barometer never give a fix (lost forever: the start "
-                          "point is the anchor centroid, in the anchor plane, where the z Jacobian is zero); "
-                          "the 'degraded: coplanar anchors without barometer' branch is unreachable", strict=True)
 def test_coplanar_without_barometer_is_degraded_with_reason(method):
     cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=None)
     est, err, _ = run(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=5.0, baro=None, seed=3, range_sd_m=0.05),
@@ -287,7 +278,8 @@ def test_coplanar_without_barometer_is_degraded_with_reason(method):
 
 
 def test_coplanar_without_barometer_never_claims_ok():
-    """What holds today: no 'ok' status and a covariance of 'anywhere' (no invented 3D fix)."""
+    """No 'ok' status, a reason, and a z variance that covers the mirror image of the fix in the anchor
+    plane (coplanar ranges cannot tell above from below)."""
     cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=None)
     for method in ("robust-ekf", "wls"):
         est, _, _ = run(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=3.0, baro=None, seed=3, range_sd_m=0.05),
@@ -295,7 +287,8 @@ def test_coplanar_without_barometer_never_claims_ok():
         for e in est:
             assert e.status is not Status.OK
             assert e.reason
-            assert e.cov_m2[2, 2] >= 1.0 or not np.all(np.isfinite(e.p_m))
+            if np.all(np.isfinite(e.p_m)):
+                assert e.cov_m2[2, 2] >= 0.99 * (e.p_m[2] - S.PAPER_BASE_HEIGHT_M) ** 2
 
 
 def test_non_coplanar_without_barometer_gives_3d_fix():

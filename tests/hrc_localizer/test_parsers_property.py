@@ -97,8 +97,6 @@ def test_with_offsets_round_trip(text, new):
             assert a.range_offset_m == pytest.approx(offsets[a.id][0], abs=5.1e-5)
 
 
-@pytest.mark.xfail(reason="BUG: Cell.to_toml does not escape control characters in the name: a cell named "
-                          "'a\\nb' (valid TOML \"a\\nb\") is written as an unloadable file", strict=True)
 def test_cell_name_with_newline_round_trips():
     text = 'name = "a\\nb"\n[anchors.A]\nposition_m = [0, 0, 1]\n[anchors.B]\nposition_m = [1, 0, 1]\n' \
            '[anchors.C]\nposition_m = [0, 1, 1]\n'
