@@ -11,6 +11,8 @@ from hrc_localizer.cell import load_cell
 from hrc_localizer.cli._common import note
 from hrc_localizer.estimators import ESTIMATORS, make_estimator
 from hrc_localizer.evaluate import Track, metrics
+from hrc_localizer.frontend import FrontendParams
+from hrc_localizer.height import HeightParams
 from hrc_localizer.pipeline import localize
 from hrc_localizer.recommended import recommended_estimator
 from hrc_localizer.sensor_log import read_sensor_log, write_sensor_log
@@ -63,6 +65,9 @@ def run(args) -> int:
         print(f"\n{name}: {len(records)} sensor records, anchors {', '.join(log.anchor_ids)}")
         print("| method                 | 3D RMSE | x | y | z | P95 | >0.3 m % | cov95 |")
         print("|---|---|---|---|---|---|---|---|")
+        plain = localize(records, cell, make_estimator("wls", cell),
+                         frontend_params=FrontendParams(height=HeightParams(dynamic=False)))
+        print(_row("plain reference", metrics(Track.from_estimates(plain), truth_t, truth_p)))
         methods = [m for m in ESTIMATORS if m not in ("lstm", "geo-lstm")]
         for method in methods:
             est = localize(records, cell, make_estimator(method, cell))
@@ -72,4 +77,5 @@ def run(args) -> int:
             est = localize(records, cell, rec)
             print(_row("recommended", metrics(Track.from_estimates(est), truth_t, truth_p)))
         print(f"recommended = {choice}")
+        print("plain reference = per-epoch 2-D Gauss-Newton at a fixed-weight (0.05) EMA barometric height")
     return 0
