@@ -1,31 +1,39 @@
 """The recommended non-learned estimator: a robust extended Kalman filter.
 
-State `[p (3), v (3), b, o_tag, o_1..o_N]`: position and velocity in the world frame (m, m/s), the barometer
-bias b (m: raw barometric height = z + b), a range offset common to every range (the tag's antenna delay,
-which drifts with temperature and orientation) and one residual range offset per anchor (m: range =
-|p - a_i| + o_tag + o_i, after the calibrated offset of the cell file is removed). The offsets are *consider* states (Schmidt-Kalman): their
-estimate stays at zero and their gain is zero, but their uncertainty (the calibration's plus an unmodelled
-systematic part, `offset_sys_sd_m`) and its correlation with the position are carried. Estimating them
-freely was tried on the real UTIL log: they absorbed NLOS and motion errors and walked 10 sigma away. They
-are what keeps the covariance honest with coplanar anchors: a common range error of 3 cm moves a tag 1 m above the anchor
-plane by about 15 cm in z, so UWB alone must not look more certain than that about z. Every range is fused at its own timestamp (asynchronous, any subset of
-anchors); every tag barometer sample is fused as a raw height (the filter models the barometer itself
-instead of using the EMA output, whose lag and correlated error a Kalman filter cannot represent); the IMU
-sets the process noise: a still tag (small gyro rate and specific-force deviation) gets a small
-acceleration noise, a moving one a large one.
+State `[p (3), v (3), b, o_tag, o_1..o_N]`: position and velocity in the world frame (m, m/s), the
+barometer bias b (m; raw barometric height = z + b), a range offset common to every range (the tag's
+antenna delay) and a residual range offset per anchor (m; range = |p - a_i| + o_tag + o_i once the cell
+file's calibrated offset is removed).
 
-Robustness, aware that NLOS errors are positive and heavy-tailed (FACTS):
-- gating on the normalised innovation e = nu / sqrt(S), asymmetric: a range far *longer* than predicted is
-  the typical NLOS case and is rejected beyond `gate_long`; a range far shorter beyond `gate_short`;
-- M-estimation inside the gate: an asymmetric Huber weight inflates the range variance by |e| / k once |e|
-  exceeds k (k smaller for long ranges), so a moderately biased range pulls less;
-- a robust start from a least-squares fix, velocity damping toward zero (a hand does not coast), and a reset
-  from a fresh least-squares fix when most ranges of the last `reset_window_s` were rejected (the
-  runaway seen on real data: rejections -> prediction only -> more rejections), reported as status.
+Measurements and process noise:
+- every range is fused at its own timestamp (asynchronous, any subset of anchors);
+- every tag barometer sample is fused as a raw height; the filter models the barometer bias itself instead
+  of using the EMA output, whose lag and correlated error a Kalman filter cannot represent; the bias random
+  walk is slow with two barometers (room drift cancels) and fast with one;
+- the IMU sets the process noise: small while still (gyro rate and specific-force deviation), large while
+  moving, and vertically in proportion to the measured vertical acceleration.
 
-Status: `lost` before the first fix and when no range was accepted for `lost_after_s`; `degraded` after a
-reset, with fewer than 3 anchors accepted recently, or when the horizontal or vertical standard deviation
-exceeds `degraded_sd_m`; the covariance is the filter's, so it grows by itself when data stop.
+The range offsets are *consider* states (Schmidt-Kalman): their estimate stays at zero and their gain is
+zero, but their uncertainty (the calibration's plus `offset_sys_sd_m`, and `tag_offset_sd_m` in common) and
+its correlation with the position are carried. With coplanar anchors a common range error of 3 cm moves a
+tag 1 m off the anchor plane by about 15 cm in z, so UWB must not look more certain than that about z.
+Estimating the offsets freely was tried on the real UTIL log: they absorbed NLOS and motion errors and
+walked 10 sigma away.
+
+Robustness, knowing that NLOS errors are positive and heavy-tailed (FACTS):
+- asymmetric gating of the normalised innovation (nominal noise): a range far longer than predicted (the
+  NLOS case) is rejected beyond `gate_long`, a range far shorter beyond `gate_short`;
+- inside the gate, an adaptive per-anchor variance (innovation-based, `nlos_tau_s`) for anchors that stay
+  biased, and an asymmetric Huber weight (k smaller for long ranges);
+- a start from a least-squares fix once the barometric height is there, velocity damping (a hand does not
+  coast), and a reset from a fresh fix when most ranges of the last `reset_window_s` were rejected (the
+  runaway seen on real data: rejections -> prediction only -> more rejections).
+
+Status: `lost` before the first fix and when no range was accepted for `lost_after_s`; `degraded` (with a
+reason) after a reset, with more than `degraded_reject_fraction` of recent ranges rejected, with fewer than
+3 anchors accepted recently, when a standard deviation exceeds `degraded_sd_m`, or with coplanar anchors and
+no barometer (z variance then covers the mirror image in the anchor plane). The covariance is the
+filter's, so it grows by itself when data stop.
 """
 from __future__ import annotations
 
