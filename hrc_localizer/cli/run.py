@@ -1,0 +1,92 @@
+"""`run`: the whole cell -- simulated devices (bytes) -> parsers -> localizer -> safety monitor -> simulated
+Panda -- on the fixed-rate loop, everything recorded to MCAP (see docs/runtime.md)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from hrc_localizer.cli._common import note, positive
+from hrc_localizer.errors import InputError
+
+COMMAND = "run"
+HELP = "run the cell on a scenario: devices -> localizer -> safety monitor -> Panda, recorded to MCAP"
+DESCRIPTION = HELP + """
+
+Simulated mode (default) runs as fast as the CPU allows on a manual clock; --realtime paces the same loop
+on the monotonic clock (1 kHz monitor, 20 Hz localizer, sleep-then-spin). The summary (JSON) has the
+INTERFACES.md keys: violations, min_separation_m, scaled_fraction, stopped_fraction, task_time_ratio,
+deadline_misses, tick_p99_us, and more. `replay RUN.mcap --check` re-runs the recording.
+"""
+
+SUMMARY_LINE_KEYS = ("violations", "min_separation_m", "scaled_fraction", "stopped_fraction", "task_time_ratio",
+                     "deadline_misses", "tick_p99_us", "estimate_rmse_m", "speedup_vs_realtime")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", required=True, help="task1|task2|task3 (drill tasks) or arm1|arm2|arm3")
+    p.add_argument("--seed", type=int, default=1, help="scenario seed (default 1)")
+    p.add_argument("--method", help="estimator (default: the recommended one); e.g. wls, lskf, robust-ekf")
+    p.add_argument("--model", help="learned model (.onnx) for learned methods")
+    p.add_argument("--cell", help="cell file (default: the paper's cell with its [robot] table)")
+    p.add_argument("--duration", type=positive, help="seconds of the scenario to run (default: all of it)")
+    p.add_argument("--realtime", action="store_true", help="pace the loop on the monotonic clock (wall time)")
+    p.add_argument("--foxglove", action="store_true",
+                   help="also serve the topics live over the Foxglove WebSocket on localhost (needs foxglove-sdk)")
+    p.add_argument("--out", required=True, help="recording RUN.mcap (rotated parts RUN-001.mcap, ... with --max-bytes)")
+    p.add_argument("--summary", help="write the safety summary JSON here")
+    p.add_argument("--max-bytes", type=int, default=0, help="rotate the recording when a part exceeds this size")
+    p.add_argument("--fault", action="append", default=[], metavar="PORT:START-END",
+                   help="silence a simulated port over a window of seconds, e.g. tag:5-7 (repeatable)")
+    p.add_argument("--no-plot", action="store_true", help="do not write the overview plot RUN.png")
+    p.add_argument("--no-scene", action="store_true", help="do not record the Foxglove display topics")
+
+
+def run(args) -> int:
+    import scenarios
+    from hrc_localizer.runtime.params import RuntimeParams
+    from hrc_localizer.runtime.session import RunOptions, run as run_session
+
+    if args.scenario not in scenarios.list_scenarios():
+        raise InputError(f"unknown scenario {args.scenario!r} (known: {', '.join(scenarios.list_scenarios())})")
+    if args.seed < 0:
+        raise InputError(f"--seed must be non-negative, got {args.seed}")
+    if args.max_bytes < 0:
+        raise InputError("--max-bytes must be >= 0")
+    if args.foxglove:
+        from hrc_localizer.runtime.foxglove_live import available
+        ok, why = available()
+        if not ok:
+            raise InputError(f"--foxglove: {why}")
+    try:
+        params = RuntimeParams(max_bytes=args.max_bytes, scene_period_ns=0 if args.no_scene else RuntimeParams().scene_period_ns)
+        from hrc_localizer.runtime.devices import Outage
+        for f in args.fault:
+            Outage.parse(f)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    opts = RunOptions(scenario=args.scenario, seed=args.seed, method=args.method, duration_s=args.duration,
+                      realtime=args.realtime, foxglove=args.foxglove, out=args.out, summary=args.summary,
+                      cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params)
+    mode = "realtime" if args.realtime else "simulated (as fast as possible)"
+    note(f"run {args.scenario} seed {args.seed}: {mode}")
+
+    def progress(t_ns, trace):
+        note(f"  t = {t_ns / 1e9:5.1f} s  scale {trace.scale[-1]:.2f} ({trace.reason[-1]})")
+
+    summary, parts = run_session(opts, note=note, progress=progress)
+    plot = None
+    if opts.plot:
+        from hrc_localizer.runtime.incident import overview_plot
+        plot = overview_plot(parts[0], Path(parts[0]).with_suffix(".png"))
+    print(json.dumps({k: summary.get(k) for k in SUMMARY_LINE_KEYS}, indent=1))
+    note(f"recording: {', '.join(str(p) for p in parts)}")
+    if args.summary:
+        note(f"summary:   {args.summary}")
+    if plot:
+        note(f"plot:      {plot}")
+    elif opts.plot:
+        note("plot:      skipped (matplotlib not installed)")
+    note(f"inspect:   hrc-localizer replay {parts[0]} --check   |   hrc-localizer replay {parts[0]} --at T")
+    return 0

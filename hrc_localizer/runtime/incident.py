@@ -1,0 +1,165 @@
+"""Incident view: what the system knew at time T (`replay RUN.mcap --at T`), and the run overview plot.
+
+Everything comes from the recording as it was logged (nothing is re-computed): the latest sensor samples
+consumed by T and their ages, the estimate and covariance, the watchdog states, the separation, S_p and
+the speed scale with its reason. The plot around T (matplotlib, imported lazily) shows distance vs S_p,
+the scale, the estimate's error against truth (simulation) and the input age.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hrc_localizer.runtime import topics as T
+from hrc_localizer.runtime.recording import read_messages
+
+_SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU}
+
+
+def load_series(path, topics=_SERIES):
+    """(RecordingInfo, {topic: [(log_time_ns, msg), ...]}) in file order."""
+    info, msgs = read_messages(path, set(topics))
+    out: dict[str, list] = {t: [] for t in topics}
+    for tp, lt, _pt, m in msgs:
+        out[tp].append((lt, m))
+    return info, out
+
+
+def _latest(series, t_ns):
+    best = None
+    for lt, m in series:
+        if lt > t_ns:
+            break
+        best = (lt, m)
+    return best
+
+
+def _fmt(x, unit="", nd=3):
+    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}f}{unit}"
+
+
+def report_at(path, t_s: float) -> tuple[str, dict]:
+    """A text report of the system state at loop time t_s (seconds) and the loaded series."""
+    info, s = load_series(path)
+    t = int(round(t_s * 1e9))
+    lines = [f"{path} at t = {t_s:.3f} s" + (" (recording truncated: read up to the last flush)" if info.truncated else "")]
+    lines.append("inputs consumed by then (value, age at T):")
+    for tp in (T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU):
+        last = _latest(s[tp], t)
+        if last is None:
+            lines.append(f"  {tp:20s} none")
+            continue
+        _lt, m = last
+        age = (t - int(m["t_ns"])) / 1e6
+        if tp == T.UWB:
+            val = ", ".join(f"{k} {_fmt(v, ' m')}" for k, v in m["ranges_m"].items())
+        elif tp == T.IMU:
+            val = "acc " + ", ".join(_fmt(v, nd=2) for v in m["acc_mps2"]) + " m/s^2"
+        else:
+            val = f"{_fmt(m['pressure_pa'], ' Pa', 2)}"
+        lines.append(f"  {tp:20s} {val}   (age {age:.1f} ms)")
+    st = _latest(s[T.STATUS], t)
+    if st:
+        m = st[1]
+        lines.append("sensor health: " + ", ".join(f"{k} {v['state']}" + (f" ({v['detail']})" if v['detail'] else "")
+                                                  for k, v in m["sensors"].items()) + f"; hand status {m['hand_status']}")
+    e = _latest(s[T.ESTIMATE], t)
+    if e:
+        m = e[1]
+        cov = np.array([np.nan if v is None else v for v in m["cov_m2"]]).reshape(3, 3)
+        sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+        lines.append(f"estimate at {m['t_ns'] / 1e9:.3f} s ({m['method']}, {m['status']}{', ' + m['reason'] if m.get('reason') else ''}): "
+                     f"p = [{', '.join(_fmt(v) for v in m['p_m'])}] m, sd = [{', '.join(_fmt(v) for v in sd)}] m, "
+                     f"newest range age {_fmt(m.get('age_ms'), ' ms', 1)}")
+        lines.append("  covariance (m^2): " + "; ".join(", ".join(f"{v:.2e}" for v in row) for row in cov))
+    tr = _latest(s[T.TRUTH], t)
+    if tr and e:
+        err = np.linalg.norm(np.array(e[1]["p_m"], float) - np.array(tr[1]["p_m"], float))
+        lines.append(f"truth: p = [{', '.join(_fmt(v) for v in tr[1]['p_m'])}] m (estimate error {err:.3f} m)")
+    sp = _latest(s[T.SEPARATION], t)
+    sc = _latest(s[T.SCALE], t)
+    if sp:
+        m = sp[1]
+        lines.append(f"separation at {m['t_ns'] / 1e9:.3f} s: distance {_fmt(m['distance_m'], ' m')}, S_p {_fmt(m['protective_distance_m'], ' m')} "
+                     f"(Z_d {_fmt(m.get('z_d_m'), ' m')}, approach {_fmt(m.get('approach_speed_mps'), ' m/s')}, "
+                     f"stop {_fmt(m.get('stop_time_s'), ' s')}), closest link {m['closest_link'] or 'n/a'}, "
+                     f"input age {_fmt(m['input_age_ms'], ' ms', 1)}")
+    if sc:
+        lines.append(f"speed scale: {sc[1]['scale']:.3f}, reason {sc[1]['reason']}")
+    return "\n".join(lines), s
+
+
+def _arr(series, *keys):
+    t = np.array([lt for lt, _ in series], dtype=np.int64) / 1e9
+    cols = []
+    for k in keys:
+        cols.append(np.array([np.nan if m.get(k) is None else m[k] for _, m in series], dtype=float))
+    return t, cols
+
+
+def plot(series, png, t_lo: float | None = None, t_hi: float | None = None, mark: float | None = None) -> Path | None:
+    """Distance vs S_p, scale, estimate error and input age over [t_lo, t_hi] (s). None without matplotlib."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    fig, ax = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
+    ts, (d, spv, age) = _arr(series[T.SEPARATION], "distance_m", "protective_distance_m", "input_age_ms")
+    tsc, (scale,) = _arr(series[T.SCALE], "scale")
+    step = max(1, len(ts) // 20000)
+    ax[0].plot(ts[::step], d[::step], label="distance (estimate)", lw=1)
+    ax[0].plot(ts[::step], spv[::step], label="S_p", lw=1)
+    ax[0].set_ylabel("m")
+    ax[0].legend(loc="upper right")
+    ax[1].plot(tsc[::step], scale[::step], lw=1, color="k")
+    ax[1].set_ylabel("speed scale")
+    ax[1].set_ylim(-0.05, 1.05)
+    ax2 = ax[1].twinx()
+    ax2.plot(ts[::step], age[::step], lw=0.6, color="tab:gray")
+    ax2.set_ylabel("input age (ms)", color="tab:gray")
+    est, truth = series[T.ESTIMATE], series[T.TRUTH]
+    if est and truth:
+        tt = np.array([m["t_ns"] for _, m in truth], float) / 1e9
+        tp = np.array([m["p_m"] for _, m in truth], float)
+        te = np.array([m["t_ns"] for _, m in est], float) / 1e9
+        pe = np.array([[np.nan if v is None else v for v in m["p_m"]] for _, m in est], float)
+        ref = np.stack([np.interp(te, tt, tp[:, i]) for i in range(3)], axis=1)
+        ax[2].plot(te, np.linalg.norm(pe - ref, axis=1), lw=1, label="3D error")
+        sd = np.array([math.sqrt(max(0.0, (m["cov_m2"][0] or 0) + (m["cov_m2"][4] or 0) + (m["cov_m2"][8] or 0)))
+                       for _, m in est])
+        ax[2].plot(te, sd, lw=1, label="sqrt(trace cov)")
+        ax[2].set_ylim(0, max(0.5, float(np.nanpercentile(np.linalg.norm(pe - ref, axis=1), 99)) * 1.2))
+        ax[2].legend(loc="upper right")
+    ax[2].set_ylabel("estimate (m)")
+    ax[2].set_xlabel("loop time (s)")
+    if t_lo is not None:
+        ax[2].set_xlim(t_lo, t_hi)
+    if mark is not None:
+        for a in ax:
+            a.axvline(mark, color="r", lw=0.8)
+    fig.tight_layout()
+    png = Path(png)
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
+def overview_plot(path, png) -> Path | None:
+    """The whole run (written next to the recording by `run`)."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return None
+    _info, s = load_series(path, {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH})
+    return plot(s, png)
+
+
+def incident(path, t_s: float, png=None, window_s: float = 5.0) -> tuple[str, Path | None]:
+    """Text report at t_s and the plot of [t_s - window_s, t_s + window_s] (default RUN-at-T.png)."""
+    text, s = report_at(path, t_s)
+    png = Path(png) if png else Path(path).with_name(f"{Path(path).stem}-at-{t_s:g}s.png")
+    return text, plot(s, png, t_s - window_s, t_s + window_s, mark=t_s)

@@ -1,0 +1,174 @@
+"""The deterministic fixed-rate cell loop: one thread, absolute deadlines, the same code in simulated
+and realtime mode (only the injected clock and pacer differ).
+
+Schedule (loop time t = 0 at the start; P = monitor period, 1 ms; L = localizer period, 50 ms):
+
+    for each 1 kHz deadline k * P:
+        pacer.wait_until(k * P); now = clock.now_ns()
+        if now - k * P >= P: the deadline(s) passed -> skip to the latest one, count the skipped ticks
+        monitor tick at t = now: robot.read_state -> MonitorStage.tick -> robot.command
+        if a localizer deadline j * L + phase <= k * P is due: localizer tick at t = now (skipped ones counted):
+            devices.poll(now) -> LocalizerStage.capture (raw -> parse -> front end) -> LocalizerStage.tick
+        display slot (k % (scene period / P) == scene slot): foxglove scene + transforms
+        flush slot: Recorder.tick(now) (flush at least once a second of loop time, rotate)
+
+The monitor runs before the localizer in a shared slot so the 1 kHz tick is never delayed by the 20 Hz work
+(it uses the estimate of the previous localizer tick, at most one tick older). Missed deadlines are
+skipped, never burst; their counts go to `/runtime/status` and the summary. In simulated mode the pacer
+moves a ManualClock, so every tick lands exactly on its deadline and nothing is ever missed.
+
+`LoopTrace` keeps what the summary needs (per monitor tick: time, scale, reason, joint state; truth; tick
+durations) in memory.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hrc_localizer.runtime import topics as T
+
+
+@dataclass
+class LoopTrace:
+    """Per-run record for the summary. Durations are wall nanoseconds (time.perf_counter_ns)."""
+
+    t_ns: list[int] = field(default_factory=list)
+    scale: list[float] = field(default_factory=list)
+    reason: list[str] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)
+    dq: list[np.ndarray] = field(default_factory=list)
+    ddq: list[np.ndarray] = field(default_factory=list)
+    est_t_ns: list[int] = field(default_factory=list)
+    est_p: list[np.ndarray] = field(default_factory=list)
+    est_cov: list[np.ndarray] = field(default_factory=list)
+    est_status: list[str] = field(default_factory=list)
+    truth_t_ns: list[int] = field(default_factory=list)
+    truth_p: list[tuple] = field(default_factory=list)
+    sep_d: list[float] = field(default_factory=list)
+    sep_sp: list[float] = field(default_factory=list)
+    localizer_tick_ns: list[int] = field(default_factory=list)
+    monitor_tick_ns: list[int] = field(default_factory=list)
+    scene_ns: list[int] = field(default_factory=list)
+    lateness_ns: list[int] = field(default_factory=list)
+    misses: dict[str, int] = field(default_factory=lambda: {"monitor": 0, "localizer": 0})
+    wall_s: float = 0.0
+    loop_ns: int = 0
+
+
+class CellLoop:
+    """Wires devices -> LocalizerStage -> MonitorStage -> robot port, everything through `recorder`.
+
+    clock: the loop clock (ManualClock in simulated mode, LoopClock(MonotonicClock) live); pacer: its pacer;
+    devices: `SimulatedDevices` / `LiveDevices`; robot: a robot port; scene: optional `SceneBuilder`;
+    duration_ns: loop time to run."""
+
+    def __init__(self, *, clock, pacer, devices, localizer, monitor, robot, recorder, params, duration_ns: int,
+                 scene=None, trace: LoopTrace | None = None, on_progress=None) -> None:
+        self.clock, self.pacer, self.devices = clock, pacer, devices
+        self.localizer, self.monitor, self.robot = localizer, monitor, robot
+        self.recorder, self.p, self.scene = recorder, params, scene
+        self.duration_ns = int(duration_ns)
+        self.trace = trace or LoopTrace()
+        self.on_progress = on_progress
+        self._stop = False
+
+    def stop(self) -> None:
+        """Ask the loop to end after the current tick (signal handlers, live runs)."""
+        self._stop = True
+
+    def run(self) -> LoopTrace:
+        from robot_bridge.records import JointCommand
+
+        p, tr, rec = self.p, self.trace, self.recorder
+        P, L = p.monitor_period_ns, p.localizer_period_ns
+        loc_every = L // P
+        phase = p.localizer_phase_ns
+        scene_every = p.scene_period_ns // P if (self.scene is not None and p.scene_period_ns) else 0
+        scene_slot = (p.scene_slot_ns // P) % scene_every if scene_every else 0
+        flush_slot = (scene_slot + 1) % loc_every
+        n_ticks = self.duration_ns // P
+        clock, pacer, robot = self.clock, self.pacer, self.robot
+        loc, mon, devices = self.localizer, self.monitor, self.devices
+        perf = time.perf_counter_ns
+        misses, late_count = tr.misses, {"monitor": 0}
+        next_loc = 0  # index of the next localizer deadline (in localizer periods)
+        wall0 = perf()
+        k = 0
+        progress_every = max(1, 10_000_000_000 // P)
+        while k < n_ticks and not self._stop:
+            deadline = k * P
+            pacer.wait_until(deadline)
+            now = clock.now_ns()
+            lateness = now - deadline
+            if lateness >= P:  # missed: skip to the latest passed deadline, never burst
+                skip = lateness // P
+                misses["monitor"] += skip
+                k += skip
+                if k >= n_ticks:
+                    break
+                deadline = k * P
+                lateness = now - deadline
+            if pacer.realtime:
+                tr.lateness_ns.append(lateness)
+                if lateness > P // 2:
+                    late_count["monitor"] += 1
+
+            # --- 1 kHz safety tick --------------------------------------------------------------------------
+            w0 = perf()
+            js = robot.read_state()
+            cmd = mon.tick(now, js, loc.hand)
+            if cmd is None:  # scripted arm: the port ignores commands but keeps its cycle
+                cmd = JointCommand(now, js.q_rad, js.dq_radps, np.zeros(7), "scripted")
+            robot.command(cmd)
+            w1 = perf()
+            tr.monitor_tick_ns.append(w1 - w0)
+            dec, sep = mon.decision, mon.separation
+            tr.t_ns.append(now)
+            tr.scale.append(dec.scale)
+            tr.reason.append(dec.reason)
+            tr.q.append(js.q_rad)
+            tr.dq.append(js.dq_radps)
+            tr.ddq.append(js.ddq_radps2)
+            tr.sep_d.append(sep.distance_m)
+            tr.sep_sp.append(sep.protective_distance_m)
+
+            # --- 20 Hz localisation tick ------------------------------------------------------------------
+            j = (deadline - phase) // L
+            if deadline >= phase and j >= next_loc:
+                if j > next_loc:  # localizer deadlines that passed inside skipped monitor ticks
+                    misses["localizer"] += j - next_loc
+                next_loc = j + 1
+                w2 = perf()
+                caps, statuses = devices.poll(now)
+                for st in statuses:
+                    loc.source_status(st)
+                for cap in caps:
+                    loc.capture(now, cap)
+                for truth in devices.poll_truth(now):
+                    rec.write(T.TRUTH, now, truth.t_ns, T.truth_msg(truth))
+                    tr.truth_t_ns.append(truth.t_ns)
+                    tr.truth_p.append(truth.p_m)
+                loc.tick(now, misses, late_count)
+                tr.localizer_tick_ns.append(perf() - w2)
+                e = loc.estimate
+                tr.est_t_ns.append(now)
+                tr.est_p.append(e.p_m)
+                tr.est_cov.append(e.cov_m2)
+                tr.est_status.append(loc.hand.status)
+
+            # --- display and flush slots (never in the same millisecond as the localizer tick) ------------
+            slot = (k - phase // P) % loc_every
+            if scene_every and (k - phase // P) % scene_every == scene_slot and loc.hand is not None:
+                w3 = perf()
+                self.scene.publish(now, loc, mon, js)
+                tr.scene_ns.append(perf() - w3)
+            if slot == flush_slot:
+                rec.tick(now)
+            if self.on_progress is not None and k % progress_every == 0 and k:
+                self.on_progress(now, tr)
+            k += 1
+        tr.wall_s = (perf() - wall0) / 1e9
+        tr.loop_ns = min(k, n_ticks) * P
+        return tr

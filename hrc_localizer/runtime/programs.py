@@ -1,0 +1,116 @@
+"""Robot programs for `run`: which joint motion the Panda performs in each scenario.
+
+Two kinds (data in `runtime/data/robot_programs.toml`):
+
+* a waypoint cycle (`pick_and_place`), played by robot_bridge's `TrajectoryPlayer` at the safety
+  monitor's speed scale and repeated until the run ends (`CyclicProgram`);
+* `scenario`: the arm scenarios' own joint trajectory (the tag rides on the end effector), played
+  open-loop by `ScriptedPanda` (a robot port) at the loop's time; there is no human, so the monitor's scale
+  is computed and recorded but not applied (the summary says so).
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+DATA = Path(__file__).resolve().parent / "data" / "robot_programs.toml"
+
+
+@dataclass(frozen=True, eq=False)
+class Program:
+    """name; kind "cycle" or "scenario"; cycle_rad (N, 7) for cycles (None for "scenario")."""
+
+    name: str
+    kind: str
+    cycle_rad: np.ndarray | None
+    description: str = ""
+
+
+def load_programs(path: Path = DATA) -> tuple[dict[str, Program], dict[str, str]]:
+    """(program name -> Program, scenario name -> program name)."""
+    doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    progs = {"scenario": Program("scenario", "scenario", None, "the scenario's own joint trajectory (open loop)")}
+    for name, t in doc.get("programs", {}).items():
+        cyc = np.deg2rad(np.asarray(t["cycle_deg"], dtype=float))
+        if cyc.ndim != 2 or cyc.shape[1] != 7 or len(cyc) < 2:
+            raise ValueError(f"{path}: programs.{name}.cycle_deg must be N >= 2 rows of 7 joint angles")
+        progs[name] = Program(name, "cycle", cyc, t.get("description", ""))
+    return progs, dict(doc.get("scenarios", {}))
+
+
+def program_for(scenario: str) -> Program:
+    progs, by_scn = load_programs()
+    return progs[by_scn.get(scenario, "pick_and_place")]
+
+
+class CyclicProgram:
+    """Repeats a waypoint cycle with a fresh `TrajectoryPlayer` per cycle (each starts and ends at rest at
+    the cycle's first/last waypoint, which must be the same pose). `cycles_done` counts completed cycles,
+    `cycle_end_ns` their end times; `step(t_ns, decision)` is the player's step."""
+
+    def __init__(self, panda, cycle_rad: np.ndarray, player_params=None) -> None:
+        from robot_bridge.trajectory import PlayerParams, TrajectoryPlayer
+        if not np.allclose(cycle_rad[0], cycle_rad[-1]):
+            raise ValueError("a repeated cycle must end where it starts")
+        self._make = lambda: TrajectoryPlayer(panda, cycle_rad, player_params or PlayerParams())
+        self.player = self._make()
+        self.cycles_done = 0
+        self.cycle_end_ns: list[int] = []
+
+    def nominal_velocity_radps(self) -> np.ndarray:
+        return self.player.nominal_velocity_radps()
+
+    def step(self, t_ns: int, decision):
+        cmd = self.player.step(t_ns, decision)
+        if cmd.mode == "done":
+            self.cycles_done += 1
+            self.cycle_end_ns.append(int(t_ns))
+            last_scale = decision
+            self.player = self._make()
+            # the new player starts at rest where the old one ended; the first step keeps the heartbeat
+            self.player.step(t_ns, last_scale)
+        return cmd
+
+
+def nominal_cycle_s(panda, cycle_rad: np.ndarray, period_ns: int = 1_000_000, limit_s: float = 600.0) -> float:
+    """Time of one cycle at scale 1 from rest (the "without human" task time), seconds."""
+    from robot_bridge.trajectory import TrajectoryPlayer
+    p = TrajectoryPlayer(panda, cycle_rad)
+    t = 0
+    while t < limit_s * 1e9:
+        if p.step(t, 1.0).mode == "done":
+            return t / 1e9
+        t += period_ns
+    raise ValueError("cycle does not finish")
+
+
+class ScriptedPanda:
+    """A robot port whose arm follows a recorded joint trajectory (t_s (J,), q_rad (J, 7)): linear
+    interpolation of q, dq the segment slope, ddq 0. Commands are accepted and ignored (counted): the arm
+    scenarios' motion is the scenario's, not the monitor's. Time advances `cycle_ns` per command from `t0_ns`,
+    as in robot_bridge's SimulatedPanda."""
+
+    def __init__(self, t_s: np.ndarray, q_rad: np.ndarray, t0_ns: int = 0, cycle_ns: int = 1_000_000) -> None:
+        self._t = np.asarray(t_s, dtype=float)
+        self._q = np.asarray(q_rad, dtype=float)
+        self._t_ns = int(t0_ns)
+        self.cycle_ns = int(cycle_ns)
+        self.commands = 0
+        self.faults: list[str] = []
+
+    def read_state(self):
+        from robot_bridge.records import JointState
+        t = self._t_ns * 1e-9
+        i = int(np.clip(np.searchsorted(self._t, t, side="right") - 1, 0, len(self._t) - 2))
+        dt = self._t[i + 1] - self._t[i]
+        f = min(max((t - self._t[i]) / dt, 0.0), 1.0)
+        q = self._q[i] + f * (self._q[i + 1] - self._q[i])
+        dq = (self._q[i + 1] - self._q[i]) / dt if 0.0 < t < self._t[-1] else np.zeros(7)
+        return JointState(self._t_ns, q, dq, np.zeros(7))
+
+    def command(self, cmd) -> None:
+        self.commands += 1
+        self._t_ns += self.cycle_ns

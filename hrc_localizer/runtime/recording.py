@@ -1,0 +1,236 @@
+"""MCAP recording of a cell run: the writer (`Recorder`) and a crash-tolerant reader (`read_recording`).
+
+Writer. One channel per topic (JSON + JSON Schema, see `topics`), registered on first use. Messages are
+written in the order the pipeline consumed them (ARCHITECTURE.md: log where data is consumed), with
+`log_time` = consumption time on the loop clock and `publish_time` = the source's own time (rosbag2
+convention). Metadata records: `cell` (key `toml`: the cell file text the run used), `build` (package
+version, model sha256s), `config` (key `json`: runtime parameters, scenario, method, robot program).
+The writer uses LZ4 chunks of `chunk_bytes` and `flush()` (mcap >= 1.5) at least every
+`flush_period_ns` of loop time: a run killed with SIGKILL leaves a file readable up to its last flush.
+With `max_bytes` the recording rotates at a flush into parts `RUN.mcap`, `RUN-001.mcap`, ... each a
+complete MCAP with its own metadata (plus `part`: index and first log time).
+
+Reader. `iter_recording(path)` walks the records linearly (mcap's `StreamReader`, no index needed), in
+file order, across rotated parts; a truncated tail ends the iteration and sets `truncated`. Plain
+`mcap.reader.make_reader` also reads finished files; nothing here is needed to read a recording.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+from hrc_localizer.runtime import topics as T
+
+PART_RE = re.compile(r"-(\d{3})$")
+
+
+def part_path(first: Path, index: int) -> Path:
+    """Path of rotated part `index` (0 is the first file itself)."""
+    return first if index == 0 else first.with_name(f"{first.stem}-{index:03d}{first.suffix}")
+
+
+def part_paths(first: str | os.PathLike[str]) -> list[Path]:
+    """The existing parts of a recording, in order, starting with `first`."""
+    first = Path(first)
+    out = [first]
+    i = 1
+    while part_path(first, i).exists():
+        out.append(part_path(first, i))
+        i += 1
+    return out
+
+
+class Recorder:
+    """Writes one recording (possibly several rotated parts).
+
+    `write(topic, log_time_ns, publish_time_ns, msg)` with msg a dict (JSON-encoded here) or bytes already
+    encoded; `tick(t_ns)` flushes (and rotates) when due, call it at tick boundaries; `close()` finishes.
+    `sinks`: extra callables `(topic, schema_name, schema_json, log_time_ns, data)` (the live Foxglove view).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, Mapping[str, str]], *,
+                 flush_period_ns: int = 1_000_000_000, max_bytes: int = 0, chunk_bytes: int = 256 * 1024,
+                 sinks: tuple[Callable[..., None], ...] = ()) -> None:
+        self.first = Path(path)
+        self.first.parent.mkdir(parents=True, exist_ok=True)
+        for old in part_paths(self.first)[1:]:  # stale parts of an earlier run must not be read as ours
+            old.unlink()
+        self.metadata = {k: dict(v) for k, v in metadata.items()}
+        self.flush_period_ns = int(flush_period_ns)
+        self.max_bytes = int(max_bytes)
+        self.chunk_bytes = int(chunk_bytes)
+        self.sinks = sinks
+        self.parts: list[Path] = []
+        self.messages = 0
+        self.flushes = 0
+        self._last_flush_ns: int | None = None
+        self._open(0, None)
+
+    # -- parts -------------------------------------------------------------------------------------------
+    def _open(self, index: int, first_log_time: int | None) -> None:
+        from mcap.writer import CompressionType, Writer
+        path = part_path(self.first, index)
+        self._f = open(path, "wb")
+        self._w = Writer(self._f, chunk_size=self.chunk_bytes, compression=CompressionType.LZ4)
+        self._w.start(profile="", library="hrc-localizer runtime")
+        for name, data in self.metadata.items():
+            self._w.add_metadata(name, data)
+        self._w.add_metadata("part", {"index": str(index),
+                                      "first_log_time_ns": "" if first_log_time is None else str(first_log_time)})
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self.parts.append(path)
+        self._w.flush()
+
+    def _channel(self, topic: str) -> int:
+        ch = self._channels.get(topic)
+        if ch is None:
+            name, schema = T.schema_for(topic)
+            sid = self._schemas.get(name)
+            if sid is None:
+                sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
+                self._schemas[name] = sid
+            ch = self._w.register_channel(topic, "json", sid)
+            self._channels[topic] = ch
+        return ch
+
+    # -- writing ------------------------------------------------------------------------------------------
+    def write(self, topic: str, log_time_ns: int, publish_time_ns: int, msg: Mapping[str, Any] | bytes) -> None:
+        data = msg if isinstance(msg, bytes) else T.encode(msg)
+        self._w.add_message(self._channel(topic), int(log_time_ns), data, int(publish_time_ns))
+        self.messages += 1
+        for sink in self.sinks:
+            sink(topic, int(log_time_ns), data)
+
+    def tick(self, t_ns: int) -> bool:
+        """At a tick boundary: flush if `flush_period_ns` of loop time passed (rotate if the part is too
+        big). Returns True when it flushed."""
+        if self._last_flush_ns is None:
+            self._last_flush_ns = t_ns
+            return False
+        if t_ns - self._last_flush_ns < self.flush_period_ns:
+            return False
+        self.flush()
+        self._last_flush_ns = t_ns
+        if self.max_bytes and self._f.tell() >= self.max_bytes:
+            self._w.finish()
+            self._f.close()
+            self._open(len(self.parts), t_ns)
+        return True
+
+    def flush(self) -> None:
+        self._w.flush()
+        self.flushes += 1
+
+    def close(self) -> None:
+        if self._f.closed:
+            return
+        self._w.finish()
+        self._f.close()
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --- reading --------------------------------------------------------------------------------------------
+
+@dataclass
+class RecordingInfo:
+    """What a linear read found: metadata (of the first part), parts read, and whether it ended early."""
+
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    parts: list[Path] = field(default_factory=list)
+    truncated: bool = False
+    truncation_detail: str = ""
+    messages: int = 0
+
+    def cell_toml(self) -> str:
+        try:
+            return self.metadata["cell"]["toml"]
+        except KeyError:
+            raise ValueError("recording has no 'cell' metadata (key 'toml')") from None
+
+    def config(self) -> dict[str, Any]:
+        c = self.metadata.get("config", {}).get("json")
+        return json.loads(c) if c else {}
+
+
+def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = None,
+                   topics: set[str] | None = None) -> Iterator[tuple[str, int, int, bytes]]:
+    """(topic, log_time_ns, publish_time_ns, data) of every message, in file order, across parts.
+    `info` (optional) is filled with metadata, parts and truncation. Stops quietly at a truncated tail."""
+    from mcap.records import Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    info = info if info is not None else RecordingInfo()
+    for k, part in enumerate(part_paths(path)):
+        info.parts.append(part)
+        channels: dict[int, str] = {}
+        with open(part, "rb") as f:
+            reader = StreamReader(f, validate_crcs=False)
+            it = reader.records
+            while True:
+                try:
+                    rec = next(it)
+                except StopIteration:
+                    break
+                except Exception as exc:  # noqa: BLE001 - any decoding failure of the tail is a truncation
+                    info.truncated = True
+                    info.truncation_detail = f"{part.name}: {type(exc).__name__}: {exc}"[:200]
+                    break
+                if isinstance(rec, Message):
+                    topic = channels.get(rec.channel_id)
+                    if topic is not None and (topics is None or topic in topics):
+                        info.messages += 1
+                        yield topic, rec.log_time, rec.publish_time, rec.data
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec.topic
+                elif isinstance(rec, Metadata) and k == 0:
+                    info.metadata[rec.name] = dict(rec.metadata)
+        if info.truncated:
+            return
+
+
+def read_messages(path: str | os.PathLike[str], topics: set[str] | None = None
+                  ) -> tuple[RecordingInfo, list[tuple[str, int, int, dict]]]:
+    """All (topic, log_time, publish_time, decoded JSON) messages in file order plus the `RecordingInfo`."""
+    info = RecordingInfo()
+    out = [(tp, lt, pt, json.loads(d)) for tp, lt, pt, d in iter_recording(path, info, topics)]
+    return info, out
+
+
+def read_recording_as_log(path: str | os.PathLike[str], cell):
+    """A recording as a `SensorLog` for `locate`/`evaluate`: the parsed sensor records exactly as the
+    runtime consumed them (`/sensors/*`, receive times) and `/truth/hand` when present."""
+    from firmware_io.records import BaroSample, ImuSample, RangeFrame, TruthSample
+    from hrc_localizer.errors import InputError
+    from hrc_localizer.sensor_log import SensorLog
+
+    wanted = set(T.SENSOR_TOPICS) | {T.TRUTH}
+    try:
+        info, msgs = read_messages(path, wanted)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read MCAP recording: {exc}", file=path) from None
+    except Exception as exc:  # noqa: BLE001 - a file that is not MCAP at all
+        raise InputError(f"not an MCAP recording ({type(exc).__name__}: {exc})", file=path) from None
+    records = []
+    for topic, _lt, _pt, m in msgs:
+        records.append(TruthSample(int(m["t_ns"]), tuple(m["p_m"])) if topic == T.TRUTH else T.record_from_msg(topic, m))
+    # the CSV pipeline expects non-decreasing time; consumption order already is, keep it stable
+    records.sort(key=lambda r: r.t_ns)
+    ids = set(cell.anchor_ids)
+    seen = {a for r in records if isinstance(r, RangeFrame) for a in r.ranges_m}
+    if not seen & ids:
+        raise InputError("recording has no UWB ranges of this cell's anchors", file=path)
+    return SensorLog(path=str(path), records=tuple(records), anchor_ids=tuple(a for a in cell.anchor_ids if a in seen),
+                     ignored_columns=tuple(sorted(seen - ids)),
+                     has_tag_baro=any(isinstance(r, BaroSample) and r.location == "tag" for r in records),
+                     has_base_baro=any(isinstance(r, BaroSample) and r.location == "base" for r in records),
+                     has_imu=any(isinstance(r, ImuSample) for r in records))

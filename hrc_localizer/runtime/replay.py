@@ -1,0 +1,193 @@
+"""Replay: re-run the pipeline on a recording's inputs and compare every output with the recorded one.
+
+The recording is read linearly in file order (= the order the loop consumed and produced data), across
+rotated parts and up to the last flush of a truncated file. Inputs drive the same stage objects `run`
+used (`stages.LocalizerStage`, `stages.MonitorStage`, rebuilt by `session.build_pipeline` from the `cell`
+and `config` metadata):
+
+    /raw/<port>          bytes -> parsers -> front end (as consumed)        input
+    /sensors/*           parsed records                                     output when raw bytes exist, else input
+    /localizer/estimate  marks a 20 Hz tick at its log_time: tick, compare  output (estimate, /runtime/status)
+    /robot/joint_state   the robot's state at a 1 kHz tick (log_time)       input -> monitor tick, program step
+    /safety/separation, /safety/scale                                       output
+    /truth/hand, /viz/*  passed through, not compared
+
+Deterministic estimators are compared exactly (the JSON values, i.e. bit-identical floats); learned ones
+(ONNX Runtime: not bit-exact across builds, FACTS) within `learned_tolerance_m` on every number of the
+estimate and everything downstream. `/runtime/status` is compared without its timing fields (deadline
+misses, late ticks), which depend on the machine, not on the data.
+"""
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter, defaultdict, deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hrc_localizer.runtime import topics as T
+from hrc_localizer.runtime.recording import RecordingInfo, iter_recording
+
+TIMING_FIELDS = ("deadline_misses", "late_ticks")
+COMPARED = {T.ESTIMATE, T.STATUS, T.SEPARATION, T.SCALE, T.JOINT_STATE, *T.SENSOR_TOPICS}
+
+
+@dataclass
+class ReplayResult:
+    """Counts per topic of compared messages and mismatches, with the first few differences."""
+
+    compared: Counter = field(default_factory=Counter)
+    mismatched: Counter = field(default_factory=Counter)
+    examples: list[str] = field(default_factory=list)
+    missing: Counter = field(default_factory=Counter)     # recorded outputs the replay did not produce
+    extra: Counter = field(default_factory=Counter)       # replayed outputs absent from the recording
+    info: RecordingInfo | None = None
+    tolerance: float = 0.0
+    ticks: Counter = field(default_factory=Counter)
+    exact: Counter = field(default_factory=Counter)       # bit-identical messages (also under a tolerance)
+
+    @property
+    def ok(self) -> bool:
+        return not (sum(self.mismatched.values()) or sum(self.missing.values()) or sum(self.extra.values()))
+
+    def report(self) -> str:
+        n = sum(self.compared.values())
+        how = "exactly" if self.tolerance == 0 else f"within {self.tolerance:g} (learned estimator)"
+        lines = [f"replayed {self.ticks['localizer']} localizer ticks and {self.ticks['monitor']} monitor ticks; "
+                 f"compared {n} messages on {len(self.compared)} topics {how}"]
+        if self.info is not None and self.info.truncated:
+            lines.append(f"recording truncated (read up to the last flush): {self.info.truncation_detail}")
+        for tp in sorted(self.compared):
+            bad = self.mismatched[tp]
+            lines.append(f"  {tp:22s} {self.compared[tp]:7d} compared, {self.exact[tp]:7d} bit-identical, {bad} different")
+        for tp, k in sorted(self.missing.items()):
+            lines.append(f"  {tp}: {k} recorded messages were not reproduced")
+        for tp, k in sorted(self.extra.items()):
+            lines.append(f"  {tp}: {k} replayed messages are not in the recording")
+        lines += ["  first differences:"] + [f"    {e}" for e in self.examples[:8]] if self.examples else []
+        lines.append("replay check: " + ("PASS" if self.ok else "FAIL"))
+        return "\n".join(lines)
+
+
+def _close(a, b, tol: float) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k], tol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y, tol) for x, y in zip(a, b))
+    if isinstance(a, float) or isinstance(b, float):
+        if a is None or b is None or isinstance(a, str) or isinstance(b, str):
+            return a == b
+        return math.isclose(float(a), float(b), rel_tol=tol, abs_tol=tol)
+    return a == b
+
+
+def _strip_timing(msg: dict) -> dict:
+    return {k: v for k, v in msg.items() if k not in TIMING_FIELDS}
+
+
+def _diff(a, b, path="") -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            if k not in a or k not in b:
+                return f"{path}.{k}: present only in {'recorded' if k in a else 'replayed'}"
+            if a[k] != b[k]:
+                return _diff(a[k], b[k], f"{path}.{k}")
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            if x != y:
+                return _diff(x, y, f"{path}[{i}]")
+    return f"{path}: recorded {a!r} replayed {b!r}"
+
+
+def replay(path, out: str | None = None, note=None) -> ReplayResult:
+    """Re-run the recording at `path` (first part); optionally write the replayed run to `out`."""
+    from robot_bridge.records import JointState
+    from hrc_localizer.cell import parse_cell
+    from hrc_localizer.runtime.params import RuntimeParams
+    from hrc_localizer.runtime.recording import Recorder
+    from hrc_localizer.runtime.session import build_pipeline
+
+    info = RecordingInfo()
+    msgs = iter_recording(path, info)
+    first = next(msgs, None)  # reading the first message also reads the metadata before it
+    res = ReplayResult(info=info)
+    if not info.metadata.get("cell"):
+        raise ValueError(f"{path}: no 'cell' metadata: not a recording of this runtime")
+    config = info.config()
+    if not config:
+        raise ValueError(f"{path}: no 'config' metadata: cannot rebuild the pipeline")
+    cell = parse_cell(info.cell_toml(), source=f"<cell of {path}>")
+    params = RuntimeParams.from_dict(config.get("runtime", {}))
+    res.tolerance = 0.0 if config.get("deterministic", True) else float(config.get("learned_tolerance_m", 1e-5))
+    produced: dict[str, deque] = defaultdict(deque)
+    writer = Recorder(out, {**info.metadata, "replay": {"of": str(path)}}, flush_period_ns=params.flush_period_ns) if out else None
+
+    def emit(topic, log_time, publish_time, msg):
+        if writer is not None:
+            writer.write(topic, log_time, publish_time, msg)
+        if topic in COMPARED:
+            produced[topic].append(json.loads(T.encode(msg)))
+
+    localizer, mon, _program, _panda, _desc = build_pipeline(cell, config, emit, params)
+    has_raw = bool(config.get("devices"))
+    tol = res.tolerance
+
+    def compare(topic, recorded):
+        q = produced[topic]
+        if not q:
+            res.missing[topic] += 1
+            return
+        mine = q.popleft()
+        if topic == T.STATUS:
+            recorded, mine = _strip_timing(recorded), _strip_timing(mine)
+        res.compared[topic] += 1
+        exact = recorded == mine
+        res.exact[topic] += exact
+        same = exact or (tol > 0 and _close(recorded, mine, tol))
+        if not same:
+            res.mismatched[topic] += 1
+            if len(res.examples) < 20:
+                res.examples.append(f"{topic} t_ns={recorded.get('t_ns')}: {_diff(recorded, mine)}")
+
+    def messages():
+        if first is not None:
+            yield first
+        yield from msgs
+
+    for topic, log_time, publish_time, data in messages():
+        m = json.loads(data)
+        if topic.startswith(T.RAW_PREFIX):
+            localizer.capture(log_time, T.raw_from_msg(m))
+        elif topic in T.SENSOR_TOPICS:
+            if has_raw:
+                compare(topic, m)
+            else:
+                localizer.record(log_time, T.record_from_msg(topic, m))
+        elif topic == T.ESTIMATE:
+            localizer.tick(log_time)
+            res.ticks["localizer"] += 1
+            compare(topic, m)
+        elif topic == T.STATUS:
+            compare(topic, m)
+        elif topic == T.JOINT_STATE:
+            dd = m.get("ddq_radps2")
+            js = JointState(int(m["t_ns"]), np.array(m["q_rad"], float), np.array(m["dq_radps"], float),
+                            None if dd is None else np.array(dd, float))
+            mon.tick(log_time, js, localizer.hand)
+            res.ticks["monitor"] += 1
+            compare(topic, m)
+        elif topic in (T.SEPARATION, T.SCALE):
+            compare(topic, m)
+        elif writer is not None:  # truth, display: passed through
+            writer.write(topic, log_time, publish_time, data)
+        if writer is not None:
+            writer.tick(log_time)
+    if writer is not None:
+        writer.close()
+    for topic, q in produced.items():
+        # a truncated recording may end inside a tick: what that tick produced has no recorded twin
+        if q and not (info.truncated and len(q) <= 2):
+            res.extra[topic] += len(q)
+    return res

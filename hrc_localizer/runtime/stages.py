@@ -1,0 +1,164 @@
+"""The two stages of the cell loop, shared by `run` and `replay` (so replay re-executes the same code).
+
+`LocalizerStage` (20 Hz): device bytes -> firmware_io parsers -> watchdog + front end -> estimator ->
+`Estimate` -> `HandObservation` for the monitor. `MonitorStage` (1 kHz): joint state + hand observation
+-> `SafetyMonitor.tick` (the one speed-scale authority) -> robot program step -> joint command.
+
+Both stages report what they consume and produce through `emit(topic, log_time_ns, publish_time_ns, msg)`
+in pipeline order: the recorder in `run`, the comparator in `replay`. Neither reads a clock: the loop passes
+`t_ns`.
+
+Hand observation policy (status is an output, it drives the safety policy):
+* position/covariance: the estimate's; a `lost` estimate without a finite position keeps the last finite
+  one (the monitor answers `hand_lost` with scale 0, never "no human");
+* `age_ns`: tick time minus the newest accepted UWB range (the only absolute xy information); never seen
+  -> 10 s, so the monitor sees it stale;
+* status: the estimator's word, made worse by the watchdog: UWB stale or disconnected -> `lost`; IMU or a
+  barometer stale/disconnected, or UWB `rate_low` -> at least `degraded` (the monitor caps the scale).
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from firmware_io.capture import CaptureRecord
+from firmware_io.config import DeviceConfig
+from firmware_io.errors import ParseErrorEvent
+from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorStatus
+from firmware_io.watchdog import Watchdog, WatchdogParams, sensor_key
+from hrc_localizer.runtime import topics as T
+
+Emit = Callable[[str, int, int, dict], None]
+NEVER_AGE_NS = 10_000_000_000
+_SEVERITY = {"ok": 0, "degraded": 1, "lost": 2}
+
+# which watchdog streams a device protocol carries
+_STREAMS = {"tag": ("uwb", "imu", "baro_tag"), "base": ("baro_base",), "nlink": ("uwb",), "dwm1001-lec": ("uwb",),
+            "trek1000": ("uwb",), "jy901": ("imu",)}
+
+
+def device_streams(cfg: DeviceConfig) -> tuple[str, ...]:
+    if cfg.protocol == "ms5611":
+        return (f"baro_{cfg.location or 'tag'}",)
+    return _STREAMS.get(cfg.protocol, ())
+
+
+def watchdog_for(configs: Sequence[DeviceConfig], params) -> Watchdog:
+    """One watchdog entry per stream the devices carry (staleness limits from RuntimeParams)."""
+    stale = {"uwb": params.uwb_stale_ns, "imu": params.imu_stale_ns, "baro_tag": params.baro_stale_ns,
+             "baro_base": params.baro_stale_ns}
+    streams = sorted({s for c in configs for s in device_streams(c)})
+    trek = any(c.protocol == "trek1000" for c in configs)  # its range counter wraps at 256
+    return Watchdog({s: WatchdogParams(stale_after_ns=stale[s], seq_modulus=256 if (s == "uwb" and trek) else 65536)
+                     for s in streams})
+
+
+class LocalizerStage:
+    """Parsing, health and localisation. `hand` is the latest `HandObservation` (None before the first tick)."""
+
+    def __init__(self, cell, estimator, device_configs: Sequence[DeviceConfig], params, emit: Emit) -> None:
+        from firmware_io.sources import DeviceDecoder
+        from hrc_localizer.frontend import Frontend
+
+        self.cell = cell
+        self.estimator = estimator
+        self.configs = {c.name: c for c in device_configs}
+        self.decoder = DeviceDecoder(device_configs)
+        self.frontend = Frontend(cell)
+        self.watchdog = watchdog_for(device_configs, params)
+        self.emit = emit
+        self.hand = None
+        self.estimate = None
+        self.statuses: list[SensorStatus] = []
+        self.parse_errors = 0
+        self._last_range_ns: int | None = None
+        self._last_p = None
+
+    # -- inputs -----------------------------------------------------------------------------------------
+    def capture(self, t_ns: int, cap: CaptureRecord) -> None:
+        """One chunk of device bytes consumed at loop time `t_ns`: log it, parse it, feed the records."""
+        self.emit(T.RAW_PREFIX + cap.port, t_ns, cap.t_ns, T.raw_msg(cap))
+        for _dev, item in self.decoder.ingest(cap):
+            if isinstance(item, ParseErrorEvent):
+                self.parse_errors += 1
+            else:
+                self.record(t_ns, item)
+
+    def record(self, t_ns: int, rec) -> None:
+        """One parsed sensor record consumed at `t_ns` (also the entry point for recordings without bytes)."""
+        topic = T.sensor_topic(rec)
+        if topic is None:
+            return  # e.g. an MS5611 PROM: parser-internal
+        self.emit(topic, t_ns, rec.t_ns, T.sensor_msg(topic, rec))
+        key = sensor_key(rec)
+        if key in self.watchdog.params:
+            self.watchdog.observe_record(rec, key)
+        if isinstance(rec, RangeFrame) and rec.ranges_m:
+            self._last_range_ns = rec.t_ns if self._last_range_ns is None else max(self._last_range_ns, rec.t_ns)
+        self.frontend.feed(rec)
+
+    def source_status(self, st: SensorStatus) -> None:
+        """A source's connect/disconnect word about a device: applies to every stream the device carries."""
+        cfg = self.configs.get(st.sensor)
+        for stream in device_streams(cfg) if cfg else ():
+            if stream in self.watchdog.params:
+                self.watchdog.set_connected(stream, st.state != "disconnected", st.detail)
+
+    # -- the 20 Hz tick ---------------------------------------------------------------------------------------
+    def tick(self, t_ns: int, misses: dict | None = None, late: dict | None = None) -> None:
+        from robot_bridge.records import HandObservation
+
+        statuses = self.watchdog.check(t_ns)
+        self.statuses = statuses
+        for st in statuses:
+            self.frontend.feed(st)
+        inputs = self.frontend.tick(t_ns)
+        est = self.estimator.step(inputs)
+        self.estimate = est
+        newest = self._last_range_ns
+        age_ns = NEVER_AGE_NS if newest is None else max(0, t_ns - newest)
+        status = str(est.status)
+        state = {s.sensor: s.state for s in statuses}
+        if state.get("uwb") in ("stale", "disconnected"):
+            status = "lost"
+        elif status == "ok" and (any(state.get(k) in ("stale", "disconnected") for k in ("imu", "baro_tag", "baro_base"))
+                                 or state.get("uwb") == "rate_low"):
+            status = "degraded"
+        p = np.asarray(est.p_m, dtype=float)
+        if np.isfinite(p).all():
+            self._last_p = p
+        elif self._last_p is not None:
+            p = self._last_p
+        else:
+            p = self.cell.positions_m().mean(axis=0)
+        self.hand = HandObservation(t_ns, p, est.cov_m2, age_ns=age_ns, status=status)
+        self.emit(T.ESTIMATE, t_ns, t_ns, T.estimate_msg(est, age_ns))
+        self.emit(T.STATUS, t_ns, t_ns, {
+            "t_ns": t_ns, "hand_status": status, "parse_errors": self.parse_errors,
+            "sensors": {s.sensor: {"state": s.state, "detail": s.detail, "age_ms": T.num(s.age_ms)} for s in statuses},
+            "deadline_misses": dict(misses or {}), "late_ticks": dict(late or {})})
+
+
+class MonitorStage:
+    """The 1 kHz safety tick. `program` is a `CyclicProgram` (the monitor's scale drives it) or None (the arm
+    follows a scripted trajectory; the scale is computed and recorded but not applied)."""
+
+    def __init__(self, monitor, program, emit: Emit) -> None:
+        self.monitor = monitor
+        self.program = program
+        self.emit = emit
+        self.decision = None
+        self.separation = None
+
+    def tick(self, t_ns: int, js, hand):
+        """Returns the joint command for the robot (None in scripted mode)."""
+        self.emit(T.JOINT_STATE, t_ns, js.t_ns, T.joint_state_msg(js))
+        nominal = self.program.nominal_velocity_radps() if self.program is not None else None
+        dec, sep = self.monitor.tick(t_ns, hand, js, nominal)
+        self.decision, self.separation = dec, sep
+        self.emit(T.SEPARATION, t_ns, t_ns, sep.to_message())
+        self.emit(T.SCALE, t_ns, t_ns, dec.to_message())
+        if self.program is None:
+            return None
+        return self.program.step(t_ns, dec)

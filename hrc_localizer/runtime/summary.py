@@ -1,0 +1,147 @@
+"""The safety summary of a run (`run --summary S.json`, INTERFACES.md section 4).
+
+Contract keys:
+    violations        monitor ticks at which the robot was moving (max |dq| > MOVING_RADPS) and the TRUE hand
+                      (simulator truth, interpolated to the tick) was closer to the robot capsules than the
+                      protective distance S_p for the robot's actual state with no position uncertainty
+                      (Z_d = 0: v_h (T_r + T_s) + v_r T_r + S_s + C + Z_r). A robot at rest cannot violate SSM.
+                      null for the arm scenarios (the tag rides on the robot: there is no human).
+    min_separation_m  minimum true hand-sphere-to-capsule distance over the run (null for arm scenarios)
+    scaled_fraction   fraction of monitor ticks with 0 < scale < 1
+    stopped_fraction  fraction of monitor ticks with scale == 0
+    task_time_ratio   time to complete the robot's work with the human present / without: (end time of
+                      the last completed cycle) / (completed cycles x nominal cycle time at scale 1); null
+                      when no cycle completed (then `task_time_ratio_lower_bound` = run time / nominal cycle)
+    deadline_misses   missed 1 kHz + 20 Hz deadlines (skipped ticks); per loop in `deadline_misses_by_loop`
+    tick_p99_us       p99 wall time of one whole 20 Hz localisation tick including logging (us)
+Additions: per-reason scale fractions, estimate accuracy against truth, monitor tick p99, speed-up over
+real time, realtime lateness, robot faults, cycles.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+
+MOVING_RADPS = 1e-3
+BOUND_M = 2.5  # no S_p with the Panda's limits exceeds this: skip the stop simulation beyond it
+
+
+def _pct(x, q) -> float | None:
+    x = np.asarray(x, dtype=float)
+    return float(np.percentile(x, q)) if len(x) else None
+
+
+def _interp_truth(t_ns: np.ndarray, truth_t: np.ndarray, truth_p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Truth interpolated to `t_ns` and a mask of times inside the truth's span."""
+    inside = (t_ns >= truth_t[0]) & (t_ns <= truth_t[-1])
+    p = np.stack([np.interp(t_ns, truth_t, truth_p[:, i]) for i in range(3)], axis=1)
+    return p, inside
+
+
+def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) -> dict:
+    """Violations and minimum true separation (see module doc)."""
+    from robot_bridge.separation import SeparationQuery
+    from robot_bridge.ssm import protective_distance_m
+    from robot_bridge.stopping import StopPlanner
+
+    query = SeparationQuery(panda, monitor_params.hand_radius_m, "capsules")
+    stops = StopPlanner(panda)
+    hand, inside = _interp_truth(t_ns, truth_t, truth_p)
+    moving = np.abs(dq).max(axis=1) > MOVING_RADPS
+    d_min, n_viol, first = math.inf, 0, None
+    worst = None
+    for i in np.flatnonzero(inside):
+        c = query.compute(q[i], hand[i])
+        d = c.distance_m
+        if d < d_min:
+            d_min = d
+        if not moving[i] or d >= BOUND_M:
+            continue
+        stop = stops.simulate(q[i], dq[i], ddq[i])
+        v_r = float(c.approach_row @ dq[i])
+        s_s = max(0.0, float(c.approach_row @ stop.travel_rad)) if stop.ok else 0.0
+        t_s = stop.duration_s if stop.ok else 0.5
+        s_p = protective_distance_m(v_r, t_s, s_s, 0.0, ssm)
+        if d < s_p:
+            n_viol += 1
+            if first is None:
+                first = int(t_ns[i])
+            if worst is None or s_p - d > worst[1]:
+                worst = (int(t_ns[i]), s_p - d)
+    return {"violations": n_viol, "min_separation_m": None if not math.isfinite(d_min) else float(d_min),
+            "first_violation_t_s": None if first is None else first / 1e9,
+            "worst_violation": None if worst is None else {"t_s": worst[0] / 1e9, "shortfall_m": worst[1]},
+            "moving_fraction": float(moving.mean()) if len(moving) else 0.0}
+
+
+def accuracy(est_t, est_p, est_status, truth_t, truth_p, skip_s: float = 1.0) -> dict:
+    """3D error of the estimates against interpolated truth (ticks with a finite estimate, after skip_s)."""
+    est_t = np.asarray(est_t, dtype=np.int64)
+    p = np.asarray(est_p, dtype=float).reshape(-1, 3)
+    if not len(est_t) or not len(truth_t):
+        return {}
+    tp, inside = _interp_truth(est_t, truth_t, truth_p)
+    ok = inside & np.isfinite(p).all(axis=1) & (est_t >= est_t[0] + skip_s * 1e9)
+    err = np.linalg.norm(p[ok] - tp[ok], axis=1)
+    st = Counter(est_status)
+    n = max(len(est_status), 1)
+    return {"estimate_rmse_m": float(np.sqrt(np.mean(err ** 2))) if len(err) else None,
+            "estimate_p95_m": _pct(err, 95), "estimate_max_m": float(err.max()) if len(err) else None,
+            "hand_status_fractions": {k: v / n for k, v in sorted(st.items())}}
+
+
+def summarize(trace, *, panda, monitor, program, nominal_cycle_s: float | None, scripted: bool,
+              meta: dict, robot_faults: int = 0) -> dict:
+    """The summary dict of one run (see module doc)."""
+    s = np.asarray(trace.scale, dtype=float)
+    n = max(len(s), 1)
+    reasons = Counter(trace.reason)
+    out: dict = dict(meta)
+    truth_t = np.asarray(trace.truth_t_ns, dtype=np.int64)
+    truth_p = np.asarray(trace.truth_p, dtype=float).reshape(-1, 3)
+    t_ns = np.asarray(trace.t_ns, dtype=np.int64)
+    if scripted or not len(truth_t):
+        out.update({"violations": None, "min_separation_m": None,
+                    "safety_note": "arm scenario: the tag rides on the end effector, there is no human; the monitor's "
+                                   "scale is computed and recorded but not applied" if scripted else "no truth"})
+    else:
+        zeros = np.zeros((len(t_ns), 7))
+        ddq = np.array([z if z is not None else np.zeros(7) for z in trace.ddq]) if trace.ddq else zeros
+        out.update(true_safety(panda, monitor.ssm, monitor.params, t_ns, np.asarray(trace.q), np.asarray(trace.dq),
+                               ddq, truth_t, truth_p))
+    out["scaled_fraction"] = float(np.mean((s > 0) & (s < 1))) if len(s) else 0.0
+    out["stopped_fraction"] = float(np.mean(s <= 0)) if len(s) else 0.0
+    out["clear_fraction"] = float(np.mean(s >= 1)) if len(s) else 0.0
+    out["mean_scale"] = float(s.mean()) if len(s) else 0.0
+    out["scale_reasons"] = {k: v / n for k, v in sorted(reasons.items(), key=lambda kv: -kv[1])}
+    loop_s = trace.loop_ns / 1e9
+    if program is not None and nominal_cycle_s:
+        done = program.cycles_done
+        out["cycles_completed"] = done
+        out["nominal_cycle_s"] = nominal_cycle_s
+        if done:
+            out["task_time_ratio"] = (program.cycle_end_ns[-1] / 1e9) / (done * nominal_cycle_s)
+        else:
+            out["task_time_ratio"] = None
+            out["task_time_ratio_lower_bound"] = loop_s / nominal_cycle_s
+    else:
+        out["task_time_ratio"] = None
+    out["deadline_misses"] = int(sum(trace.misses.values()))
+    out["deadline_misses_by_loop"] = dict(trace.misses)
+    n_mon = trace.loop_ns // 1_000_000
+    out["missed_monitor_fraction"] = trace.misses["monitor"] / n_mon if n_mon else 0.0
+    out["tick_p99_us"] = None if not trace.localizer_tick_ns else _pct(trace.localizer_tick_ns, 99) / 1e3
+    out["tick_median_us"] = None if not trace.localizer_tick_ns else _pct(trace.localizer_tick_ns, 50) / 1e3
+    out["monitor_tick_p99_us"] = None if not trace.monitor_tick_ns else _pct(trace.monitor_tick_ns, 99) / 1e3
+    out["scene_p99_us"] = None if not trace.scene_ns else _pct(trace.scene_ns, 99) / 1e3
+    if trace.lateness_ns:
+        out["lateness_us"] = {"p50": _pct(trace.lateness_ns, 50) / 1e3, "p99": _pct(trace.lateness_ns, 99) / 1e3,
+                              "max": max(trace.lateness_ns) / 1e3}
+    out["loop_s"] = loop_s
+    out["wall_s"] = trace.wall_s
+    out["speedup_vs_realtime"] = loop_s / trace.wall_s if trace.wall_s > 0 else None
+    out["robot_faults"] = robot_faults
+    out.update(accuracy(trace.est_t_ns, trace.est_p, trace.est_status, truth_t, truth_p))
+    return out

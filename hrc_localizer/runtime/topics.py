@@ -1,0 +1,209 @@
+"""MCAP topics of a cell recording (INTERFACES.md section 5): names, JSON schemas and message builders.
+
+Every channel is JSON (`message_encoding = "json"`) described by a JSON Schema (`schema encoding =
+"jsonschema"`), so any tool reads a recording without this package. Message builders return plain dicts;
+`encode` turns one into compact JSON bytes (NaN/inf become null: JSON has no NaN).
+
+Contract topics (fields in INTERFACES.md; extra fields are additions, never renames):
+
+    /sensors/uwb          t_ns, ranges_m {anchor: m}, rssi_dbm {anchor: dBm}, seq
+    /sensors/baro_tag     t_ns, pressure_pa, temp_c, seq          (and /sensors/baro_base)
+    /sensors/imu          t_ns, acc_mps2 [3], gyro_radps [3] | null, quat_wxyz [4] | null, seq
+    /localizer/estimate   t_ns, method, p_m [3], cov_m2 [9, row-major], status, reason, age_ms
+    /robot/joint_state    t_ns, q_rad [7], dq_radps [7], ddq_radps2 [7] | null
+    /safety/separation    t_ns, distance_m, protective_distance_m, closest_link, input_age_ms (+ robot_bridge extras)
+    /safety/scale         t_ns, scale (0..1), reason
+    /truth/hand           t_ns, p_m [3]                             (simulation only)
+
+Runtime topics: `/runtime/status` (sensor health from the watchdog, hand status given to the monitor, parse
+errors, missed deadlines), `/raw/<port>` (every chunk of device bytes as read: t_ns, port, seq, data_b64).
+Display topics (Foxglove): `/viz/scene` (`foxglove.SceneUpdate`), `/viz/tf` (`foxglove.FrameTransform`).
+"""
+from __future__ import annotations
+
+import base64
+import json
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+UWB = "/sensors/uwb"
+BARO_TAG = "/sensors/baro_tag"
+BARO_BASE = "/sensors/baro_base"
+IMU = "/sensors/imu"
+ESTIMATE = "/localizer/estimate"
+JOINT_STATE = "/robot/joint_state"
+SEPARATION = "/safety/separation"
+SCALE = "/safety/scale"
+TRUTH = "/truth/hand"
+STATUS = "/runtime/status"
+RAW_PREFIX = "/raw/"
+SCENE = "/viz/scene"
+TF = "/viz/tf"
+
+SENSOR_TOPICS = (UWB, BARO_TAG, BARO_BASE, IMU)
+
+_DUMPS = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
+def encode(msg: Mapping[str, Any]) -> bytes:
+    """Compact JSON bytes of one message (raises ValueError on NaN: use `num`/`nums` for such fields)."""
+    return _DUMPS(msg).encode()
+
+
+def num(x: float | None) -> float | None:
+    """A JSON-safe float: non-finite -> None."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def nums(a) -> list:
+    """A JSON-safe list of floats (non-finite entries -> None)."""
+    arr = np.asarray(a, dtype=float).ravel()
+    if np.isfinite(arr).all():
+        return arr.tolist()
+    return [v if math.isfinite(v) else None for v in arr.tolist()]
+
+
+# --- message builders ---------------------------------------------------------------------------------
+
+def uwb_msg(r) -> dict:
+    return {"t_ns": r.t_ns, "ranges_m": {k: num(v) for k, v in r.ranges_m.items()},
+            "rssi_dbm": {k: num(v) for k, v in r.rssi_dbm.items()}, "seq": r.seq}
+
+
+def baro_msg(b) -> dict:
+    return {"t_ns": b.t_ns, "pressure_pa": num(b.pressure_pa), "temp_c": num(b.temp_c), "seq": b.seq}
+
+
+def imu_msg(s) -> dict:
+    return {"t_ns": s.t_ns, "acc_mps2": nums(s.acc_mps2),
+            "gyro_radps": None if s.gyro_radps is None else nums(s.gyro_radps),
+            "quat_wxyz": None if s.quat_wxyz is None else nums(s.quat_wxyz), "seq": s.seq}
+
+
+def estimate_msg(e, age_ns: int | None) -> dict:
+    return {"t_ns": int(e.t_ns), "method": e.method, "p_m": nums(e.p_m), "cov_m2": nums(e.cov_m2),
+            "status": str(e.status), "reason": e.reason, "age_ms": None if age_ns is None else age_ns / 1e6}
+
+
+def joint_state_msg(js) -> dict:
+    return {"t_ns": int(js.t_ns), "q_rad": nums(js.q_rad), "dq_radps": nums(js.dq_radps),
+            "ddq_radps2": None if js.ddq_radps2 is None else nums(js.ddq_radps2)}
+
+
+def truth_msg(t) -> dict:
+    return {"t_ns": t.t_ns, "p_m": nums(t.p_m)}
+
+
+def raw_msg(rec) -> dict:
+    return {"t_ns": rec.t_ns, "port": rec.port, "seq": rec.seq, "data_b64": base64.b64encode(rec.data).decode()}
+
+
+def raw_from_msg(msg: Mapping[str, Any]):
+    """The `firmware_io.capture.CaptureRecord` of a `/raw/<port>` message."""
+    from firmware_io.capture import CaptureRecord
+    return CaptureRecord(int(msg["t_ns"]), str(msg["port"]), int(msg["seq"]), base64.b64decode(msg["data_b64"]))
+
+
+def sensor_topic(record) -> str | None:
+    """The topic of a parsed firmware_io record (None for records that are not logged as sensors)."""
+    from firmware_io.records import BaroSample, ImuSample, RangeFrame
+    if isinstance(record, RangeFrame):
+        return UWB
+    if isinstance(record, BaroSample):
+        return BARO_TAG if record.location == "tag" else BARO_BASE
+    if isinstance(record, ImuSample):
+        return IMU
+    return None
+
+
+def sensor_msg(topic: str, record) -> dict:
+    if topic == UWB:
+        return uwb_msg(record)
+    if topic == IMU:
+        return imu_msg(record)
+    return baro_msg(record)
+
+
+def record_from_msg(topic: str, msg: Mapping[str, Any]):
+    """Inverse of `sensor_msg`: a firmware_io record (for recordings without raw bytes)."""
+    from firmware_io.records import BaroSample, ImuSample, RangeFrame
+    if topic == UWB:
+        return RangeFrame(int(msg["t_ns"]), {k: float("nan") if v is None else v for k, v in msg["ranges_m"].items()},
+                          {k: v for k, v in (msg.get("rssi_dbm") or {}).items() if v is not None}, msg.get("seq"))
+    if topic == IMU:
+        g, q = msg.get("gyro_radps"), msg.get("quat_wxyz")
+        return ImuSample(int(msg["t_ns"]), tuple(msg["acc_mps2"]), None if g is None else tuple(g),
+                         None if q is None else tuple(q), msg.get("seq"))
+    return BaroSample(int(msg["t_ns"]), "tag" if topic == BARO_TAG else "base", msg["pressure_pa"], msg.get("temp_c"),
+                      msg.get("seq"))
+
+
+# --- JSON schemas ---------------------------------------------------------------------------------------
+
+_N = {"type": ["number", "null"]}
+_I = {"type": "integer"}
+_S = {"type": "string"}
+
+
+def _arr(n: int | None = None, nullable: bool = False) -> dict:
+    s: dict = {"type": ["array", "null"] if nullable else "array", "items": _N}
+    if n is not None:
+        s["minItems"] = s["maxItems"] = n
+    return s
+
+
+def _obj(title: str, props: dict, required: tuple[str, ...] = ("t_ns",), description: str = "") -> dict:
+    return {"title": title, "description": description, "type": "object", "properties": props,
+            "required": list(required)}
+
+
+_MAP = {"type": "object", "additionalProperties": _N}
+SCHEMAS: dict[str, tuple[str, dict]] = {
+    UWB: ("hrc.UwbRanges", _obj("hrc.UwbRanges", {"t_ns": _I, "ranges_m": _MAP, "rssi_dbm": _MAP, "seq": {"type": ["integer", "null"]}},
+                                ("t_ns", "ranges_m"), "raw UWB ranges (m) per anchor id; t_ns receive time")),
+    BARO_TAG: ("hrc.Barometer", _obj("hrc.Barometer", {"t_ns": _I, "pressure_pa": _N, "temp_c": _N, "seq": {"type": ["integer", "null"]}},
+                                     ("t_ns", "pressure_pa"), "barometer sample: pressure Pa, temperature deg C")),
+    IMU: ("hrc.Imu", _obj("hrc.Imu", {"t_ns": _I, "acc_mps2": _arr(3), "gyro_radps": _arr(3, True),
+                                      "quat_wxyz": _arr(4, True), "seq": {"type": ["integer", "null"]}},
+                          ("t_ns", "acc_mps2"), "IMU specific force m/s^2 (sensor frame), rate rad/s, attitude")),
+    ESTIMATE: ("hrc.Estimate", _obj("hrc.Estimate", {"t_ns": _I, "method": _S, "p_m": _arr(3), "cov_m2": _arr(9),
+                                                     "status": _S, "reason": _S, "age_ms": _N},
+                                    ("t_ns", "method", "p_m", "cov_m2", "status"),
+                                    "hand position (world, m) and covariance (m^2, row-major) at tick t_ns")),
+    JOINT_STATE: ("hrc.JointState", _obj("hrc.JointState", {"t_ns": _I, "q_rad": _arr(7), "dq_radps": _arr(7),
+                                                            "ddq_radps2": _arr(7, True)},
+                                         ("t_ns", "q_rad", "dq_radps"), "Panda joint state from the robot port")),
+    SEPARATION: ("hrc.Separation", _obj("hrc.Separation", {
+        "t_ns": _I, "distance_m": _N, "protective_distance_m": _N, "closest_link": _S, "input_age_ms": _N,
+        "approach_speed_mps": _N, "stop_time_s": _N, "stop_distance_m": _N, "z_d_m": _N},
+        ("t_ns", "distance_m", "protective_distance_m", "closest_link", "input_age_ms"),
+        "hand-to-robot distance and ISO/TS 15066 protective distance S_p (m)")),
+    SCALE: ("hrc.SpeedScale", _obj("hrc.SpeedScale", {"t_ns": _I, "scale": {"type": "number", "minimum": 0, "maximum": 1},
+                                                      "reason": _S}, ("t_ns", "scale", "reason"),
+                                   "the one speed scale (fraction of nominal speed) and the factor that set it")),
+    TRUTH: ("hrc.Truth", _obj("hrc.Truth", {"t_ns": _I, "p_m": _arr(3)}, ("t_ns", "p_m"),
+                              "simulator ground truth of the tag (world, m)")),
+    STATUS: ("hrc.RuntimeStatus", _obj("hrc.RuntimeStatus", {
+        "t_ns": _I, "sensors": {"type": "object"}, "hand_status": _S, "parse_errors": _I,
+        "deadline_misses": {"type": "object"}, "late_ticks": {"type": "object"}},
+        ("t_ns", "sensors", "hand_status"), "health: watchdog states, hand status given to the monitor, misses")),
+}
+SCHEMAS[BARO_BASE] = SCHEMAS[BARO_TAG]
+RAW_SCHEMA = ("hrc.RawChunk", _obj("hrc.RawChunk", {"t_ns": _I, "port": _S, "seq": _I, "data_b64": _S},
+                                   ("t_ns", "port", "seq", "data_b64"), "one read of device bytes, base64"))
+
+
+def schema_for(topic: str) -> tuple[str, dict]:
+    if topic.startswith(RAW_PREFIX):
+        return RAW_SCHEMA
+    if topic in SCHEMAS:
+        return SCHEMAS[topic]
+    from hrc_localizer.runtime import scene
+    if topic in scene.SCHEMAS:
+        return scene.SCHEMAS[topic]
+    raise KeyError(f"no schema for topic {topic!r}")
