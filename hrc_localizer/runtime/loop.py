@@ -6,7 +6,7 @@ Schedule (loop time t = 0 at the start; P = monitor period, 1 ms; L = localizer 
     for each 1 kHz deadline k * P:
         pacer.wait_until(k * P); now = clock.now_ns()
         if now - k * P >= P: the deadline(s) passed -> skip to the latest one, count the skipped ticks
-        monitor tick at t = now: robot.read_state -> MonitorStage.tick -> robot.command
+        monitor tick at t = k * P (the robot's cycle grid): robot.read_state -> MonitorStage.tick -> command
         if a localizer deadline j * L + phase <= k * P is due: localizer tick at t = now (skipped ones counted):
             devices.poll(now) -> LocalizerStage.capture (raw -> parse -> front end) -> LocalizerStage.tick
         display slot (k % (scene period / P) == scene slot): foxglove scene + transforms
@@ -116,16 +116,18 @@ class CellLoop:
                     late_count["monitor"] += 1
 
             # --- 1 kHz safety tick --------------------------------------------------------------------------
+            # (at the scheduled time: the robot's cycle is the deadline grid; jitter must not reach the
+            # trajectory, whose finite differences the robot checks)
             w0 = perf()
             js = robot.read_state()
-            cmd = mon.tick(now, js, loc.hand)
+            cmd = mon.tick(deadline, js, loc.hand)
             if cmd is None:  # scripted arm: the port ignores commands but keeps its cycle
-                cmd = JointCommand(now, js.q_rad, js.dq_radps, np.zeros(7), "scripted")
+                cmd = JointCommand(deadline, js.q_rad, js.dq_radps, np.zeros(7), "scripted")
             robot.command(cmd)
             w1 = perf()
             tr.monitor_tick_ns.append(w1 - w0)
             dec, sep = mon.decision, mon.separation
-            tr.t_ns.append(now)
+            tr.t_ns.append(deadline)
             tr.scale.append(dec.scale)
             tr.reason.append(dec.reason)
             tr.q.append(js.q_rad)

@@ -46,6 +46,7 @@ class ReplayResult:
     info: RecordingInfo | None = None
     tolerance: float = 0.0
     ticks: Counter = field(default_factory=Counter)
+    code_changed: bool = False
     exact: Counter = field(default_factory=Counter)       # bit-identical messages (also under a tolerance)
 
     @property
@@ -59,6 +60,9 @@ class ReplayResult:
                  f"compared {n} messages on {len(self.compared)} topics {how}"]
         if self.info is not None and self.info.truncated:
             lines.append(f"recording truncated (read up to the last flush): {self.info.truncation_detail}")
+        if self.code_changed:
+            lines.append("note: the source code differs from the build that made this recording (build.source_sha256): "
+                         "differences can come from code changes, not only from non-reproducibility")
         for tp in sorted(self.compared):
             bad = self.mismatched[tp]
             lines.append(f"  {tp:22s} {self.compared[tp]:7d} compared, {self.exact[tp]:7d} bit-identical, {bad} different")
@@ -119,6 +123,9 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
     if not config:
         raise ValueError(f"{path}: no 'config' metadata: cannot rebuild the pipeline")
     cell = parse_cell(info.cell_toml(), source=f"<cell of {path}>")
+    from hrc_localizer.runtime.session import source_sha256
+    recorded_src = info.metadata.get("build", {}).get("source_sha256")
+    res.code_changed = bool(recorded_src) and recorded_src != source_sha256()
     params = RuntimeParams.from_dict(config.get("runtime", {}))
     res.tolerance = 0.0 if config.get("deterministic", True) else float(config.get("learned_tolerance_m", 1e-5))
     produced: dict[str, deque] = defaultdict(deque)

@@ -49,10 +49,24 @@ def build_metadata(cell_toml: str, config: dict, estimator) -> dict[str, dict[st
     from hrc_localizer import __version__
     models = model_hashes(estimator)
     build = {"package": "hrc-localizer", "version": __version__, "python": platform.python_version(),
-             "numpy": np.__version__, "models": json.dumps(models, sort_keys=True)}
+             "numpy": np.__version__, "models": json.dumps(models, sort_keys=True), "source_sha256": source_sha256()}
     for kind, sha in models.items():
         build[f"model_sha256.{kind}"] = sha
     return {"cell": {"toml": cell_toml}, "build": build, "config": {"json": dumps(config)}}
+
+
+def source_sha256() -> str:
+    """sha256 over the Python sources of the four packages (path + content, sorted): replay uses it to tell a
+    code change from a reproducibility problem."""
+    import hashlib
+    import importlib
+    h = hashlib.sha256()
+    for pkg in ("firmware_io", "robot_bridge", "scenarios", "hrc_localizer"):
+        root = Path(importlib.import_module(pkg).__file__).resolve().parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root.parent)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def model_hashes(estimator) -> dict[str, str]:
@@ -128,7 +142,8 @@ def build_pipeline(cell, config: dict, emit: Callable, params: RuntimeParams):
     return localizer, MonitorStage(monitor, program, emit), program, panda, desc
 
 
-def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None) -> tuple[dict, list[Path]]:
+def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, trace_out: list | None = None,
+        summarize_run: bool = True) -> tuple[dict, list[Path]]:
     """Run one scenario end to end. Returns (summary, recording parts). `progress(t_ns, trace)` is called
     every 10 s of loop time."""
     import scenarios
@@ -204,6 +219,10 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None) ->
         recorder.close()
         if live is not None:
             live.close()
+    if trace_out is not None:
+        trace_out.append(trace)
+    if not summarize_run:
+        return {}, recorder.parts
     nominal = nominal_cycle_s(panda, prog.cycle_rad) if prog.kind == "cycle" else None
     meta = {"scenario": opts.scenario, "seed": opts.seed, "method": est.method, "estimator": desc,
             "mode": config["mode"], "recording": [str(p) for p in recorder.parts]}
