@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from firmware_io.records import BaroSample, ImuSample, RangeFrame
-from hrc_localizer.estimate import Status
+from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.estimators import ESTIMATORS, make_estimator
 from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.height import HeightFusion
@@ -308,3 +308,52 @@ def test_impossible_ranges_rejected_by_frontend():
     for method in METHODS:
         est = localize(merged, cell, make_estimator(method, cell))
         assert np.max(S.position_errors(est[2:], traj)) < 1e-6
+
+
+class _BiasedLearned:
+    """A stand-in for a learned model outside its training distribution: confidently 0.6 m off in x."""
+
+    method = "biased"
+
+    def __init__(self, traj) -> None:
+        self.traj = traj
+
+    def step(self, inputs):
+        p = self.traj.position(inputs.t_ns * 1e-9) + np.array([0.6, 0.0, 0.0])
+        return Estimate(inputs.t_ns, p, np.eye(3) * 0.05 ** 2, Status.OK, self.method)
+
+
+def test_learned_fusion_guard_keeps_a_biased_model_out():
+    """A confidently biased learned output must not drag the filter: the guarded fusion stays as good as
+    the filter alone, while the same fusion with a 99.9 % gate and no health check is pulled away."""
+    from hrc_localizer.estimators.fused import EkfWithLearned
+    cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=S.PAPER_BASE_HEIGHT_M)
+    recs = S.generate(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=20.0, seed=12, range_sd_m=0.05, baro_sd_pa=1.0))
+    truth = S.truth_arrays(recs)
+
+    def rmse(est):
+        return metrics(Track.from_estimates(localize(S.sensor_records(recs), cell, est)), *truth)["rmse_3d_m"]
+
+    alone = rmse(make_estimator("robust-ekf", cell))
+    guarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ)))
+    unguarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ),
+                                    learned_cov_inflation=1.0, gate_chi2=1e9, max_reject_fraction=1.0))
+    assert guarded < 1.2 * alone
+    assert unguarded > 2.0 * alone  # the guard is what keeps it out
+
+
+def test_recommended_survives_an_out_of_distribution_learned_model():
+    """The shipped Geo-LSTM was trained on the drill tasks and arm trajectories; on a circle through the
+    middle of the cell its output is off. Fused without a guard, it once dragged the filter 1.7 m away:
+    the recommended estimator must stay as good as the filter alone."""
+    from hrc_localizer.recommended import recommended_estimator
+    cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=S.PAPER_BASE_HEIGHT_M)
+    rec, choice = recommended_estimator(cell)
+    if "geo-lstm" not in choice:
+        pytest.skip(f"no shipped Geo-LSTM for the paper cell ({choice})")
+    recs = S.generate(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=10.0, seed=12, range_sd_m=0.05, baro_sd_pa=1.0))
+    truth = S.truth_arrays(recs)
+    fused = metrics(Track.from_estimates(localize(S.sensor_records(recs), cell, rec)), *truth)
+    alone = metrics(Track.from_estimates(localize(S.sensor_records(recs), cell, make_estimator("robust-ekf", cell))), *truth)
+    assert fused["rmse_3d_m"] < 0.15
+    assert fused["rmse_3d_m"] < 1.2 * alone["rmse_3d_m"]
