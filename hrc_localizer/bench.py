@@ -146,8 +146,11 @@ def localizer_stages() -> tuple[dict[str, list[int]], str]:
     cell, records, source = bench_data()
     tick_inputs = list(ticks([r for r in records if not isinstance(r, TruthSample)], Frontend(cell)))
     stages: dict[str, list[int]] = {"height": _height_durations(cell, records)}
-    for stage, method in (("sgl", "sgl"), ("wls", "wls"), ("lskf", "lskf"), ("recommended", "robust-ekf")):
-        est = make_estimator(method, cell)
+    from hrc_localizer.recommended import recommended_estimator
+    estimators = {stage: make_estimator(method, cell)
+                  for stage, method in (("sgl", "sgl"), ("wls", "wls"), ("lskf", "lskf"), ("robust_ekf", "robust-ekf"))}
+    estimators["recommended"] = recommended_estimator(cell)[0]  # what `locate` runs by default
+    for stage, est in estimators.items():
         stages[stage] = _time_sequence(est.step, tick_inputs)
     stages["tick_localizer"] = _tick_with_logging(cell, records)
     return stages, source
