@@ -2,7 +2,7 @@
 state as a 3D position measurement, guarded.
 
 The network sees the same ranges the filter already used, so its errors are correlated with the filter's:
-its covariance is inflated by `learned_cov_inflation` (3) before fusion. A network outside its training
+its covariance is inflated by `learned_cov_inflation` (4) before fusion. A network outside its training
 distribution (a trajectory unlike the training tasks) must not drag the filter away from its ranges (with a
 99.9 % gate it did: 1.7 m off on a synthetic circle, rejecting its own ranges and accepting more of the
 biased output), so the output is fused only when it lies inside the 95 % gate of the filter's prediction
@@ -19,7 +19,7 @@ from hrc_localizer.frontend import TickInputs
 
 
 class EkfWithLearned:
-    def __init__(self, ekf: RobustEkf, learned, learned_cov_inflation: float = 3.0, gate_chi2: float = 7.81,
+    def __init__(self, ekf: RobustEkf, learned, learned_cov_inflation: float = 4.0, gate_chi2: float = 7.81,
                  max_reject_fraction: float = 0.15) -> None:
         self.ekf = ekf
         self.learned = learned
