@@ -2,7 +2,9 @@
 state as a 3D position measurement, guarded.
 
 The network sees the same ranges the filter already used, so its errors are correlated with the filter's:
-its covariance is inflated by `learned_cov_inflation` (4) before fusion. A network outside its training
+its covariance is inflated by `learned_cov_inflation` (4) before fusion (chosen on simulator seeds 50-52,
+used neither for training nor for the benchmark: of 3, 4 and 6, the factor whose 95 % coverage came
+closest to 0.95 on both the drill tasks and the arm trajectories: 0.955 and 0.957). A network outside its training
 distribution (a trajectory unlike the training tasks) must not drag the filter away from its ranges (with a
 99.9 % gate it did: 1.7 m off on a synthetic circle, rejecting its own ranges and accepting more of the
 biased output), so the output is fused only when it lies inside the 95 % gate of the filter's prediction
