@@ -1,7 +1,6 @@
 """Per-stage timing of the 20 Hz localisation tick (a benchmark, never a test).
 
-Inputs: the embedded default scenario (task2 of the paper cell, seed 1) when the simulator is installed,
-else a seeded synthetic walk in the paper cell. The record stream is first turned into `TickInputs`
+Inputs: the embedded default scenario (task2 of the paper cell, seed 1). The record stream is first turned into `TickInputs`
 (one per 50 ms tick), then each estimator is timed on the same ticks in order, so SGL, WLS, LS-KF and the
 recommended filter see identical data in one process. Benchmark code may read the clock.
 """
@@ -21,54 +20,15 @@ from hrc_localizer.frontend import Frontend
 from hrc_localizer.height import height_to_pressure_pa
 from hrc_localizer.pipeline import ticks
 
-PAPER_CELL = """name = "paper-lab"
-[anchors.A]
-position_m = [-2.485, -2.485, 1.914]
-[anchors.B]
-position_m = [2.485, -2.485, 1.914]
-[anchors.C]
-position_m = [2.485, 2.485, 1.914]
-[anchors.D]
-position_m = [-2.485, 2.485, 1.914]
-[barometer]
-base_height_m = 1.914
-"""
-
-
-def synthetic_records(cell: Cell, seconds: float = 60.0, seed: int = 1) -> list[SensorRecord]:
-    """A seeded walk inside the anchors with noisy synchronous ranges, two barometers and an IMU at 20 Hz."""
-    rng = np.random.default_rng(seed)
-    anchors = cell.positions_m()
-    out: list[SensorRecord] = []
-    n = int(seconds * 20)
-    t = np.arange(n) * 0.05
-    p = np.stack([1.5 * np.sin(0.2 * t), 1.0 * np.sin(0.13 * t + 1.0), 1.0 + 0.3 * np.sin(0.3 * t)], axis=1)
-    for k in range(n):
-        t_ns = int(round(t[k] * 1e9))
-        d = np.linalg.norm(anchors - p[k], axis=1) + rng.normal(0, 0.05, len(anchors))
-        out.append(RangeFrame(t_ns, {a: float(r) for a, r in zip(cell.anchor_ids, d)}))
-        out.append(BaroSample(t_ns, "tag", height_to_pressure_pa(p[k, 2]) + rng.normal(0, 1.2)))
-        out.append(BaroSample(t_ns, "base", height_to_pressure_pa(1.914) + rng.normal(0, 1.2)))
-        out.append(ImuSample(t_ns, (0.0, 0.0, 9.81 + rng.normal(0, 0.2)), (0.0, 0.0, 0.0)))
-        out.append(TruthSample(t_ns, tuple(p[k])))
-    return out
-
-
 def bench_data() -> tuple[Cell, list[SensorRecord], str]:
-    try:
-        import scenarios
-        from hrc_localizer.cell import load_cell
-        cell = load_cell(scenarios.default_cell_path())
-        run = scenarios.simulate("task2", 1, scenarios_cell(cell))
-        return cell, list(run.records), "simulated task2, seed 1"
-    except Exception:  # noqa: BLE001 - no simulator: the synthetic walk is the documented fallback
-        cell = parse_cell(PAPER_CELL, "<paper-lab>")
-        return cell, synthetic_records(cell), "synthetic walk (simulator unavailable)"
-
-
-def scenarios_cell(cell: Cell):
+    """The embedded default scenario: task2 of the paper cell, seed 1, with its calibrated offsets."""
+    import scenarios
+    from hrc_localizer.cell import load_cell
     from hrc_localizer.scenario_bridge import to_cell_spec
-    return to_cell_spec(cell)
+    cell = load_cell(scenarios.default_cell_path())
+    run = scenarios.simulate("task2", 1, to_cell_spec(cell))
+    cell = cell.with_offsets({a: (o, run.calibration_sd_m, run.range_sd_m) for a, o in run.calibrated_offsets_m.items()})
+    return cell, list(run.records), "simulated task2, seed 1"
 
 
 def _time_sequence(step: Callable, items) -> list[int]:
