@@ -6,18 +6,13 @@ recommended filter see identical data in one process. Benchmark code may read th
 """
 from __future__ import annotations
 
-import io
-import json
 import time
 from typing import Callable
 
-import numpy as np
-
-from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord, TruthSample
-from hrc_localizer.cell import Cell, parse_cell
+from firmware_io.records import BaroSample, ImuSample, SensorRecord, TruthSample
+from hrc_localizer.cell import Cell
 from hrc_localizer.estimators import make_estimator
 from hrc_localizer.frontend import Frontend
-from hrc_localizer.height import height_to_pressure_pa
 from hrc_localizer.pipeline import ticks
 
 def bench_data() -> tuple[Cell, list[SensorRecord], str]:
@@ -60,48 +55,6 @@ def _height_durations(cell: Cell, records: list[SensorRecord]) -> list[int]:
     return _time_sequence(step, groups)
 
 
-def _tick_with_logging(cell: Cell, records: list[SensorRecord]) -> list[int]:
-    """One whole 20 Hz tick: feed the tick's records, step the recommended estimator, serialise the
-    estimate and sensor records to JSON and write them to an MCAP writer (in memory)."""
-    from mcap.writer import Writer
-
-    from hrc_localizer.recommended import recommended_estimator
-    buf = io.BytesIO()
-    writer = Writer(buf)
-    writer.start()
-    schema = writer.register_schema("Estimate", "jsonschema", b"{}")
-    ch_est = writer.register_channel("/localizer/estimate", "json", schema)
-    ch_uwb = writer.register_channel("/sensors/uwb", "json", schema)
-    fe = Frontend(cell)
-    est, _ = recommended_estimator(cell)
-    per_tick: list[list[SensorRecord]] = [[]]
-    tick_t = [None]
-    for r in records:
-        if isinstance(r, TruthSample):
-            continue
-        if tick_t[-1] is None:
-            tick_t[-1] = r.t_ns
-        while r.t_ns > tick_t[-1]:
-            tick_t.append(tick_t[-1] + 50_000_000)
-            per_tick.append([])
-        per_tick[-1].append(r)
-
-    def step(item):
-        t_ns, recs = item
-        for r in recs:
-            fe.feed(r)
-            if isinstance(r, RangeFrame):
-                writer.add_message(ch_uwb, r.t_ns, json.dumps({"t_ns": r.t_ns, "ranges_m": dict(r.ranges_m)}).encode(), r.t_ns)
-        e = est.step(fe.tick(t_ns))
-        msg = {"t_ns": e.t_ns, "method": e.method, "p_m": e.p_m.tolist(), "cov_m2": e.cov_m2.ravel().tolist(),
-               "status": str(e.status)}
-        writer.add_message(ch_est, t_ns, json.dumps(msg).encode(), t_ns)
-
-    out = _time_sequence(step, list(zip(tick_t, per_tick)))
-    writer.finish()
-    return out
-
-
 def localizer_stages() -> tuple[dict[str, list[int]], str]:
     cell, records, source = bench_data()
     tick_inputs = list(ticks([r for r in records if not isinstance(r, TruthSample)], Frontend(cell)))
@@ -112,5 +65,4 @@ def localizer_stages() -> tuple[dict[str, list[int]], str]:
     estimators["recommended"] = recommended_estimator(cell)[0]  # what `locate` runs by default
     for stage, est in estimators.items():
         stages[stage] = _time_sequence(est.step, tick_inputs)
-    stages["tick_localizer"] = _tick_with_logging(cell, records)
     return stages, source

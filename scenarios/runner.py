@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord, TruthSample
 from scenarios import config

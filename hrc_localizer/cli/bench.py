@@ -4,7 +4,6 @@ from __future__ import annotations
 import importlib
 import json
 import platform
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +14,9 @@ COMMAND = "bench"
 HELP = "time every stage of the 20 Hz localisation tick and the 1 kHz safety tick (median, p99, max in us)"
 DESCRIPTION = HELP + """
 
-Stages come from each package's bench module: hrc_localizer.bench (height, sgl, wls, lskf, recommended,
-tick_localizer), hrc_localizer.learned.bench (lstm/geo-lstm with ONNX Runtime and PyTorch side by side),
+Stages come from each package's bench module: hrc_localizer.bench (height, sgl, wls, lskf, robust_ekf,
+recommended), hrc_localizer.runtime.bench (tick_localizer: one whole 20 Hz tick of the real loop with MCAP
+logging; tick_monitor_loop: its 1 kHz tick with logging; scene), hrc_localizer.learned.bench (lstm/geo-lstm with ONNX Runtime and PyTorch side by side),
 robot_bridge.bench (separation, speed scale, trajectory step, tick_monitor) and firmware_io.bench (parsing).
 A stage whose optional dependency is missing is reported as skipped. Timing is wall clock on a shared
 machine: compare the ratios within one run (they are printed at the end)."""
@@ -24,6 +24,7 @@ machine: compare the ratios within one run (they are printed at the end)."""
 # (module, callable, description): each returns {stage: [durations_ns] | "skipped: why"}
 SOURCES = [
     ("hrc_localizer.bench", "localizer_stages", "localizer"),
+    ("hrc_localizer.runtime.bench", "runtime_stages", "cell loop (simulated task2, MCAP logging)"),
     ("hrc_localizer.learned.bench", "bench_stages", "learned inference"),
     ("robot_bridge.bench", "bench_stages", "safety monitor"),
     ("firmware_io.bench", "bench_stages", "parsers"),
@@ -56,7 +57,7 @@ def run(args) -> int:
         except (ImportError, AttributeError) as exc:
             notes.append(f"{label}: skipped ({exc})")
             continue
-        result = fn() if fn_name == "localizer_stages" else fn(args.n)
+        result = fn() if fn_name in ("localizer_stages", "runtime_stages") else fn(args.n)
         if isinstance(result, tuple):
             result, source = result
             notes.append(f"{label}: inputs = {source}")

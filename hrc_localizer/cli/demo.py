@@ -2,7 +2,6 @@
 default scenario, as one table."""
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
 from firmware_io.records import TruthSample

@@ -14,10 +14,6 @@ HELP = "run an estimator over a CSV sensor log (or MCAP recording) and write the
 
 
 def _methods_help() -> str:
-    try:  # learned methods register themselves when their package is importable
-        import hrc_localizer.learned  # noqa: F401
-    except ImportError:
-        pass
     lines = [f"  {RECOMMENDED:12s} (default) the robust EKF, fusing a Geo-LSTM trained for this cell when one is available"]
     lines += [f"  {name:12s} {desc}" for name, (_, desc) in ESTIMATORS.items()]
     return "methods:\n" + "\n".join(lines)

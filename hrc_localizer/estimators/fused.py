@@ -13,7 +13,6 @@ the last second); otherwise the filter runs on its own and says so.
 """
 from __future__ import annotations
 
-import numpy as np
 
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.estimators.robust_ekf import RobustEkf

@@ -14,7 +14,7 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.learned.dataset import (ARM_SCENARIOS, DRILL_SCENARIOS, RATE_HZ, TRAIN_SEEDS, VAL_SEEDS,
-                                           RunFeatures, Windows, make_windows, run_features)
+                                           RunFeatures, make_windows, run_features)
 from hrc_localizer.learned.features import WINDOW_T, Normalization
 from hrc_localizer.learned.manifest import Manifest, cell_signature, manifest_path, sha256_file
 

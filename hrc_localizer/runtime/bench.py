@@ -32,6 +32,14 @@ def bench_stages(n: int = 400, scenario: str = "task2", method: str | None = Non
             "scene": list(tr.scene_ns)}
 
 
+def runtime_stages(n: int = 400) -> dict[str, list[int]]:
+    """For `hrc-localizer bench`: the loop's 1 kHz tick is reported as `tick_monitor_loop`, since
+    `tick_monitor` is robot_bridge's (monitor + trajectory step without logging, the issue-5 target)."""
+    stages = bench_stages(n)
+    stages["tick_monitor_loop"] = stages.pop("tick_monitor")
+    return stages
+
+
 def main(argv: list[str] | None = None) -> int:
     import numpy as np
     argv = sys.argv[1:] if argv is None else argv

@@ -23,7 +23,6 @@ import json
 import math
 from collections import Counter, defaultdict, deque
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 

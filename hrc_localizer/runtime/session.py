@@ -150,7 +150,6 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     from firmware_io.clock import ManualClock, MonotonicClock
     from robot_bridge.monitor import MonitorParams
     from robot_bridge.ssm import SsmParams
-    from hrc_localizer.runtime import topics as T
     from hrc_localizer.runtime.devices import Outage, SimulatedDevices
     from hrc_localizer.runtime.loop import CellLoop
     from hrc_localizer.runtime.programs import ScriptedPanda, nominal_cycle_s, program_for

@@ -25,7 +25,7 @@ import numpy as np
 from firmware_io.capture import CaptureRecord
 from firmware_io.config import DeviceConfig
 from firmware_io.errors import ParseErrorEvent
-from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorStatus
+from firmware_io.records import RangeFrame, SensorStatus
 from firmware_io.watchdog import Watchdog, WatchdogParams, sensor_key
 from hrc_localizer.runtime import topics as T
 

@@ -12,7 +12,6 @@ import pytest
 
 from hrc_localizer.errors import InputError
 from hrc_localizer.estimate import Status
-from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.pipeline import localize
 from tests.learned import synthetic
 

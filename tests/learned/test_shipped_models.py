@@ -40,7 +40,6 @@ def test_shipped_model_tracks_a_held_out_run(kind, paper_cell):
     stays in the room and its error is far below that of a dead (constant) output."""
     import scenarios
     from firmware_io.records import TruthSample
-    from hrc_localizer.estimators import ESTIMATORS
     from hrc_localizer.evaluate import Track, metrics
     from hrc_localizer.learned import register
     from hrc_localizer.pipeline import localize
