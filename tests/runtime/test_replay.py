@@ -68,7 +68,7 @@ def test_replay_of_a_sigkilled_run(tmp_path):
 
 def test_rotated_recording_replays_across_parts(tmp_path):
     rec = tmp_path / "rot.mcap"
-    assert run_cli("run", "--scenario", "arm1", "--duration", 4, "--max-bytes", 200_000, "--out", rec,
+    assert run_cli("run", "--scenario", "arm1", "--duration", 4, "--max-bytes", 100_000, "--out", rec,
                    "--no-plot", "--no-scene") == 0
     parts = part_paths(rec)
     assert len(parts) >= 3
