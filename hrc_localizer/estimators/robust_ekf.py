@@ -221,37 +221,6 @@ class RobustEkf:
             r_var *= (abs(nu) / math.sqrt(s) / self.p.gate_baro) ** 2  # inflate rather than drop: no runaway
         self._scalar_update(h, nu, r_var)
 
-    def fuse_position(self, p_m: np.ndarray, cov_m2: np.ndarray, gate_chi2: float) -> bool:
-        """Fuse an external 3D position measurement (a learned model's output) at the filter's current
-        time, if its squared Mahalanobis innovation is at most `gate_chi2`. Returns whether it was used."""
-        if not self.initialised or not np.all(np.isfinite(p_m)):
-            return False
-        nu = p_m - self.x[:3]
-        S = self.P[:3, :3] + cov_m2
-        try:
-            if float(nu @ np.linalg.solve(S, nu)) > gate_chi2:
-                return False
-            K = np.linalg.solve(S, self.P[:3, :]).T  # P H^T S^-1 with H = [I 0]
-        except np.linalg.LinAlgError:
-            return False
-        K[IT:] = 0.0  # the considered offsets stay considered
-        self.x += K @ nu
-        KH = np.zeros((self.n, self.n))
-        KH[:, :3] = K
-        ikh = np.eye(self.n) - KH
-        self.P[:] = ikh @ self.P @ ikh.T + K @ cov_m2 @ K.T
-        return True
-
-    def recent_reject_fraction(self, t_ns: int) -> float:
-        """Fraction of the ranges of the last `recent_window_s` that the gates rejected."""
-        horizon = t_ns - int(self.p.recent_window_s * 1e9)
-        window = [ok for (tt, _, ok) in self._history if tt >= horizon]
-        return 0.0 if not window else 1.0 - sum(window) / len(window)
-
-    def estimate_now(self, t_ns: int) -> Estimate:
-        """The estimate from the current state (after `step` and any `fuse_position`)."""
-        return self._output(t_ns)
-
     def _set_process_noise(self, inputs: TickInputs) -> None:
         if not inputs.new_imu:
             return  # keep the last IMU-based value (or the no-IMU default)

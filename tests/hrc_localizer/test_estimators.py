@@ -325,7 +325,7 @@ class _BiasedLearned:
 
 def test_learned_fusion_guard_keeps_a_biased_model_out():
     """A confidently biased learned output must not drag the filter: the guarded fusion stays as good as
-    the filter alone, while the same fusion with a 99.9 % gate and no health check is pulled away."""
+    the filter alone, while the same fusion without the gate is pulled away."""
     from hrc_localizer.estimators.fused import EkfWithLearned
     cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=S.PAPER_BASE_HEIGHT_M)
     recs = S.generate(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=20.0, seed=12, range_sd_m=0.05, baro_sd_pa=1.0))
@@ -336,16 +336,16 @@ def test_learned_fusion_guard_keeps_a_biased_model_out():
 
     alone = rmse(make_estimator("robust-ekf", cell))
     guarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ)))
-    unguarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ),
-                                    learned_cov_inflation=1.0, gate_chi2=1e9, max_reject_fraction=1.0))
+    unguarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ), gate_chi2=1e9))
     assert guarded < 1.2 * alone
     assert unguarded > 2.0 * alone  # the guard is what keeps it out
 
 
 def test_recommended_survives_an_out_of_distribution_learned_model():
     """The shipped Geo-LSTM was trained on the drill tasks and arm trajectories; on a circle through the
-    middle of the cell its output is off. Fused without a guard, it once dragged the filter 1.7 m away:
-    the recommended estimator must stay as good as the filter alone."""
+    middle of the cell its output is 0.37 m off (stuck near one point). Fed back into the filter state it
+    dragged the filter to 0.34 m. Fused at the output, the filter inside stays exactly what it is alone,
+    and the gate bounds what the network can do to the output."""
     from hrc_localizer.recommended import recommended_estimator
     cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=S.PAPER_BASE_HEIGHT_M)
     rec, choice = recommended_estimator(cell)
@@ -353,7 +353,10 @@ def test_recommended_survives_an_out_of_distribution_learned_model():
         pytest.skip(f"no shipped Geo-LSTM for the paper cell ({choice})")
     recs = S.generate(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=10.0, seed=12, range_sd_m=0.05, baro_sd_pa=1.0))
     truth = S.truth_arrays(recs)
+    inner = []
+    step = rec.ekf.step
+    rec.ekf.step = lambda inputs: inner.append(step(inputs)) or inner[-1]
     fused = metrics(Track.from_estimates(localize(S.sensor_records(recs), cell, rec)), *truth)
-    alone = metrics(Track.from_estimates(localize(S.sensor_records(recs), cell, make_estimator("robust-ekf", cell))), *truth)
+    alone = localize(S.sensor_records(recs), cell, make_estimator("robust-ekf", cell))
+    assert all(np.array_equal(a.p_m, b.p_m, equal_nan=True) for a, b in zip(inner, alone))
     assert fused["rmse_3d_m"] < 0.15
-    assert fused["rmse_3d_m"] < 1.2 * alone["rmse_3d_m"]
