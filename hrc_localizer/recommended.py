@@ -1,8 +1,8 @@
 """Which estimator `locate` runs when no `--method` is given.
 
 The recommended estimator is the robust EKF; when a learned Geo-LSTM model trained for this cell is
-available (shipped in models/ or given with --model), its output is fused into the EKF as a position
-measurement (`robust-ekf+geo-lstm`). Otherwise the EKF runs alone and says so.
+available (shipped in models/ or given with --model), the two are combined per tick by covariance
+intersection (`robust-ekf+geo-lstm`, estimators/fused.py). Otherwise the EKF runs alone and says so.
 """
 from __future__ import annotations
 
