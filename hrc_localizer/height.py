@@ -123,12 +123,21 @@ class VerticalSpeed:
         self._last_baro: tuple[int, float] | None = None
 
     def vertical_accel(self, s: ImuSample, dt_s: float) -> float:
+        """Gravity-removed vertical acceleration (m/s^2, world up)."""
+        return self.dynamic_accel(s, dt_s)[1]
+
+    def dynamic_accel(self, s: ImuSample, dt_s: float) -> tuple[float, float]:
+        """Gravity-removed acceleration as (horizontal magnitude, vertical), m/s^2: through the quaternion
+        when the sample has one, else against the low-passed gravity direction (which absorbs slow
+        accelerations and is disturbed by fast rotations)."""
         acc = np.asarray(s.acc_mps2, dtype=float)
         if s.quat_wxyz is not None:
             w, x, y, z = s.quat_wxyz
-            # third row of the rotation matrix sensor -> world: world z component of the specific force
-            row_z = np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
-            return float(row_z @ acc) - G_MPS2
+            rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+            world = rot @ acc
+            return float(math.hypot(world[0], world[1])), float(world[2]) - G_MPS2
         if self._gravity is None:
             self._gravity = acc.copy()
         else:
@@ -136,8 +145,9 @@ class VerticalSpeed:
             self._gravity += k * (acc - self._gravity)
         g_norm = float(np.linalg.norm(self._gravity))
         if g_norm < 1e-6:
-            return 0.0
-        return float(acc @ self._gravity) / g_norm - g_norm
+            return 0.0, 0.0
+        along = float(acc @ self._gravity) / g_norm
+        return float(math.sqrt(max(float(acc @ acc) - along * along, 0.0))), along - g_norm
 
     def on_imu(self, s: ImuSample) -> None:
         dt_s = 0.0 if self._last_imu_ns is None else (s.t_ns - self._last_imu_ns) * 1e-9

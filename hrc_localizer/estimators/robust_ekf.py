@@ -10,8 +10,9 @@ Measurements and process noise:
 - every tag barometer sample is fused as a raw height; the filter models the barometer bias itself instead
   of using the EMA output, whose lag and correlated error a Kalman filter cannot represent; the bias random
   walk is slow with two barometers (room drift cancels) and fast with one;
-- the IMU sets the process noise: small while still (gyro rate and specific-force deviation), large while
-  moving, and vertically in proportion to the measured vertical acceleration.
+- the IMU sets the process noise: small while still (gyro rate and specific-force deviation), and while
+  moving in proportion to the measured gravity-removed acceleration, per axis group (horizontal, vertical),
+  between the still and the moving values.
 
 The range offsets are *consider* states (Schmidt-Kalman): their estimate stays at zero and their gain is
 zero, but their uncertainty (the calibration's plus `offset_sys_sd_m`, and `tag_offset_sd_m` in common) and
@@ -76,6 +77,7 @@ class RobustEkfParams:
     still_gyro_radps: float = 0.15        # IMU stillness thresholds (rms over the tick)
     still_acc_mps2: float = 0.4
     vertical_accel_gain: float = 2.0      # vertical process noise sd = gain x rms vertical acceleration (IMU)
+    horizontal_from_imu: bool = True      # the same for the horizontal axes while moving
     velocity_tau_s: float = 1.5           # velocity damping time constant
     baro_bias_rw_dual: float = 0.005      # barometer bias random walk, m/sqrt(s), dual barometers
     baro_bias_rw_single: float = 0.10     # ... single barometer: indoor drift and flow effects are not cancelled
@@ -125,7 +127,8 @@ class RobustEkf:
         self.t_ns: int | None = None
         self.initialised = False
         self._accel_var_h = self._accel_var_z = params.accel_sd_no_imu_mps2 ** 2
-        self._vertical = VerticalSpeed(HeightParams())  # only for its gravity-removed vertical acceleration
+        self._vertical = VerticalSpeed(HeightParams())  # only for its gravity-removed acceleration
+        self._last_imu_ns: int | None = None
         self._history: deque[tuple[int, str, bool]] = deque()  # (t_ns, anchor, accepted)
         self._last_accept_ns: int | None = None
         self._reset_ns: int | None = None
@@ -233,10 +236,18 @@ class RobustEkf:
         self._accel_var_h = sd * sd
         # vertical: from the measured gravity-removed vertical acceleration (a hand moving sideways keeps
         # its height, and the barometer alone is too noisy to follow z with a large process noise)
-        a_z = [self._vertical.vertical_accel(s, 0.05) for s in inputs.new_imu]
-        a_z_rms = float(np.sqrt(np.mean(np.square(a_z))))
-        sd_z = min(max(self.p.vertical_accel_gain * a_z_rms, self.p.accel_sd_still_mps2), self.p.accel_sd_moving_mps2)
+        dyn = []
+        for s in inputs.new_imu:
+            dt = 0.05 if self._last_imu_ns is None else (s.t_ns - self._last_imu_ns) * 1e-9
+            self._last_imu_ns = s.t_ns
+            dyn.append(self._vertical.dynamic_accel(s, dt))
+        a_h_rms, a_z_rms = np.sqrt(np.mean(np.square(dyn), axis=0))
+        lo, hi, gain = self.p.accel_sd_still_mps2, self.p.accel_sd_moving_mps2, self.p.vertical_accel_gain
+        sd_z = min(max(gain * float(a_z_rms), lo), hi)
         self._accel_var_z = sd_z * sd_z
+        if self.p.horizontal_from_imu and not still:
+            sd_h = min(max(gain * float(a_h_rms), lo), hi)
+            self._accel_var_h = sd_h * sd_h
 
     # --- initialisation and reset -------------------------------------------------------------------------
     def _ls_fix(self, inputs: TickInputs) -> tuple[np.ndarray, np.ndarray] | None:
