@@ -31,6 +31,19 @@ PAPER_ANCHORS: dict[str, Vec3] = {
     "C": (2.485, 2.485, 1.914), "D": (-2.485, 2.485, 1.914),
 }
 PAPER_BASE_HEIGHT_M = 1.914
+# The minimal paper cell file of INTERFACES.md section 1 (as ../shared/checks/contract.py writes it).
+PAPER_CELL_TOML = """name = "paper-lab"
+[anchors.A]
+position_m = [-2.485, -2.485, 1.914]
+[anchors.B]
+position_m = [2.485, -2.485, 1.914]
+[anchors.C]
+position_m = [2.485, 2.485, 1.914]
+[anchors.D]
+position_m = [-2.485, 2.485, 1.914]
+[barometer]
+base_height_m = 1.914
+"""
 # A non-coplanar layout: every anchor at its own height.
 MIXED_ANCHORS: dict[str, Vec3] = {
     "A": (-2.5, -2.4, 0.3), "B": (2.6, -2.5, 2.4), "C": (2.4, 2.6, 0.5), "D": (-2.5, 2.5, 2.6),

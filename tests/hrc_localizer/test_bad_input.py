@@ -11,18 +11,7 @@ from hrc_localizer.errors import InputError
 from hrc_localizer.sensor_log import read_sensor_log
 from tests.hrc_localizer import synth as S
 
-CELL = """name = "paper-lab"
-[anchors.A]
-position_m = [-2.485, -2.485, 1.914]
-[anchors.B]
-position_m = [2.485, -2.485, 1.914]
-[anchors.C]
-position_m = [2.485, 2.485, 1.914]
-[anchors.D]
-position_m = [-2.485, 2.485, 1.914]
-[barometer]
-base_height_m = 1.914
-"""
+CELL = S.PAPER_CELL_TOML
 HEADER = "t_s,range_A,range_B,range_C,range_D,p_tag_pa,p_base_pa"
 ROW = "3.5,3.6,3.7,3.8,101300,101310"
 GOOD = "\n".join([HEADER, f"0.0,{ROW}", f"0.1,{ROW}"])

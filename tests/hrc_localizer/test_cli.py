@@ -12,18 +12,7 @@ from hrc_localizer.estimate_csv import HEADER, read_estimates
 from hrc_localizer.sensor_log import write_sensor_log
 from tests.hrc_localizer import synth as S
 
-PAPER_CELL = """name = "paper-lab"
-[anchors.A]
-position_m = [-2.485, -2.485, 1.914]
-[anchors.B]
-position_m = [2.485, -2.485, 1.914]
-[anchors.C]
-position_m = [2.485, 2.485, 1.914]
-[anchors.D]
-position_m = [-2.485, 2.485, 1.914]
-[barometer]
-base_height_m = 1.914
-"""
+PAPER_CELL = S.PAPER_CELL_TOML
 OFFSETS = {"A": -0.21, "B": -0.34, "C": 0.17, "D": 0.28}
 TRAJ = S.Harmonic((0.0, 0.0, 1.0), (1.5, 1.2, 0.3), (23.0, 31.0, 17.0), (0.3, 1.1, 0.0))
 

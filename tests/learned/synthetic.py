@@ -11,20 +11,8 @@ import numpy as np
 from firmware_io.records import BaroSample, RangeFrame, TruthSample
 from hrc_localizer.cell import parse_cell
 from hrc_localizer.height import height_to_pressure_pa
+from tests.hrc_localizer.synth import PAPER_CELL_TOML  # one copy of the paper cell text for the tests
 
-PAPER_CELL_TOML = """
-name = "paper-lab"
-[anchors.A]
-position_m = [-2.485, -2.485, 1.914]
-[anchors.B]
-position_m = [2.485, -2.485, 1.914]
-[anchors.C]
-position_m = [2.485, 2.485, 1.914]
-[anchors.D]
-position_m = [-2.485, 2.485, 1.914]
-[barometer]
-base_height_m = 1.914
-"""
 ROOM_MIN_M = (-3.5, -2.5, 0.0)
 ROOM_MAX_M = (3.5, 2.5, 2.6)
 
