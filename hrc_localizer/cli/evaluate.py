@@ -2,6 +2,9 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
+
+import numpy as np
 
 from hrc_localizer.errors import InputError
 from hrc_localizer.estimate_csv import read_estimates
@@ -22,14 +25,27 @@ ROWS = [("rmse_3d_m", "3D RMSE"), ("rmse_x_m", "RMSE x"), ("rmse_y_m", "RMSE y")
 
 def add_arguments(p) -> None:
     p.add_argument("estimates", help="estimate CSV written by `locate`")
-    p.add_argument("--truth", required=True, help="sensor log with true_x_m, true_y_m, true_z_m columns")
+    p.add_argument("--truth", required=True, help="sensor log with true_x_m, true_y_m, true_z_m columns, or an MCAP "
+                   "recording with /truth/hand")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+
+
+def _truth(path: str):
+    if Path(path).suffix.lower() == ".mcap":
+        from hrc_localizer.runtime.recording import read_messages
+        try:
+            _, msgs = read_messages(path, {"/truth/hand"})
+        except Exception as exc:  # noqa: BLE001 - not an MCAP file, or unreadable
+            raise InputError(f"cannot read MCAP recording ({type(exc).__name__}: {exc})", file=path) from None
+        rows = [(int(m["t_ns"]), m["p_m"]) for _, _, _, m in msgs]
+        rows.sort(key=lambda r: r[0])
+        return (np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows], dtype=float).reshape(-1, 3))
+    return read_sensor_log(path, None, require_ranges=False).truth()
 
 
 def run(args) -> int:
     track = read_estimates(args.estimates)
-    log = read_sensor_log(args.truth, None, require_ranges=False)
-    truth_t, truth_p = log.truth()
+    truth_t, truth_p = _truth(args.truth)
     if len(truth_t) == 0:
         raise InputError("no ground truth (true_x_m, true_y_m, true_z_m) in this log", file=args.truth)
     m = metrics(track, truth_t, truth_p)
