@@ -44,3 +44,21 @@ def test_replay_of_a_file_that_is_not_a_recording(tmp_path, capsys):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap at all")
     assert run_cli("replay", bad, "--check") == 2
+
+
+def test_locate_and_evaluate_read_a_recording(task2_run, tmp_path, capsys):
+    """A recording is a sensor log too: `locate` re-localises its /sensors/* with the cell it ran with,
+    `evaluate` scores against its /truth/hand; the offline wls track matches the run's own accuracy."""
+    import json
+
+    from mcap.reader import make_reader
+    rec, _ = task2_run
+    with open(rec, "rb") as f:
+        cell_toml = next(m for m in make_reader(f).iter_metadata() if m.name == "cell").metadata["toml"]
+    cell, est = tmp_path / "cell.toml", tmp_path / "est.csv"
+    cell.write_text(cell_toml)
+    assert run_cli("locate", rec, "--cell", cell, "--method", "wls", "--out", est) == 0
+    capsys.readouterr()
+    assert run_cli("evaluate", est, "--truth", rec, "--json") == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["n_scored"] > 0.9 * m["n_ticks"] and 0.03 < m["rmse_3d_m"] < 0.25
