@@ -1,6 +1,6 @@
 """`run --foxglove`: the recording's topics served live over the Foxglove WebSocket, on localhost only.
 
-Optional: needs `foxglove-sdk` (`pip install foxglove-sdk`), which is not a dependency of this package.
+Optional: needs `foxglove-sdk`, the `live` extra (`pip install -e '.[live]'`), not a runtime dependency.
 `available()` says whether it can be used and, if not, why. The view is a recorder sink: every message
 written to the MCAP is logged, unchanged (same JSON bytes, same schema), to a Foxglove channel.
 """
@@ -17,7 +17,7 @@ def available() -> tuple[bool, str]:
         import foxglove  # noqa: F401
     except ImportError:
         return False, ("foxglove-sdk is not installed, so there is no live view; install it with "
-                       "`pip install foxglove-sdk` (optional), or open the recorded MCAP in Foxglove instead")
+                       "`pip install -e '.[live]'` (optional), or open the recorded MCAP in Foxglove instead")
     return True, ""
 
 
