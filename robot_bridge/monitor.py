@@ -76,6 +76,8 @@ class SafetyMonitor:
         self._v_hi = panda.v_max * params.velocity_tol
         self._out = 0.0  # start stopped: the robot moves only after a first good tick (+ resume hold)
         self._ok_since_ns: int | None = None
+        self._eig_for: HandObservation | None = None  # frozen record with read-only arrays: identity is enough
+        self._eig = np.zeros(3)
 
     def reset(self) -> None:
         self._out, self._ok_since_ns = 0.0, None
@@ -125,7 +127,11 @@ class SafetyMonitor:
             return 0.0, "hand_position_invalid", age, math.nan
         if cov.shape != (3, 3) or not np.isfinite(cov).all() or float(np.abs(cov - cov.T).max()) > p.psd_tol_m2:
             return 0.0, "hand_covariance_invalid", age, math.nan
-        lam = np.linalg.eigvalsh(cov)  # once: the smallest checks PSD, the largest gives Z_d
+        # once per observation (it changes at the localiser's rate, not every millisecond): the smallest
+        # eigenvalue checks PSD, the largest gives Z_d
+        if self._eig_for is not hand:
+            self._eig_for, self._eig = hand, np.linalg.eigvalsh(cov)
+        lam = self._eig
         if float(lam[0]) < -p.psd_tol_m2:
             return 0.0, "hand_covariance_not_psd", age, math.nan
         if since < -1_000_000 or hand.age_ns < 0:
