@@ -65,6 +65,10 @@ def plot_errors(run: BenchmarkRun, scores: dict, path: str | Path) -> Path:
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel("3D error (m); whiskers P5-P95")
     fig.suptitle(f"{run.suite.name}: per-tick 3D error (*** Wilcoxon p < 0.005 vs Geo-LSTM)", fontsize=11)
+    return _save(plt, fig, path)
+
+
+def _save(plt, fig, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -86,8 +90,4 @@ def plot_trajectories(run: BenchmarkRun, path: str | Path, unit_index: int = 0) 
     axes[0].legend(ncol=4, fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"{run.suite.name}: {u.scenario}, seed {u.seed}: truth vs methods", fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+import time
 
 from hrc_localizer.errors import InputError
 
@@ -69,9 +70,9 @@ def run(args) -> int:
         chosen = tuple(s for s in tr.DataPlan().scenarios if s in known)
     plan = tr.DataPlan(scenarios=chosen, logs=tuple(args.log), stride=args.stride)
     progress = _progress()
-    data = tr.build_dataset(cell, plan, progress=progress)
+    data = tr.build_dataset(cell, plan, progress=progress, clock=time.perf_counter)
     res = tr.train_model(cell, data, args.model, args.out, epochs=args.epochs, seed=args.seed,
-                         threads=args.threads, progress=progress)
+                         threads=args.threads, progress=progress, clock=time.perf_counter)
     m = res.manifest.metrics
     print(f"{args.model}: {res.onnx_path} (manifest {res.onnx_path.with_suffix('.json').name}); "
           f"validation 3D RMSE {m['val_rmse_3d_m']:.3f} m (SGL prior {m['val_sgl_prior_rmse_3d_m']:.3f} m), "

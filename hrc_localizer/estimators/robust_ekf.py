@@ -91,7 +91,6 @@ class RobustEkfParams:
     gate_long: float = 5.0                # rejection gates on the normalised innovation
     gate_short: float = 4.0
     gate_baro: float = 4.0
-    gate_on_nominal: bool = True
     nlos_tau_s: float = 2.0               # adaptive per-anchor range variance (0 disables)
     nlos_inflate_ratio: float = 2.0       # ... used once it exceeds this multiple of the nominal variance
     reset_window_s: float = 1.0
@@ -184,12 +183,10 @@ class RobustEkf:
         hph = float(h @ self.P @ h)
         # the gate uses the nominal noise: an adapted (inflated) variance must not wave a jump through
         e = nu / math.sqrt(hph + obs.sd_m ** 2)
-        if self.p.gate_on_nominal and (e > self.p.gate_long or e < -self.p.gate_short):
+        if e > self.p.gate_long or e < -self.p.gate_short:
             return False
         r_var = self._adapted_range_var(obs, nu, hph)
         e = nu / math.sqrt(hph + r_var)
-        if not self.p.gate_on_nominal and (e > self.p.gate_long or e < -self.p.gate_short):
-            return False
         k = self.p.huber_k_long if e > 0 else self.p.huber_k_short
         if abs(e) > k:
             r_var *= abs(e) / k
@@ -198,8 +195,8 @@ class RobustEkf:
 
     def _adapted_range_var(self, obs: RangeObs, nu: float, hph: float) -> float:
         """Innovation-based adaptive range variance per anchor: an exponential average (time constant
-        `nlos_tau_s`) of nu^2 - h P h^T estimates the anchor's actual error variance; the range variance is
-        the larger of that and the nominal one. An anchor behind a body or furniture (NLOS for seconds,
+        `nlos_tau_s`) of nu^2 - h P h^T estimates the anchor's actual error variance; it replaces the nominal
+        variance once it exceeds `nlos_inflate_ratio` times that. An anchor behind a body or furniture (NLOS for seconds,
         positive bias of decimetres) then weighs less for as long as it stays biased."""
         nominal = obs.sd_m ** 2
         if self.p.nlos_tau_s <= 0:

@@ -5,7 +5,6 @@ command can report a missing training extra in one line.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -74,12 +73,13 @@ def simulator_fingerprint() -> str:
 
 
 def build_dataset(cell: Cell, plan: DataPlan = DataPlan(), progress: Callable | None = None,
-                  simulate: Callable = simulate_run) -> Dataset:
+                  simulate: Callable = simulate_run, clock: Callable[[], float] | None = None) -> Dataset:
     """Simulate every (scenario, seed) of the plan for `cell` and extract features; read the logs.
     `simulate(spec, scenario, seed)` returns (records, offsets or None); each simulated run is
-    featurised with the cell carrying that run's calibrated range offsets, the logs with `cell` itself."""
+    featurised with the cell carrying that run's calibrated range offsets, the logs with `cell` itself.
+    `clock` (seconds), when given, times the build for the manifest (the caller owns the clock)."""
     from hrc_localizer.sensor_log import read_sensor_log
-    start = time.perf_counter()  # diagnostic only (dataset time in the manifest)
+    start = clock() if clock else 0.0
     spec = cell_spec(cell)
     lo, hi = spec.room_box()
     norm = Normalization.for_room(lo, hi, cell.positions_m())
@@ -99,7 +99,7 @@ def build_dataset(cell: Cell, plan: DataPlan = DataPlan(), progress: Callable | 
             from hrc_localizer.errors import InputError
             raise InputError("a training log needs ground truth columns (true_x_m, true_y_m, true_z_m)", file=path)
         train.append(run_features(f"log:{Path(path).name}", list(log.records), cell, ids, norm))
-    return Dataset(norm, ids, train, val, plan, time.perf_counter() - start)
+    return Dataset(norm, ids, train, val, plan, (clock() - start) if clock else 0.0)
 
 
 def rmse_3d(pred_m: np.ndarray, truth_m: np.ndarray) -> float:
@@ -117,8 +117,9 @@ class Trained:
 
 
 def train_model(cell: Cell, data: Dataset, kind: str, out: str | Path, epochs: int = 100, seed: int = 0,
-                threads: int = 1, progress: Callable | None = None) -> Trained:
-    """Train `kind` on `data`, export `out` (.onnx), write its manifest (.json) and loss curve (.loss.png)."""
+                threads: int = 1, progress: Callable | None = None, clock: Callable[[], float] | None = None) -> Trained:
+    """Train `kind` on `data`, export `out` (.onnx), write its manifest (.json) and loss curve (.loss.png).
+    `clock` (seconds), when given, times the training for the manifest."""
     from hrc_localizer.learned import model_torch as mt
 
     out = Path(out)
@@ -126,7 +127,7 @@ def train_model(cell: Cell, data: Dataset, kind: str, out: str | Path, epochs: i
     train_w = make_windows(data.train_runs, data.norm, WINDOW_T, data.plan.stride)
     val_w = make_windows(data.val_runs, data.norm, WINDOW_T)
     params = mt.TrainParams(epochs=epochs, seed=seed, threads=threads)
-    res = mt.train(kind, len(data.anchor_ids), train_w, val_w, params, progress=progress, clock=time.perf_counter)
+    res = mt.train(kind, len(data.anchor_ids), train_w, val_w, params, progress=progress, clock=clock)
     mt.export_onnx(res.model, len(data.anchor_ids), WINDOW_T, out)
 
     pred_m = data.norm.unit_to_pos(mt.predict(res.model, val_w))

@@ -104,21 +104,9 @@ def test_cell_name_with_newline_round_trips():
     assert parse_cell(cell.to_toml()).name == "a\nb"
 
 
-VALID_CELL = """name = "paper-lab"
-[anchors.A]
-position_m = [-2.485, -2.485, 1.914]
-range_offset_m = -0.2
-[anchors.B]
-position_m = [2.485, -2.485, 1.914]
-[anchors.C]
-position_m = [2.485, 2.485, 1.914]
-[anchors.D]
-position_m = [-2.485, 2.485, 1.914]
-[barometer]
-base_height_m = 1.914
-[robot]
-base_position_m = [0.0, 0.6, 0.75]
-"""
+# the paper cell with an offset and a robot table, as seed text for the mutation tests
+VALID_CELL = S.PAPER_CELL_TOML.replace("[anchors.B]", "range_offset_m = -0.2\n[anchors.B]") + \
+    "[robot]\nbase_position_m = [0.0, 0.6, 0.75]\n"
 MUTATION_CHARS = "[]=\".,-+#\n 0123456789eEinfatrueABC_{}'\\\t"
 
 
