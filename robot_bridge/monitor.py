@@ -74,10 +74,14 @@ class SafetyMonitor:
         self._q_lo = panda.q_min - params.joint_tol_rad
         self._q_hi = panda.q_max + params.joint_tol_rad
         self._v_hi = panda.v_max * params.velocity_tol
+        # (q, dq, ddq) side by side for the fast check: ddq only needs to be finite
+        big = np.full(7, np.finfo(float).max)
+        self._state_lo = np.concatenate((self._q_lo, -self._v_hi, -big))
+        self._state_hi = np.concatenate((self._q_hi, self._v_hi, big))
         self._out = 0.0  # start stopped: the robot moves only after a first good tick (+ resume hold)
         self._ok_since_ns: int | None = None
-        self._eig_for: HandObservation | None = None  # frozen record with read-only arrays: identity is enough
-        self._eig = np.zeros(3)
+        self._checked: HandObservation | None = None  # frozen record with read-only arrays: identity is enough
+        self._check: tuple[str, float] = ("", math.nan)
 
     def reset(self) -> None:
         self._out, self._ok_since_ns = 0.0, None
@@ -102,13 +106,20 @@ class SafetyMonitor:
         p = self.params
         if js is None:
             return 0.0, "robot_state_missing"
-        q, dq = js.q_rad, js.dq_radps
+        q, dq, ddq = js.q_rad, js.dq_radps, js.ddq_radps2
+        age = t_ns - int(js.t_ns)
+        # Fast path for the usual good state (one vectorised test; NaN fails every comparison), else the
+        # detailed checks below find the reason.
+        if (ddq is not None and q.shape == (7,) and dq.shape == (7,) and ddq.shape == (7,)
+                and -p.robot_state_budget_ns <= age <= p.robot_state_budget_ns):
+            x = np.concatenate((q, dq, ddq))
+            if ((x >= self._state_lo) & (x <= self._state_hi)).all():
+                return 1.0, "clear"
         # ndarray methods rather than np.all/np.any: this runs every millisecond.
         if q.shape != (7,) or dq.shape != (7,) or not (np.isfinite(q).all() and np.isfinite(dq).all()):
             return 0.0, "robot_state_invalid"
         if js.ddq_radps2 is not None and (js.ddq_radps2.shape != (7,) or not np.isfinite(js.ddq_radps2).all()):
             return 0.0, "robot_state_invalid"
-        age = t_ns - int(js.t_ns)
         if age > p.robot_state_budget_ns or age < -p.robot_state_budget_ns:
             return 0.0, "robot_state_stale"
         if ((q < self._q_lo) | (q > self._q_hi) | (np.abs(dq) > self._v_hi)).any():
@@ -120,24 +131,19 @@ class SafetyMonitor:
         p = self.params
         if hand is None:
             return 0.0, "hand_missing", None, math.nan
-        pos, cov = hand.p_m, hand.cov_m2
         since = t_ns - int(hand.t_ns)
         age = int(hand.age_ns) + max(since, 0)
-        if pos.shape != (3,) or not np.isfinite(pos).all():
-            return 0.0, "hand_position_invalid", age, math.nan
-        if cov.shape != (3, 3) or not np.isfinite(cov).all() or float(np.abs(cov - cov.T).max()) > p.psd_tol_m2:
-            return 0.0, "hand_covariance_invalid", age, math.nan
-        # once per observation (it changes at the localiser's rate, not every millisecond): the smallest
-        # eigenvalue checks PSD, the largest gives Z_d
-        if self._eig_for is not hand:
-            self._eig_for, self._eig = hand, np.linalg.eigvalsh(cov)
-        lam = self._eig
-        if float(lam[0]) < -p.psd_tol_m2:
-            return 0.0, "hand_covariance_not_psd", age, math.nan
+        # what depends on the observation alone is checked once per observation (it changes at the
+        # localiser's rate, not every millisecond; the record is frozen with read-only arrays)
+        if self._checked is not hand:
+            self._checked, self._check = hand, self._check_observation(hand)
+        invalid, sigma_max = self._check
+        if invalid:
+            return 0.0, invalid, age, math.nan
         if since < -1_000_000 or hand.age_ns < 0:
             return 0.0, "hand_time_invalid", age, math.nan
         # Fail-safe staleness: the hand may have moved v_h * age since it was measured.
-        z_d = self.ssm.z_d_k * math.sqrt(max(float(lam[2]), 0.0)) + self.ssm.v_h_mps * age * 1e-9
+        z_d = self.ssm.z_d_k * sigma_max + self.ssm.v_h_mps * age * 1e-9
         if hand.status == "lost":
             return 0.0, "hand_lost", age, z_d
         if hand.status not in HAND_STATUSES:
@@ -147,6 +153,18 @@ class SafetyMonitor:
         if hand.status == "degraded":
             return p.degraded_scale_cap, "hand_degraded", age, z_d
         return 1.0, "clear", age, z_d
+
+    def _check_observation(self, hand: HandObservation) -> tuple[str, float]:
+        """(reason the position/covariance is unusable or "", sqrt of the largest covariance eigenvalue)."""
+        pos, cov, tol = hand.p_m, hand.cov_m2, self.params.psd_tol_m2
+        if pos.shape != (3,) or not np.isfinite(pos).all():
+            return "hand_position_invalid", math.nan
+        if cov.shape != (3, 3) or not np.isfinite(cov).all() or float(np.abs(cov - cov.T).max()) > tol:
+            return "hand_covariance_invalid", math.nan
+        lam = np.linalg.eigvalsh(cov)  # the smallest eigenvalue checks PSD, the largest gives Z_d
+        if float(lam[0]) < -tol:
+            return "hand_covariance_not_psd", math.nan
+        return "", math.sqrt(max(float(lam[2]), 0.0))
 
     def _evaluate(self, t_ns, hand, js, nominal_dq):
         s_robot, r_robot = self._robot_factor(t_ns, js)
@@ -183,9 +201,9 @@ class SafetyMonitor:
         if not c.distance_m >= s_p:
             return 0.0, "separation_violated", sep
         dq_nom = dq if nominal_dq is None else np.asarray(nominal_dq, dtype=float)
-        if dq_nom.shape != (7,) or not np.isfinite(dq_nom).all():
+        v_nom = float(c.approach_row @ dq_nom) if dq_nom.shape == (7,) else math.nan
+        if not math.isfinite(v_nom):  # a non-finite entry always reaches the dot product (0 * inf = nan)
             return 0.0, "nominal_velocity_invalid", sep
-        v_nom = float(c.approach_row @ dq_nom)
         if v_r >= self.params.approach_fit_min_mps:
             braking = fit_braking(v_r, stop.duration_s, s_s)
         else:

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import RobotBridgeError
 from .panda_model import PandaModel
-from .records import JointCommand, JointState
+from .records import JointCommand, JointState, frozen, read_only
 
 CYCLE_NS = 1_000_000  # 1 kHz
 
@@ -34,37 +34,44 @@ class SimulatedPanda:
                  strict: bool = True, limit_tol: float = 1e-6):
         self.panda = panda
         q0 = np.array(panda.q_ready if q0_rad is None else q0_rad, dtype=float)
-        self._q, self._dq, self._ddq = q0, np.zeros(7), np.zeros(7)
+        self._q, self._dq, self._ddq = frozen(q0), _ZERO7, _ZERO7
         self._t_ns, self.cycle_ns, self.strict, self.tol = int(t0_ns), int(cycle_ns), strict, limit_tol
+        self._dt_s = self.cycle_ns * 1e-9
+        # velocity, acceleration and jerk limits side by side (21,), with the tolerance, for one comparison
+        self._lim = np.concatenate((panda.v_max, panda.a_max, panda.j_max))
+        self._lim_tol = self._lim * (1.0 + limit_tol)
+        self._q_lo, self._q_hi = panda.q_min - 1e-9, panda.q_max + 1e-9
         self.faults: list[str] = []
 
     def read_state(self) -> JointState:
-        return JointState(self._t_ns, self._q.copy(), self._dq.copy(), self._ddq.copy())
+        # the state arrays are frozen (read-only, never written after creation): JointState shares them
+        return JointState(self._t_ns, self._q, self._dq, self._ddq)
 
     def command(self, cmd: JointCommand) -> None:
-        dt = self.cycle_ns * 1e-9
         q = np.asarray(cmd.q_rad, dtype=float)
         fault = None
-        if q.shape != (7,) or not np.all(np.isfinite(q)):
+        if q.shape != (7,) or not np.isfinite(q).all():
             fault = "command not a finite (7,) joint position"
         else:
+            dt = self._dt_s
             dq = (q - self._q) / dt
             ddq = (dq - self._dq) / dt
             dddq = (ddq - self._ddq) / dt
-            p, k = self.panda, 1.0 + self.tol
-            for name, x, lim in (("velocity", dq, p.v_max), ("acceleration", ddq, p.a_max), ("jerk", dddq, p.j_max)):
-                over = np.abs(x) > lim * k
-                if np.any(over):
-                    i = int(np.argmax(np.abs(x) / lim))
-                    fault = f"joint {i + 1} {name} {x[i]:.4g} exceeds {lim[i]:.4g} at t_ns={self._t_ns}"
-                    break
-            if fault is None and not p.within_limits(q, 1e-9):
+            x = np.concatenate((dq, ddq, dddq))
+            if (np.abs(x) > self._lim_tol).any():
+                i = int(np.argmax(np.abs(x) / self._lim))
+                name = ("velocity", "acceleration", "jerk")[i // 7]
+                fault = f"joint {i % 7 + 1} {name} {x[i]:.4g} exceeds {self._lim[i]:.4g} at t_ns={self._t_ns}"
+            elif ((q < self._q_lo) | (q > self._q_hi)).any():
                 fault = f"joint position outside limits at t_ns={self._t_ns}"
         self._t_ns += self.cycle_ns
         if fault is not None:
             self.faults.append(fault)
             if self.strict:
                 raise RobotBridgeError(f"simulated Panda refused the command: {fault}")
-            self._dq, self._ddq = np.zeros(7), np.zeros(7)  # libfranka-style reflex: hold
+            self._dq, self._ddq = _ZERO7, _ZERO7  # libfranka-style reflex: hold
             return
-        self._q, self._dq, self._ddq = q, dq, ddq
+        self._q, self._dq, self._ddq = read_only(q), frozen(dq), frozen(ddq)
+
+
+_ZERO7 = frozen(np.zeros(7))

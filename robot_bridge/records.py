@@ -14,7 +14,19 @@ import numpy as np
 HAND_STATUSES = ("ok", "degraded", "lost")
 
 
-def _ro(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+def frozen(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only in place, no copy: for a fresh float array its creator hands over and never
+    writes again; the records below then share it instead of copying it."""
+    a.setflags(write=False)
+    return a
+
+
+def read_only(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    # An array this module froze (read-only float, owns its data, right shape) is shared, not copied: records
+    # are passed on every millisecond (robot state -> monitor -> command).
+    if (type(a) is np.ndarray and not a.flags.writeable and a.flags.owndata and a.dtype == np.float64
+            and (shape is None or a.shape == shape)):
+        return a
     arr = np.array(a, dtype=float, copy=True)
     if shape is not None and arr.shape != shape:
         try:
@@ -41,8 +53,8 @@ class HandObservation:
     status: str = "ok"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "p_m", _ro(self.p_m, (3,)))
-        object.__setattr__(self, "cov_m2", _ro(self.cov_m2, (3, 3)))
+        object.__setattr__(self, "p_m", read_only(self.p_m, (3,)))
+        object.__setattr__(self, "cov_m2", read_only(self.cov_m2, (3, 3)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,10 +67,10 @@ class JointState:
     ddq_radps2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q_rad", _ro(self.q_rad))
-        object.__setattr__(self, "dq_radps", _ro(self.dq_radps))
+        object.__setattr__(self, "q_rad", read_only(self.q_rad))
+        object.__setattr__(self, "dq_radps", read_only(self.dq_radps))
         if self.ddq_radps2 is not None:
-            object.__setattr__(self, "ddq_radps2", _ro(self.ddq_radps2))
+            object.__setattr__(self, "ddq_radps2", read_only(self.ddq_radps2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,9 +85,9 @@ class JointCommand:
     mode: str = "play"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q_rad", _ro(self.q_rad))
-        object.__setattr__(self, "dq_radps", _ro(self.dq_radps))
-        object.__setattr__(self, "ddq_radps2", _ro(self.ddq_radps2))
+        object.__setattr__(self, "q_rad", read_only(self.q_rad))
+        object.__setattr__(self, "dq_radps", read_only(self.dq_radps))
+        object.__setattr__(self, "ddq_radps2", read_only(self.ddq_radps2))
 
 
 _NAN3 = np.full(3, np.nan)
@@ -107,8 +119,8 @@ class SeparationResult:
     input_age_ms: float = float("nan")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "witness_robot_m", _ro(self.witness_robot_m))
-        object.__setattr__(self, "witness_hand_m", _ro(self.witness_hand_m))
+        object.__setattr__(self, "witness_robot_m", read_only(self.witness_robot_m))
+        object.__setattr__(self, "witness_hand_m", read_only(self.witness_hand_m))
 
     def to_message(self) -> dict:
         """Fields of the MCAP topic ``/safety/separation`` (INTERFACES.md section 5) plus extras."""

@@ -15,6 +15,7 @@ import numpy as np
 
 from .errors import RobotBridgeError
 from .panda_model import PandaModel
+from .records import frozen
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,8 @@ class SeparationQuery:
             gm.addCollisionPair(pin.CollisionPair(i, self._hand))
         self._gm = gm
         self._gd = pin.GeometryData(gm)
+        self._hand_placement = self._gd.oMg[self._hand]  # a reference into the geometry data
+        self._pair_first = tuple(int(p.first) for p in gm.collisionPairs)
         self._data = model.createData()
         self.n_objects = n_robot
 
@@ -81,10 +84,10 @@ class SeparationQuery:
         model, data, gm, gd = self.panda.model, self._data, self._gm, self._gd
         pin.computeJointJacobians(model, data, q_rad)  # also does the forward kinematics (oMi)
         pin.updateGeometryPlacements(model, data, gm, gd)
-        gd.oMg[self._hand].translation = hand_p_m
+        self._hand_placement.translation = hand_p_m
         k = pin.computeDistances(gm, gd)
         res = gd.distanceResults[k]
-        i = gm.collisionPairs[k].first
+        i = self._pair_first[k]
         p_robot = np.array(res.getNearestPoint1())
         p_hand = np.array(res.getNearestPoint2())
         n = np.array(res.normal)  # coal: from object 1 (robot) to object 2 (hand)
@@ -93,9 +96,10 @@ class SeparationQuery:
             row = np.zeros(7)  # the base does not move
         else:
             J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            r = p_robot - data.oMi[jid].translation
-            # v_point = J_lin dq + (J_ang dq) x r  =>  n . v_point = (n J_lin + (r x n) J_ang) dq
-            # np.cross costs ~10 us of Python overhead for one 3-vector; write it out
-            rxn = np.array([r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]])
-            row = n @ J[:3] + rxn @ J[3:]
-        return Closest(float(res.min_distance), p_robot, p_hand, n, self._links[i], row)
+            # v_point = J_lin dq + (J_ang dq) x r  =>  n . v_point = (n J_lin + (r x n) J_ang) dq, with r from
+            # the joint origin to the witness point (written out in floats: this runs every millisecond)
+            rx, ry, rz = (p_robot - data.oMi[jid].translation).tolist()
+            nx, ny, nz = n.tolist()
+            row = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)) @ J
+        # fresh arrays handed over read-only, so the SeparationResult built from them shares them
+        return Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), n, self._links[i], row)

@@ -32,6 +32,16 @@ class StopPlanner:
         self._ruckig = ruckig
         self._a = np.asarray(panda.a_max) * acc_fraction
         self._a_in = 0.999 * self._a
+        self._otg = ruckig.Ruckig(7)
+        self._inp = self._input(panda, jerk_fraction)
+        # simulate(): the profile does not depend on the position, so it starts at 0 and the end position
+        # is the travel; one trajectory object is reused (only its duration and end are read)
+        self._sim_inp = self._input(panda, jerk_fraction)
+        self._sim_inp.current_position = [0.0] * 7
+        self._sim_traj = ruckig.Trajectory(7)
+
+    def _input(self, panda: PandaModel, jerk_fraction: float):
+        ruckig = self._ruckig
         inp = ruckig.InputParameter(7)
         inp.control_interface = ruckig.ControlInterface.Velocity
         inp.synchronization = ruckig.Synchronization.Phase  # falls back to Time when phase sync is impossible
@@ -40,26 +50,29 @@ class StopPlanner:
         inp.max_jerk = list(np.asarray(panda.j_max) * jerk_fraction)
         inp.target_velocity = [0.0] * 7
         inp.target_acceleration = [0.0] * 7
-        self._inp = inp
-        self._otg = ruckig.Ruckig(7)
+        return inp
 
-    def plan(self, q_rad, dq_radps, ddq_radps2):
-        """A ruckig.Trajectory from the given state to standstill, or None when Ruckig cannot plan it."""
-        inp = self._inp
-        inp.current_position = q_rad
-        inp.current_velocity = dq_radps
+    def _calculate(self, inp, dq_radps, ddq_radps2, traj) -> bool:
+        # lists: pybind11 converts them several times faster than numpy arrays
+        inp.current_velocity = np.asarray(dq_radps, dtype=float).tolist()
         # A measured acceleration can sit a hair outside the limit; Ruckig rejects that, so clip it.
-        inp.current_acceleration = np.minimum(np.maximum(ddq_radps2, -self._a_in), self._a_in)
-        traj = self._ruckig.Trajectory(7)
+        inp.current_acceleration = np.minimum(np.maximum(ddq_radps2, -self._a_in), self._a_in).tolist()
         try:
             res = self._otg.calculate(inp, traj)
         except Exception:  # ruckig raises RuckigError on invalid input (e.g. NaN)
-            return None
-        return traj if res in (self._ruckig.Result.Working, self._ruckig.Result.Finished) else None
+            return False
+        return res in (self._ruckig.Result.Working, self._ruckig.Result.Finished)
+
+    def plan(self, q_rad, dq_radps, ddq_radps2):
+        """A ruckig.Trajectory from the given state to standstill, or None when Ruckig cannot plan it."""
+        self._inp.current_position = np.asarray(q_rad, dtype=float).tolist()
+        traj = self._ruckig.Trajectory(7)
+        return traj if self._calculate(self._inp, dq_radps, ddq_radps2, traj) else None
 
     def simulate(self, q_rad, dq_radps, ddq_radps2) -> StopSim:
-        traj = self.plan(q_rad, dq_radps, ddq_radps2)
-        if traj is None:
+        """Duration and joint travel of the stop from (dq, ddq); q_rad is not needed (kept for symmetry
+        with ``plan``)."""
+        traj = self._sim_traj
+        if not self._calculate(self._sim_inp, dq_radps, ddq_radps2, traj):
             return StopSim(False, float("nan"), np.full(7, np.nan))
-        q_end = np.asarray(traj.at_time(traj.duration)[0])
-        return StopSim(True, float(traj.duration), q_end - np.asarray(q_rad, dtype=float))
+        return StopSim(True, float(traj.duration), np.array(traj.at_time(traj.duration)[0]))

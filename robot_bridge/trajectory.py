@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import RobotBridgeError
 from .panda_model import PandaModel
-from .records import JointCommand, ScaleDecision
+from .records import JointCommand, ScaleDecision, frozen
 from .stopping import StopPlanner
 
 
@@ -128,7 +128,8 @@ class TrajectoryPlayer:
                 self._advance(dt, target)
         if self.mode == "stopping":
             self._follow_stop(t_ns)
-        return JointCommand(t_ns, self._q, self._dq, self._ddq, self.mode)
+        # the player never writes these arrays again (each tick makes new ones): the command shares them
+        return JointCommand(t_ns, frozen(self._q), frozen(self._dq), frozen(self._ddq), self.mode)
 
     # -- internals ---------------------------------------------------------------------------------------------
     def _plan_segment(self, q_from, goal_index: int):

@@ -153,12 +153,12 @@ class MonitorStage:
 
     def tick(self, t_ns: int, js, hand):
         """Returns the joint command for the robot (None in scripted mode)."""
-        self.emit(T.JOINT_STATE, t_ns, js.t_ns, T.joint_state_msg(js))
+        self.emit(T.JOINT_STATE, t_ns, js.t_ns, T.joint_state_json(js))
         nominal = self.program.nominal_velocity_radps() if self.program is not None else None
         dec, sep = self.monitor.tick(t_ns, hand, js, nominal)
         self.decision, self.separation = dec, sep
-        self.emit(T.SEPARATION, t_ns, t_ns, sep.to_message())
-        self.emit(T.SCALE, t_ns, t_ns, dec.to_message())
+        self.emit(T.SEPARATION, t_ns, t_ns, T.separation_json(sep))
+        self.emit(T.SCALE, t_ns, t_ns, T.scale_json(dec))
         if self.program is None:
             return None
         return self.program.step(t_ns, dec)

@@ -90,9 +90,58 @@ def estimate_msg(e, age_ns: int | None) -> dict:
             "status": str(e.status), "reason": e.reason, "age_ms": None if age_ns is None else age_ns / 1e6}
 
 
-def joint_state_msg(js) -> dict:
-    return {"t_ns": int(js.t_ns), "q_rad": nums(js.q_rad), "dq_radps": nums(js.dq_radps),
-            "ddq_radps2": None if js.ddq_radps2 is None else nums(js.ddq_radps2)}
+# --- the 1 kHz topics, straight to JSON bytes ---------------------------------------------------------
+# Three messages every millisecond: written with %-formatting instead of dict + json, byte-identical to
+# `encode` of the message dict (json writes floats with float.__repr__; non-finite -> null), which the
+# tests check against the dict form (`robot_bridge` records' `to_message`).
+
+def _json_floats(a) -> str:
+    """A JSON array body of the float array `a` (flattened)."""
+    values = np.asarray(a, dtype=float).ravel().tolist()
+    text = ",".join(map(float.__repr__, values))
+    if "n" in text:  # 'nan' or 'inf' (a finite float's repr has no 'n')
+        return ",".join(float.__repr__(v) if math.isfinite(v) else "null" for v in values)
+    return text
+
+
+def _json_float(x) -> str:
+    x = float(x)
+    return float.__repr__(x) if math.isfinite(x) else "null"
+
+
+_JSON_STRINGS: dict[str, str] = {}
+
+
+def _json_str(s: str) -> str:
+    out = _JSON_STRINGS.get(s)
+    if out is None:
+        out = json.dumps(s)
+        if len(_JSON_STRINGS) < 1024:  # link names and reasons: a handful of distinct strings
+            _JSON_STRINGS[s] = out
+    return out
+
+
+def joint_state_json(js) -> bytes:
+    """`/robot/joint_state` of a robot_bridge `JointState`."""
+    dd = js.ddq_radps2
+    return ('{"t_ns":%d,"q_rad":[%s],"dq_radps":[%s],"ddq_radps2":%s}' % (
+        int(js.t_ns), _json_floats(js.q_rad), _json_floats(js.dq_radps),
+        "null" if dd is None else "[" + _json_floats(dd) + "]")).encode()
+
+
+def separation_json(sep) -> bytes:
+    """`/safety/separation` of a robot_bridge `SeparationResult` (the fields of its `to_message`)."""
+    f = _json_float
+    return ('{"t_ns":%d,"distance_m":%s,"protective_distance_m":%s,"closest_link":%s,"input_age_ms":%s,'
+            '"approach_speed_mps":%s,"stop_time_s":%s,"stop_distance_m":%s,"z_d_m":%s}' % (
+                int(sep.t_ns), f(sep.distance_m), f(sep.protective_distance_m), _json_str(sep.closest_link),
+                f(sep.input_age_ms), f(sep.approach_speed_mps), f(sep.stop_time_s), f(sep.stop_distance_m),
+                f(sep.z_d_m))).encode()
+
+
+def scale_json(dec) -> bytes:
+    """`/safety/scale` of a robot_bridge `ScaleDecision`."""
+    return ('{"t_ns":%d,"scale":%s,"reason":%s}' % (int(dec.t_ns), _json_float(dec.scale), _json_str(dec.reason))).encode()
 
 
 def truth_msg(t) -> dict:

@@ -1,0 +1,38 @@
+"""The 1 kHz topics' direct JSON encoders write exactly the bytes of the generic dict encoder."""
+import json
+
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from robot_bridge.records import JointState, ScaleDecision, SeparationResult
+from hrc_localizer.runtime import topics as T
+
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+vec7 = st.lists(floats, min_size=7, max_size=7).map(np.array)
+t_ns = st.integers(min_value=-2**63, max_value=2**63 - 1)
+
+
+@settings(max_examples=400, deadline=None)
+@given(t_ns, vec7, vec7, st.one_of(st.none(), vec7))
+def test_joint_state_json_matches_dict_encoding(t, q, dq, ddq):
+    js = JointState(t, q, dq, ddq)
+    expected = T.encode({"t_ns": t, "q_rad": T.nums(q), "dq_radps": T.nums(dq),
+                         "ddq_radps2": None if ddq is None else T.nums(ddq)})
+    assert T.joint_state_json(js) == expected
+
+
+@settings(max_examples=400, deadline=None)
+@given(t_ns, st.lists(floats, min_size=7, max_size=7), st.text(max_size=20))
+def test_separation_json_matches_to_message(t, v, link):
+    sep = SeparationResult(t, v[0], v[1], link, approach_speed_mps=v[2], stop_time_s=v[3], stop_distance_m=v[4],
+                           z_d_m=v[5], input_age_ms=v[6])
+    assert T.separation_json(sep) == T.encode(sep.to_message())
+
+
+@settings(max_examples=200, deadline=None)
+@given(t_ns, st.floats(min_value=0.0, max_value=1.0), st.text(max_size=30))
+def test_scale_json_matches_to_message(t, scale, reason):
+    dec = ScaleDecision(t, scale, reason)
+    data = T.scale_json(dec)
+    assert data == T.encode(dec.to_message())
+    assert json.loads(data)["reason"] == reason
