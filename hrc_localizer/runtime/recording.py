@@ -5,8 +5,10 @@ written in the order the pipeline consumed them (ARCHITECTURE.md: log where data
 `log_time` = consumption time on the loop clock and `publish_time` = the source's own time (rosbag2
 convention). Metadata records: `cell` (key `toml`: the cell file text the run used), `build` (package
 version, model sha256s), `config` (key `json`: runtime parameters, scenario, method, robot program).
-The writer uses LZ4 chunks of `chunk_bytes` and `flush()` (mcap >= 1.5) at least every
-`flush_period_ns` of loop time: a run killed with SIGKILL leaves a file readable up to its last flush.
+The MCAP writing itself runs in a child process (`mcap_writer`), fed in order through a pipe, so the loop
+thread only encodes. It uses LZ4 chunks of `chunk_bytes` and `flush()` (mcap >= 1.5) at least every
+`flush_period_ns` of loop time: a run killed with SIGKILL leaves a file readable up to its last flush
+(the writer sees its input end and keeps what arrived).
 With `max_bytes` the recording rotates at a flush into parts `RUN.mcap`, `RUN-001.mcap`, ... each a
 complete MCAP with its own metadata (plus `part`: index and first log time).
 
@@ -23,14 +25,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
+from hrc_localizer.runtime import mcap_writer as W
 from hrc_localizer.runtime import topics as T
+from hrc_localizer.runtime.mcap_writer import part_path
 
 PART_RE = re.compile(r"-(\d{3})$")
-
-
-def part_path(first: Path, index: int) -> Path:
-    """Path of rotated part `index` (0 is the first file itself)."""
-    return first if index == 0 else first.with_name(f"{first.stem}-{index:03d}{first.suffix}")
 
 
 def part_paths(first: str | os.PathLike[str]) -> list[Path]:
@@ -44,93 +43,118 @@ def part_paths(first: str | os.PathLike[str]) -> list[Path]:
     return out
 
 
+class RecordingError(RuntimeError):
+    """The writer process failed (its message says why)."""
+
+
 class Recorder:
-    """Writes one recording (possibly several rotated parts).
+    """Writes one recording (possibly several rotated parts) through a writer process (`mcap_writer`).
 
     `write(topic, log_time_ns, publish_time_ns, msg)` with msg a dict (JSON-encoded here) or bytes already
     encoded; `tick(t_ns)` flushes (and rotates) when due, call it at tick boundaries; `close()` finishes.
-    `sinks`: extra callables `(topic, schema_name, schema_json, log_time_ns, data)` (the live Foxglove view).
+    `sinks`: extra callables `(topic, log_time_ns, data)` (the live Foxglove view).
+
+    The loop thread only encodes and buffers; every `send_bytes` (and at every flush) the buffer goes into
+    the pipe, whose capacity bounds how far the writer can lag (a full pipe blocks the loop: back-pressure,
+    never unbounded memory).
     """
+
+    send_bytes = 32 * 1024
 
     def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, Mapping[str, str]], *,
                  flush_period_ns: int = 1_000_000_000, max_bytes: int = 0, chunk_bytes: int = 256 * 1024,
                  sinks: tuple[Callable[..., None], ...] = ()) -> None:
+        import subprocess
+        import sys
         self.first = Path(path)
         self.first.parent.mkdir(parents=True, exist_ok=True)
         for old in part_paths(self.first)[1:]:  # stale parts of an earlier run must not be read as ours
             old.unlink()
-        self.metadata = {k: dict(v) for k, v in metadata.items()}
+        open(self.first, "wb").close()  # an unwritable path fails here, with the OSError, not in the writer
         self.flush_period_ns = int(flush_period_ns)
-        self.max_bytes = int(max_bytes)
-        self.chunk_bytes = int(chunk_bytes)
         self.sinks = sinks
-        self.parts: list[Path] = []
         self.messages = 0
         self.flushes = 0
         self._last_flush_ns: int | None = None
-        self._open(0, None)
+        self._topics: dict[str, int] = {}
+        self._buf = bytearray()
+        self._closed = False
+        self._proc = subprocess.Popen([sys.executable, "-m", "hrc_localizer.runtime.mcap_writer"],
+                                      stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        opening = {"path": str(self.first), "metadata": {k: dict(v) for k, v in metadata.items()},
+                   "chunk_bytes": int(chunk_bytes), "max_bytes": int(max_bytes)}
+        self._frame(W.OPEN, 0, 0, 0, json.dumps(opening).encode())  # the writer flushes the metadata at once
+        self._send()
 
-    # -- parts -------------------------------------------------------------------------------------------
-    def _open(self, index: int, first_log_time: int | None) -> None:
-        from mcap.writer import CompressionType, Writer
-        path = part_path(self.first, index)
-        self._f = open(path, "wb")
-        self._w = Writer(self._f, chunk_size=self.chunk_bytes, compression=CompressionType.LZ4)
-        self._w.start(profile="", library="hrc-localizer runtime")
-        for name, data in self.metadata.items():
-            self._w.add_metadata(name, data)
-        self._w.add_metadata("part", {"index": str(index),
-                                      "first_log_time_ns": "" if first_log_time is None else str(first_log_time)})
-        self._channels: dict[str, int] = {}
-        self._schemas: dict[str, int] = {}
-        self.parts.append(path)
-        self._w.flush()
-
-    def _channel(self, topic: str) -> int:
-        ch = self._channels.get(topic)
-        if ch is None:
-            name, schema = T.schema_for(topic)
-            sid = self._schemas.get(name)
-            if sid is None:
-                sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
-                self._schemas[name] = sid
-            ch = self._w.register_channel(topic, "json", sid)
-            self._channels[topic] = ch
-        return ch
+    @property
+    def parts(self) -> list[Path]:
+        return part_paths(self.first)
 
     # -- writing ------------------------------------------------------------------------------------------
+    def _frame(self, kind: int, index: int, log_time_ns: int, publish_time_ns: int, payload: bytes = b"") -> None:
+        self._buf += W.FRAME.pack(kind, index, log_time_ns, publish_time_ns, len(payload))
+        self._buf += payload
+
+    def _send(self) -> None:
+        try:
+            self._proc.stdin.write(self._buf)
+            self._proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            raise RecordingError(self._failure()) from None
+        self._buf.clear()
+
+    def _failure(self) -> str:
+        self._proc.wait()
+        err = self._proc.stderr.read().decode(errors="replace").strip()
+        return f"the MCAP writer process stopped (exit {self._proc.returncode}): {err or 'no message'}"
+
+    def _topic(self, topic: str) -> int:
+        index = self._topics[topic] = len(self._topics)
+        name, schema = T.schema_for(topic)
+        self._frame(W.TOPIC, index, 0, 0, json.dumps({"topic": topic, "schema_name": name,
+                                                       "schema": json.dumps(schema)}).encode())
+        return index
+
     def write(self, topic: str, log_time_ns: int, publish_time_ns: int, msg: Mapping[str, Any] | bytes) -> None:
         data = msg if isinstance(msg, bytes) else T.encode(msg)
-        self._w.add_message(self._channel(topic), int(log_time_ns), data, int(publish_time_ns))
+        index = self._topics.get(topic)
+        if index is None:
+            index = self._topic(topic)
+        self._frame(W.MESSAGE, index, log_time_ns, publish_time_ns, data)
+        if len(self._buf) >= self.send_bytes:
+            self._send()
         self.messages += 1
         for sink in self.sinks:
             sink(topic, int(log_time_ns), data)
 
     def tick(self, t_ns: int) -> bool:
-        """At a tick boundary: flush if `flush_period_ns` of loop time passed (rotate if the part is too
-        big). Returns True when it flushed."""
+        """At a tick boundary: flush if `flush_period_ns` of loop time passed (the writer rotates the part
+        when it is too big). Returns True when it flushed."""
         if self._last_flush_ns is None:
             self._last_flush_ns = t_ns
             return False
         if t_ns - self._last_flush_ns < self.flush_period_ns:
             return False
-        self.flush()
+        self.flush(t_ns)
         self._last_flush_ns = t_ns
-        if self.max_bytes and self._f.tell() >= self.max_bytes:
-            self._w.finish()
-            self._f.close()
-            self._open(len(self.parts), t_ns)
         return True
 
-    def flush(self) -> None:
-        self._w.flush()
+    def flush(self, t_ns: int = 0) -> None:
+        self._frame(W.FLUSH, 0, int(t_ns), 0)
+        self._send()
         self.flushes += 1
 
     def close(self) -> None:
-        if self._f.closed:
+        """Finish the recording and wait for the writer; raises RecordingError when it failed."""
+        if self._closed:
             return
-        self._w.finish()
-        self._f.close()
+        self._closed = True
+        self._frame(W.CLOSE, 0, 0, 0)
+        self._send()
+        self._proc.stdin.close()
+        if self._proc.wait() != 0:
+            raise RecordingError(self._failure())
+        self._proc.stderr.close()
 
     def __enter__(self) -> "Recorder":
         return self

@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from hrc_localizer.runtime.recording import Recorder, RecordingInfo, iter_recording, part_paths
 from hrc_localizer.runtime.replay import replay
 
@@ -81,3 +83,16 @@ def test_replay_out_writes_a_recording_that_checks(task2_run, tmp_path):
     out = tmp_path / "again.mcap"
     assert replay(rec, str(out)).ok
     assert replay(out).ok
+
+
+def test_a_failed_writer_process_is_a_clear_error(tmp_path):
+    from hrc_localizer.runtime.recording import RecordingError
+    w = Recorder(tmp_path / "w.mcap", {"cell": {"toml": ""}})
+    w.write("/safety/scale", 1, 1, {"t_ns": 1, "scale": 1.0, "reason": "clear"})
+    w.flush(1)
+    w._proc.kill()
+    w._proc.wait()
+    with pytest.raises(RecordingError, match="MCAP writer process stopped"):
+        for t in range(2000):  # the pipe takes a few writes before it reports the reader gone
+            w.write("/safety/scale", t, t, b'{"t_ns":0,"scale":1.0,"reason":"clear"}' * 20)
+        w.close()
