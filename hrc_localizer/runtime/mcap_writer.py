@@ -2,7 +2,8 @@
 
 `Recorder` (recording.py) runs this module as a child process (`python -m hrc_localizer.runtime.mcap_writer`)
 so that MCAP bookkeeping, LZ4 chunk compression and file I/O run on the second core, off the loop thread.
-The loop thread only appends already-encoded messages to a byte buffer and writes it into the pipe. The
+The loop thread only appends encoded messages (the 1 kHz records packed in binary: formatting floats as
+JSON text is the expensive part, and it happens here) to a byte buffer and writes it into the pipe. The
 pipe keeps the order, so the file order is still the order the pipeline consumed and produced data (what
 `replay` relies on).
 
@@ -12,6 +13,7 @@ followed by the payload.
     OPEN     payload: JSON {"path", "metadata", "chunk_bytes", "max_bytes"}; the first frame
     TOPIC    payload: JSON {"topic", "schema_name", "schema"}; registers topic index (in order 0, 1, ...)
     MESSAGE  payload: the message bytes of that topic
+    PACKED   payload: a 1 kHz record packed by `topics.pack_record`; written as `topics.packed_json` of it
     FLUSH    flush the MCAP writer (then rotate when the part reached max_bytes; log_time = the loop time)
     CLOSE    finish the file and exit 0
 
@@ -30,7 +32,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 FRAME = struct.Struct("<BHqqI")
-OPEN, TOPIC, MESSAGE, FLUSH, CLOSE = range(5)
+OPEN, TOPIC, MESSAGE, FLUSH, CLOSE, PACKED = range(6)
 
 
 def part_path(first: Path, index: int) -> Path:
@@ -96,6 +98,7 @@ class McapParts:
 
 def serve(inp: BinaryIO) -> int:
     """Read frames from `inp` until CLOSE (0) or end of input (0, file left unfinished)."""
+    from hrc_localizer.runtime.topics import packed_json
     parts: McapParts | None = None
     while True:
         head = inp.read(FRAME.size)
@@ -111,6 +114,8 @@ def serve(inp: BinaryIO) -> int:
             return 0
         if kind == MESSAGE:
             parts.message(index, log_time, publish_time, payload)
+        elif kind == PACKED:
+            parts.message(index, log_time, publish_time, packed_json(parts.topics[index][0], payload))
         elif kind == TOPIC:
             t = json.loads(payload)
             parts.topics.append((t["topic"], t["schema_name"], t["schema"]))

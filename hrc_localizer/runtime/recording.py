@@ -54,7 +54,7 @@ class Recorder:
     encoded; `tick(t_ns)` flushes (and rotates) when due, call it at tick boundaries; `close()` finishes.
     `sinks`: extra callables `(topic, log_time_ns, data)` (the live Foxglove view).
 
-    The loop thread only encodes and buffers; every `send_bytes` (and at every flush) the buffer goes into
+    The loop thread only encodes (the 1 kHz records it only packs) and buffers; every `send_bytes` (and at every flush) the buffer goes into
     the pipe, whose capacity bounds how far the writer can lag (a full pipe blocks the loop: back-pressure,
     never unbounded memory).
     """
@@ -115,17 +115,22 @@ class Recorder:
                                                        "schema": json.dumps(schema)}).encode())
         return index
 
-    def write(self, topic: str, log_time_ns: int, publish_time_ns: int, msg: Mapping[str, Any] | bytes) -> None:
-        data = msg if isinstance(msg, bytes) else T.encode(msg)
+    def write(self, topic: str, log_time_ns: int, publish_time_ns: int, msg: Mapping[str, Any] | bytes | Any) -> None:
+        """msg: a dict, JSON bytes, or a 1 kHz robot_bridge record (`topics.message_bytes`)."""
         index = self._topics.get(topic)
         if index is None:
             index = self._topic(topic)
-        self._frame(W.MESSAGE, index, log_time_ns, publish_time_ns, data)
+        packed = None if self.sinks or isinstance(msg, (bytes, dict)) else T.pack_record(topic, msg)
+        if packed is not None:  # the writer process formats the JSON
+            self._frame(W.PACKED, index, log_time_ns, publish_time_ns, packed)
+        else:
+            data = T.message_bytes(topic, msg)
+            self._frame(W.MESSAGE, index, log_time_ns, publish_time_ns, data)
+            for sink in self.sinks:
+                sink(topic, int(log_time_ns), data)
         if len(self._buf) >= self.send_bytes:
             self._send()
         self.messages += 1
-        for sink in self.sinks:
-            sink(topic, int(log_time_ns), data)
 
     def tick(self, t_ns: int) -> bool:
         """At a tick boundary: flush if `flush_period_ns` of loop time passed (the writer rotates the part

@@ -134,7 +134,7 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
         if writer is not None:
             writer.write(topic, log_time, publish_time, msg)
         if topic in COMPARED:
-            produced[topic].append(json.loads(msg if isinstance(msg, bytes) else T.encode(msg)))
+            produced[topic].append(json.loads(T.message_bytes(topic, msg)))
 
     localizer, mon, _program, _panda, _desc = build_pipeline(cell, config, emit, params)
     has_raw = bool(config.get("devices"))

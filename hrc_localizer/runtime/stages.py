@@ -5,6 +5,7 @@
 -> `SafetyMonitor.tick` (the one speed-scale authority) -> robot program step -> joint command.
 
 Both stages report what they consume and produce through `emit(topic, log_time_ns, publish_time_ns, msg)`
+(msg: a dict, or for the 1 kHz topics the robot_bridge record itself, see `topics.message_bytes`)
 in pipeline order: the recorder in `run`, the comparator in `replay`. Neither reads a clock: the loop passes
 `t_ns`.
 
@@ -153,12 +154,12 @@ class MonitorStage:
 
     def tick(self, t_ns: int, js, hand):
         """Returns the joint command for the robot (None in scripted mode)."""
-        self.emit(T.JOINT_STATE, t_ns, js.t_ns, T.joint_state_json(js))
+        self.emit(T.JOINT_STATE, t_ns, js.t_ns, js)
         nominal = self.program.nominal_velocity_radps() if self.program is not None else None
         dec, sep = self.monitor.tick(t_ns, hand, js, nominal)
         self.decision, self.separation = dec, sep
-        self.emit(T.SEPARATION, t_ns, t_ns, T.separation_json(sep))
-        self.emit(T.SCALE, t_ns, t_ns, T.scale_json(dec))
+        self.emit(T.SEPARATION, t_ns, t_ns, sep)
+        self.emit(T.SCALE, t_ns, t_ns, dec)
         if self.program is None:
             return None
         return self.program.step(t_ns, dec)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import struct
 from typing import Any, Mapping
 
 import numpy as np
@@ -90,14 +91,14 @@ def estimate_msg(e, age_ns: int | None) -> dict:
             "status": str(e.status), "reason": e.reason, "age_ms": None if age_ns is None else age_ns / 1e6}
 
 
-# --- the 1 kHz topics, straight to JSON bytes ---------------------------------------------------------
-# Three messages every millisecond: written with %-formatting instead of dict + json, byte-identical to
-# `encode` of the message dict (json writes floats with float.__repr__; non-finite -> null), which the
-# tests check against the dict form (`robot_bridge` records' `to_message`).
+# --- the 1 kHz topics: records straight to JSON bytes, or packed for the writer process ---------------
+# Three messages every millisecond. Formatting a float as JSON text costs ~0.3 us, so the loop thread packs
+# these records into binary (`pack_record`) and the writer process formats them (`packed_json`). Both
+# paths write, with %-formatting, exactly the bytes `encode` writes for the message dict (json uses
+# float.__repr__; non-finite -> null); the tests check this against robot_bridge's `to_message`.
 
-def _json_floats(a) -> str:
-    """A JSON array body of the float array `a` (flattened)."""
-    values = np.asarray(a, dtype=float).ravel().tolist()
+def _json_floats(values) -> str:
+    """A JSON array body of a sequence of Python floats."""
     text = ",".join(map(float.__repr__, values))
     if "n" in text:  # 'nan' or 'inf' (a finite float's repr has no 'n')
         return ",".join(float.__repr__(v) if math.isfinite(v) else "null" for v in values)
@@ -121,27 +122,100 @@ def _json_str(s: str) -> str:
     return out
 
 
+def _floats(a) -> list:
+    return np.asarray(a, dtype=float).ravel().tolist()
+
+
+def _joint_state_text(t_ns: int, q, dq, ddq) -> bytes:
+    return ('{"t_ns":%d,"q_rad":[%s],"dq_radps":[%s],"ddq_radps2":%s}' % (
+        t_ns, _json_floats(q), _json_floats(dq), "null" if ddq is None else "[" + _json_floats(ddq) + "]")).encode()
+
+
+def _separation_text(t_ns: int, link: str, d, s_p, age_ms, v_r, t_s, s_s, z_d) -> bytes:
+    f = _json_float
+    return ('{"t_ns":%d,"distance_m":%s,"protective_distance_m":%s,"closest_link":%s,"input_age_ms":%s,'
+            '"approach_speed_mps":%s,"stop_time_s":%s,"stop_distance_m":%s,"z_d_m":%s}' % (
+                t_ns, f(d), f(s_p), _json_str(link), f(age_ms), f(v_r), f(t_s), f(s_s), f(z_d))).encode()
+
+
+def _scale_text(t_ns: int, scale, reason: str) -> bytes:
+    return ('{"t_ns":%d,"scale":%s,"reason":%s}' % (t_ns, _json_float(scale), _json_str(reason))).encode()
+
+
 def joint_state_json(js) -> bytes:
     """`/robot/joint_state` of a robot_bridge `JointState`."""
     dd = js.ddq_radps2
-    return ('{"t_ns":%d,"q_rad":[%s],"dq_radps":[%s],"ddq_radps2":%s}' % (
-        int(js.t_ns), _json_floats(js.q_rad), _json_floats(js.dq_radps),
-        "null" if dd is None else "[" + _json_floats(dd) + "]")).encode()
+    return _joint_state_text(int(js.t_ns), _floats(js.q_rad), _floats(js.dq_radps), None if dd is None else _floats(dd))
+
+
+def _separation_values(sep) -> tuple:
+    return (sep.distance_m, sep.protective_distance_m, sep.input_age_ms, sep.approach_speed_mps, sep.stop_time_s,
+            sep.stop_distance_m, sep.z_d_m)
 
 
 def separation_json(sep) -> bytes:
     """`/safety/separation` of a robot_bridge `SeparationResult` (the fields of its `to_message`)."""
-    f = _json_float
-    return ('{"t_ns":%d,"distance_m":%s,"protective_distance_m":%s,"closest_link":%s,"input_age_ms":%s,'
-            '"approach_speed_mps":%s,"stop_time_s":%s,"stop_distance_m":%s,"z_d_m":%s}' % (
-                int(sep.t_ns), f(sep.distance_m), f(sep.protective_distance_m), _json_str(sep.closest_link),
-                f(sep.input_age_ms), f(sep.approach_speed_mps), f(sep.stop_time_s), f(sep.stop_distance_m),
-                f(sep.z_d_m))).encode()
+    return _separation_text(int(sep.t_ns), sep.closest_link, *_separation_values(sep))
 
 
 def scale_json(dec) -> bytes:
     """`/safety/scale` of a robot_bridge `ScaleDecision`."""
-    return ('{"t_ns":%d,"scale":%s,"reason":%s}' % (int(dec.t_ns), _json_float(dec.scale), _json_str(dec.reason))).encode()
+    return _scale_text(int(dec.t_ns), dec.scale, dec.reason)
+
+
+RECORD_JSON = {JOINT_STATE: joint_state_json, SEPARATION: separation_json, SCALE: scale_json}
+
+
+def message_bytes(topic: str, msg) -> bytes:
+    """The JSON bytes of what a stage emitted: bytes as they are, a dict encoded, a 1 kHz record formatted."""
+    if isinstance(msg, bytes):
+        return msg
+    if isinstance(msg, dict):
+        return encode(msg)
+    return RECORD_JSON[topic](msg)
+
+
+_JS_PACK = struct.Struct("<q21d")
+_JS_PACK_NO_DDQ = struct.Struct("<q14d")
+_SEP_PACK = struct.Struct("<q7d")
+_SCALE_PACK = struct.Struct("<qd")
+
+
+def pack_record(topic: str, rec) -> bytes | None:
+    """A 1 kHz record as compact binary for the writer process (`packed_json` makes its JSON), or None
+    when it has no packed form (another topic, an odd shape, a time outside int64): encode it then."""
+    try:
+        if topic == JOINT_STATE:
+            q, dq, dd = rec.q_rad, rec.dq_radps, rec.ddq_radps2
+            if q.shape != (7,) or dq.shape != (7,) or (dd is not None and dd.shape != (7,)):
+                return None
+            if dd is None:
+                return _JS_PACK_NO_DDQ.pack(int(rec.t_ns), *q.tolist(), *dq.tolist())
+            return _JS_PACK.pack(int(rec.t_ns), *q.tolist(), *dq.tolist(), *dd.tolist())
+        if topic == SEPARATION:
+            return _SEP_PACK.pack(int(rec.t_ns), *map(float, _separation_values(rec))) + rec.closest_link.encode()
+        if topic == SCALE:
+            return _SCALE_PACK.pack(int(rec.t_ns), float(rec.scale)) + rec.reason.encode()
+    except (struct.error, TypeError, ValueError, AttributeError):
+        return None
+    return None
+
+
+def packed_json(topic: str, payload: bytes) -> bytes:
+    """The JSON bytes of a `pack_record` payload (in the writer process)."""
+    if topic == JOINT_STATE:
+        if len(payload) == _JS_PACK.size:
+            v = _JS_PACK.unpack(payload)
+            return _joint_state_text(v[0], v[1:8], v[8:15], v[15:22])
+        v = _JS_PACK_NO_DDQ.unpack(payload)
+        return _joint_state_text(v[0], v[1:8], v[8:15], None)
+    if topic == SEPARATION:
+        v = _SEP_PACK.unpack_from(payload)
+        return _separation_text(v[0], payload[_SEP_PACK.size:].decode(), *v[1:])
+    if topic == SCALE:
+        t, scale = _SCALE_PACK.unpack_from(payload)
+        return _scale_text(t, scale, payload[_SCALE_PACK.size:].decode())
+    raise KeyError(f"no packed form for topic {topic!r}")
 
 
 def truth_msg(t) -> dict:

@@ -1,4 +1,5 @@
-"""The 1 kHz topics' direct JSON encoders write exactly the bytes of the generic dict encoder."""
+"""The 1 kHz topics' direct JSON encoders, and the packed form the writer process formats, write exactly
+the bytes of the generic dict encoder."""
 import json
 
 import numpy as np
@@ -19,6 +20,7 @@ def test_joint_state_json_matches_dict_encoding(t, q, dq, ddq):
     expected = T.encode({"t_ns": t, "q_rad": T.nums(q), "dq_radps": T.nums(dq),
                          "ddq_radps2": None if ddq is None else T.nums(ddq)})
     assert T.joint_state_json(js) == expected
+    assert T.packed_json(T.JOINT_STATE, T.pack_record(T.JOINT_STATE, js)) == expected
 
 
 @settings(max_examples=400, deadline=None)
@@ -27,6 +29,7 @@ def test_separation_json_matches_to_message(t, v, link):
     sep = SeparationResult(t, v[0], v[1], link, approach_speed_mps=v[2], stop_time_s=v[3], stop_distance_m=v[4],
                            z_d_m=v[5], input_age_ms=v[6])
     assert T.separation_json(sep) == T.encode(sep.to_message())
+    assert T.packed_json(T.SEPARATION, T.pack_record(T.SEPARATION, sep)) == T.encode(sep.to_message())
 
 
 @settings(max_examples=200, deadline=None)
@@ -35,4 +38,12 @@ def test_scale_json_matches_to_message(t, scale, reason):
     dec = ScaleDecision(t, scale, reason)
     data = T.scale_json(dec)
     assert data == T.encode(dec.to_message())
+    assert T.packed_json(T.SCALE, T.pack_record(T.SCALE, dec)) == data
     assert json.loads(data)["reason"] == reason
+
+
+def test_records_without_a_packed_form_are_encoded_by_the_loop():
+    odd = JointState(0, np.zeros(6), np.zeros(7))  # a wrong shape is recorded as it is (the monitor says why)
+    assert T.pack_record(T.JOINT_STATE, odd) is None
+    assert json.loads(T.message_bytes(T.JOINT_STATE, odd))["q_rad"] == [0.0] * 6
+    assert T.pack_record(T.ESTIMATE, {"t_ns": 0}) is None
