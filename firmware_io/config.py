@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
+
+from firmware_io.records import reduce_frozen
 from typing import Any, Mapping
 
 from firmware_io.errors import ParseError
@@ -49,6 +51,8 @@ class DeviceConfig:
     read_timeout_s: float = 0.05
     reconnect_s: float = 0.5
     read_size: int = 4096
+
+    __reduce__ = reduce_frozen
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "anchor_map", MappingProxyType({str(k): str(v) for k, v in dict(self.anchor_map).items()}))

@@ -17,6 +17,14 @@ def _freeze(mapping: Mapping[str, float] | None) -> Mapping[str, float]:
     return MappingProxyType(dict(mapping or {}))
 
 
+def reduce_frozen(record) -> tuple:
+    """`__reduce__` for frozen dataclasses with read-only mappings (a mappingproxy does not pickle):
+    rebuilt from their fields in order, mappings as dicts (records cross to the localizer process)."""
+    from dataclasses import fields
+    values = (getattr(record, f.name) for f in fields(record))
+    return type(record), tuple(dict(v) if isinstance(v, MappingProxyType) else v for v in values)
+
+
 @dataclass(frozen=True, eq=False)
 class RangeFrame:
     """UWB two-way ranges measured at one instant: any subset of anchors.
@@ -35,6 +43,8 @@ class RangeFrame:
     def __post_init__(self) -> None:
         object.__setattr__(self, "ranges_m", _freeze(self.ranges_m))
         object.__setattr__(self, "rssi_dbm", _freeze(self.rssi_dbm))
+
+    __reduce__ = reduce_frozen
 
 
 @dataclass(frozen=True)

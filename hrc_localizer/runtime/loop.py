@@ -1,21 +1,25 @@
-"""The deterministic fixed-rate cell loop: one thread, absolute deadlines, the same code in simulated
-and realtime mode (only the injected clock and pacer differ).
+"""The deterministic fixed-rate cell loop: one 1 kHz thread on absolute deadlines, the same code in
+simulated and realtime mode (only the injected clock and pacer differ), the 20 Hz localizer beside it
+(`localizer_process`: in a child process, or inline).
 
 Schedule (loop time t = 0 at the start; P = monitor period, 1 ms; L = localizer period, 50 ms):
 
     for each 1 kHz deadline k * P:
         pacer.wait_until(k * P); now = clock.now_ns()
         if now - k * P >= P: the deadline(s) passed -> skip to the latest one, count the skipped ticks
+        localizer results requested earlier: take them (simulated mode waits for the one due; realtime
+            takes what is done) -> record their messages, the monitor's hand observation is updated
         monitor tick at t = k * P (the robot's cycle grid): robot.read_state -> MonitorStage.tick -> command
-        if a localizer deadline j * L + phase <= k * P is due: localizer tick at t = now (skipped ones counted):
-            devices.poll(now) -> LocalizerStage.capture (raw -> parse -> front end) -> LocalizerStage.tick
+        if a localizer deadline j * L + phase <= k * P is due: request localizer tick j at t = now
+            (skipped ones counted): devices.poll(now) -> raw -> parse -> front end -> estimator
         display slot (k % (scene period / P) == scene slot): foxglove scene + transforms
         flush slot: Recorder.tick(now) (flush at least once a second of loop time, rotate)
 
-The monitor runs before the localizer in a shared slot so the 1 kHz tick is never delayed by the 20 Hz work
-(it uses the estimate of the previous localizer tick, at most one tick older). Missed deadlines are
-skipped, never burst; their counts go to `/runtime/status` and the summary. In simulated mode the pacer
-moves a ManualClock, so every tick lands exactly on its deadline and nothing is ever missed.
+The localizer tick requested in slot j reaches the monitor at the next millisecond (the monitor runs
+first in a shared slot, so the 1 kHz tick is never delayed by the 20 Hz work), and in realtime mode
+later if it is not done by then. Missed deadlines are skipped, never burst; their counts go to
+`/runtime/status` and the summary. In simulated mode the pacer moves a ManualClock, so every tick lands
+exactly on its deadline and nothing is ever missed.
 
 `LoopTrace` keeps what the summary needs (per monitor tick: time, scale, reason, joint state; truth; tick
 durations) in memory.
@@ -27,7 +31,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hrc_localizer.runtime import topics as T
 
 
 @dataclass
@@ -57,17 +60,28 @@ class LoopTrace:
     loop_ns: int = 0
 
 
+@dataclass
+class LocalizerView:
+    """What the loop knows of the localizer: the latest hand observation and estimate (None before the
+    first result)."""
+
+    hand: object = None
+    estimate: object = None
+
+
 class CellLoop:
-    """Wires devices -> LocalizerStage -> MonitorStage -> robot port, everything through `recorder`.
+    """Wires the localizer (devices -> LocalizerStage) -> MonitorStage -> robot port, everything through
+    `recorder`.
 
     clock: the loop clock (ManualClock in simulated mode, LoopClock(MonotonicClock) live); pacer: its pacer;
-    devices: `SimulatedDevices` / `LiveDevices`; robot: a robot port; scene: optional `SceneBuilder`;
-    duration_ns: loop time to run."""
+    localizer: `InlineLocalizer` / `LocalizerProcess` (`localizer_process`); robot: a robot port; scene:
+    optional `SceneBuilder`; duration_ns: loop time to run."""
 
-    def __init__(self, *, clock, pacer, devices, localizer, monitor, robot, recorder, params, duration_ns: int,
+    def __init__(self, *, clock, pacer, localizer, monitor, robot, recorder, params, duration_ns: int,
                  scene=None, trace: LoopTrace | None = None, on_progress=None) -> None:
-        self.clock, self.pacer, self.devices = clock, pacer, devices
+        self.clock, self.pacer = clock, pacer
         self.localizer, self.monitor, self.robot = localizer, monitor, robot
+        self.view = LocalizerView()
         self.recorder, self.p, self.scene = recorder, params, scene
         self.duration_ns = int(duration_ns)
         self.trace = trace or LoopTrace()
@@ -90,7 +104,8 @@ class CellLoop:
         flush_slot = (scene_slot + 1) % loc_every
         n_ticks = self.duration_ns // P
         clock, pacer, robot = self.clock, self.pacer, self.robot
-        loc, mon, devices = self.localizer, self.monitor, self.devices
+        loc, mon, view = self.localizer, self.monitor, self.view
+        wait_for_localizer = not pacer.realtime  # simulated: the result is due at the next tick, exactly
         perf = time.perf_counter_ns
         misses, late_count = tr.misses, {"monitor": 0}
         next_loc = 0  # index of the next localizer deadline (in localizer periods)
@@ -115,12 +130,19 @@ class CellLoop:
                 if lateness > P // 2:
                     late_count["monitor"] += 1
 
+            # --- localizer results: visible to the monitor from this tick on -------------------------------
+            while loc.pending:
+                res = loc.result(block=wait_for_localizer)
+                if res is None:
+                    break
+                self._take(res)
+
             # --- 1 kHz safety tick --------------------------------------------------------------------------
             # (at the scheduled time: the robot's cycle is the deadline grid; jitter must not reach the
             # trajectory, whose finite differences the robot checks)
             w0 = perf()
             js = robot.read_state()
-            cmd = mon.tick(deadline, js, loc.hand)
+            cmd = mon.tick(deadline, js, view.hand)
             if cmd is None:  # scripted arm: the port ignores commands but keeps its cycle
                 cmd = JointCommand(deadline, js.q_rad, js.dq_radps, np.zeros(7), "scripted")
             robot.command(cmd)
@@ -136,41 +158,43 @@ class CellLoop:
             tr.sep_d.append(sep.distance_m)
             tr.sep_sp.append(sep.protective_distance_m)
 
-            # --- 20 Hz localisation tick ------------------------------------------------------------------
+            # --- 20 Hz localisation tick (runs beside the loop; the result is taken at a later tick) --------
             j = (deadline - phase) // L
             if deadline >= phase and j >= next_loc:
                 if j > next_loc:  # localizer deadlines that passed inside skipped monitor ticks
                     misses["localizer"] += j - next_loc
                 next_loc = j + 1
-                w2 = perf()
-                caps, statuses = devices.poll(now)
-                for st in statuses:
-                    loc.source_status(st)
-                for cap in caps:
-                    loc.capture(now, cap)
-                for truth in devices.poll_truth(now):
-                    rec.write(T.TRUTH, now, truth.t_ns, T.truth_msg(truth))
-                    tr.truth_t_ns.append(truth.t_ns)
-                    tr.truth_p.append(truth.p_m)
-                loc.tick(now, misses, late_count)
-                tr.localizer_tick_ns.append(perf() - w2)
-                e = loc.estimate
-                tr.est_t_ns.append(now)
-                tr.est_p.append(e.p_m)
-                tr.est_cov.append(e.cov_m2)
-                tr.est_status.append(loc.hand.status)
+                loc.request(j, now, misses, late_count)
 
             # --- display and flush slots (never in the same millisecond as the localizer tick) ------------
             slot = (k - phase // P) % loc_every
-            if scene_every and (k - phase // P) % scene_every == scene_slot and loc.hand is not None:
+            if scene_every and (k - phase // P) % scene_every == scene_slot and view.hand is not None:
                 w3 = perf()
-                self.scene.publish(now, loc, mon, js)
+                self.scene.publish(now, view, mon, js)
                 tr.scene_ns.append(perf() - w3)
             if slot == flush_slot:
                 rec.tick(now)
             if self.on_progress is not None and k % progress_every == 0 and k:
                 self.on_progress(now, tr)
             k += 1
+        while loc.pending:  # the last tick's localizer result belongs to the run (as its messages did)
+            self._take(loc.result(block=True))
         tr.wall_s = (perf() - wall0) / 1e9
         tr.loop_ns = min(k, n_ticks) * P
         return tr
+
+    def _take(self, res) -> None:
+        """A localizer tick's result: record its messages, trace it, hand it to the monitor."""
+        tr, write = self.trace, self.recorder.write
+        for topic, log_time, publish_time, data in res.messages:
+            write(topic, log_time, publish_time, data)
+        for t_ns, p_m in res.truth:
+            tr.truth_t_ns.append(t_ns)
+            tr.truth_p.append(p_m)
+        tr.localizer_tick_ns.append(res.duration_ns)
+        e = res.estimate
+        tr.est_t_ns.append(res.t_ns)
+        tr.est_p.append(e.p_m)
+        tr.est_cov.append(e.cov_m2)
+        tr.est_status.append(res.hand.status)
+        self.view.hand, self.view.estimate = res.hand, e

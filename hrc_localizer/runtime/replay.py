@@ -136,7 +136,7 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
         if topic in COMPARED:
             produced[topic].append(json.loads(T.message_bytes(topic, msg)))
 
-    localizer, mon, _program, _panda, _desc = build_pipeline(cell, config, emit, params)
+    localizer, mon, _program, _panda = build_pipeline(cell, config, emit, params)
     has_raw = bool(config.get("devices"))
     tol = res.tolerance
 

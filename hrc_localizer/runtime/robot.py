@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from robot_bridge.records import JointCommand
+
 
 class SimRobotPort:
     """A `robot_bridge.port.RobotPort` over `SimulatedPanda(panda, q0_rad)` on `clock` (loop time, ns)."""
@@ -33,13 +35,14 @@ class SimRobotPort:
         return self.inner.read_state()
 
     def command(self, cmd) -> None:
-        from robot_bridge.records import JointCommand
         now = int(cmd.t_ns)
         n = max(1, int(round((now - self._last_cmd_ns) / self.cycle_ns)))
-        q, dq, ddq = (np.asarray(x, dtype=float) for x in (cmd.q_rad, cmd.dq_radps, cmd.ddq_radps2))
+        q, dq, ddq = cmd.q_rad, cmd.dq_radps, cmd.ddq_radps2
         if n > 1:  # cycles the loop missed: the controller interpolates the lost commands (quintic Hermite)
             T = n * self.cycle_ns * 1e-9
-            c = _quintic(self._last_q, self._last_dq, self._last_ddq, q, dq, ddq, T)
+            q, dq, ddq = (np.asarray(x, dtype=float) for x in (q, dq, ddq))
+            c = _quintic(*(np.asarray(x, dtype=float) for x in (self._last_q, self._last_dq, self._last_ddq)),
+                         q, dq, ddq, T)
             for i in range(1, n):
                 tau = i * self.cycle_ns * 1e-9
                 qi = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))

@@ -119,27 +119,39 @@ def scenario_cell(cell_path: str | None, sim_offsets: dict | None, calibration_s
     return text, parse_cell(text, source=f"<cell of {cell.name}>")
 
 
-def build_pipeline(cell, config: dict, emit: Callable, params: RuntimeParams):
-    """LocalizerStage, MonitorStage, program and panda from a config dict (shared by run and replay)."""
+def build_localizer(cell, config: dict, emit: Callable, params: RuntimeParams):
+    """The `LocalizerStage` of a config dict (in `run`'s localizer process, and in replay)."""
     from firmware_io.config import DeviceConfig
+    from hrc_localizer.runtime.stages import LocalizerStage
+
+    est, _desc, _ = make_estimator(cell, config["method_arg"] if config["method_arg"] != "recommended" else None,
+                                   config.get("model"))
+    if est.method != config["estimator"]:
+        raise ValueError(f"estimator {est.method!r} differs from the recorded {config['estimator']!r}")
+    devices = [DeviceConfig(**d) for d in config["devices"]]
+    return LocalizerStage(cell, est, devices, params, emit)
+
+
+def build_monitor(cell, config: dict, emit: Callable):
+    """MonitorStage, program and panda of a config dict (shared by run and replay)."""
     from robot_bridge.monitor import MonitorParams, SafetyMonitor
     from robot_bridge.panda_model import load_panda
     from robot_bridge.ssm import SsmParams
     from hrc_localizer.runtime.programs import CyclicProgram
-    from hrc_localizer.runtime.stages import LocalizerStage, MonitorStage
+    from hrc_localizer.runtime.stages import MonitorStage
 
     robot = cell.robot
     panda = load_panda(robot.base_position_m, robot.base_rpy_deg) if robot else load_panda((0, 0.6, 0.75), (0, 0, -90))
-    est, desc, _ = make_estimator(cell, config["method_arg"] if config["method_arg"] != "recommended" else None,
-                                  config.get("model"))
-    if est.method != config["estimator"]:
-        raise ValueError(f"estimator {est.method!r} differs from the recorded {config['estimator']!r}")
-    devices = [DeviceConfig(**d) for d in config["devices"]]
-    localizer = LocalizerStage(cell, est, devices, params, emit)
     monitor = SafetyMonitor(panda, SsmParams(**config["ssm"]), MonitorParams(**config["monitor"]))
     prog = config["program"]
     program = CyclicProgram(panda, np.asarray(prog["cycle_rad"], dtype=float)) if prog["kind"] == "cycle" else None
-    return localizer, MonitorStage(monitor, program, emit), program, panda, desc
+    return MonitorStage(monitor, program, emit), program, panda
+
+
+def build_pipeline(cell, config: dict, emit: Callable, params: RuntimeParams):
+    """LocalizerStage, MonitorStage, program and panda from a config dict (replay)."""
+    localizer = build_localizer(cell, config, emit, params)
+    return (localizer, *build_monitor(cell, config, emit))
 
 
 def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, trace_out: list | None = None,
@@ -151,6 +163,7 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     from robot_bridge.monitor import MonitorParams
     from robot_bridge.ssm import SsmParams
     from hrc_localizer.runtime.devices import Outage, SimulatedDevices
+    from hrc_localizer.runtime.localizer_process import LocalizerProcess
     from hrc_localizer.runtime.loop import CellLoop
     from hrc_localizer.runtime.programs import ScriptedPanda, nominal_cycle_s, program_for
     from hrc_localizer.runtime.recording import Recorder
@@ -196,9 +209,16 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
         note(f"foxglove: serving the recording's topics on ws://{live.host}:{live.port} (localhost only)")
     recorder = Recorder(opts.out, build_metadata(cell_text, config, est), flush_period_ns=params.flush_period_ns,
                         max_bytes=params.max_bytes, chunk_bytes=params.chunk_bytes, sinks=sinks)
+    localizer = None
     try:
-        localizer, monitor_stage, program, panda, _ = build_pipeline(cell, config, recorder.write, params)
+        # the localizer process starts first: it loads its model while this process builds the rest
+        # a pacer whose ticks always land on their deadlines lets the process compute localizer ticks ahead
+        exact = not opts.realtime and SimulatedPacer.lands_on_deadlines
+        schedule = (params.localizer_period_ns, params.localizer_phase_ns, duration_ns) if exact else None
+        localizer = LocalizerProcess((cell_text, config, params, devices), schedule)
+        monitor_stage, program, panda = build_monitor(cell, config, recorder.write)
         scene = SceneBuilder(cell, panda, recorder.write) if params.scene_period_ns else None
+        localizer.wait_ready()
         if opts.realtime:
             config["realtime_setup"] = realtime_setup()  # after every start-up allocation (gc.freeze)
             clock = LoopClock(MonotonicClock())  # loop time 0 = now
@@ -210,11 +230,13 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
             robot = SimRobotPort(panda, prog.cycle_rad[0], clock, params.monitor_period_ns)
         else:
             robot = ScriptedPanda(sim.joints[0], sim.joints[1], t0_ns=clock.now_ns(), cycle_ns=params.monitor_period_ns)
-        loop = CellLoop(clock=clock, pacer=pacer, devices=devices, localizer=localizer, monitor=monitor_stage,
+        loop = CellLoop(clock=clock, pacer=pacer, localizer=localizer, monitor=monitor_stage,
                         robot=robot, recorder=recorder, params=params, duration_ns=duration_ns, scene=scene,
                         on_progress=progress)
         trace = loop.run()
     finally:
+        if localizer is not None:
+            localizer.close()
         recorder.close()
         if live is not None:
             live.close()

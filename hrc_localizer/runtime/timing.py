@@ -31,9 +31,11 @@ class LoopClock:
 
 
 class SimulatedPacer:
-    """Simulated time: the manual clock jumps to each deadline."""
+    """Simulated time: the manual clock jumps to each deadline. `lands_on_deadlines`: every tick runs at
+    exactly its deadline (the loop's schedule is known in advance; a test that makes it stall says False)."""
 
     realtime = False
+    lands_on_deadlines = True
 
     def __init__(self, clock) -> None:
         self.clock = clock
@@ -47,6 +49,7 @@ class RealtimePacer:
     """Sleep-then-spin to an absolute deadline on `clock` (ns)."""
 
     realtime = True
+    lands_on_deadlines = False
 
     def __init__(self, clock, spin_ns: int = 250_000) -> None:
         self.clock = clock

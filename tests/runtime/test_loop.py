@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from firmware_io.clock import ManualClock
+from hrc_localizer.runtime.localizer_process import InlineLocalizer
 from hrc_localizer.runtime.loop import CellLoop
 from hrc_localizer.runtime.params import RuntimeParams
 from hrc_localizer.runtime.timing import SimulatedPacer
@@ -51,7 +52,7 @@ class Stubs:
             def capture(self, t, cap):
                 pass
 
-            def tick(self, t, misses, late):
+            def tick(self, t, misses=None, late=None):
                 stub.localizer_t.append(t)
 
         self.mon, self.loc = Mon(), Loc()
@@ -60,7 +61,8 @@ class Stubs:
 
 
 def _loop(pacer, clock, stubs, duration_ns):
-    return CellLoop(clock=clock, pacer=pacer, devices=stubs.devices, localizer=stubs.loc, monitor=stubs.mon,
+    localizer = InlineLocalizer(stubs.devices, lambda emit: stubs.loc)
+    return CellLoop(clock=clock, pacer=pacer, localizer=localizer, monitor=stubs.mon,
                     robot=stubs.robot, recorder=stubs.recorder, params=RuntimeParams(), duration_ns=duration_ns)
 
 

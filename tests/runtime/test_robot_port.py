@@ -16,6 +16,7 @@ def test_missed_deadlines_neither_fault_the_robot_nor_burst(monkeypatch, tmp_pat
             self.clock.advance_ns(stalls[deadline_ns])
 
     monkeypatch.setattr(timing.SimulatedPacer, "wait_until", stalling)
+    monkeypatch.setattr(timing.SimulatedPacer, "lands_on_deadlines", False)
     summary, _ = run(RunOptions(scenario="task1", duration_s=4, out=str(tmp_path / "r.mcap"), plot=False,
                                 method="wls"), note=lambda *_: None)
     assert summary["deadline_misses_by_loop"]["monitor"] == 2 + 1 + 5
