@@ -40,8 +40,20 @@ class SimulatedPanda:
         # velocity, acceleration and jerk limits side by side (21,), with the tolerance, for one comparison
         self._lim = np.concatenate((panda.v_max, panda.a_max, panda.j_max))
         self._lim_tol = self._lim * (1.0 + limit_tol)
-        self._q_lo, self._q_hi = panda.q_min - 1e-9, panda.q_max + 1e-9
+        # (q, dq, ddq, dddq) side by side: position limits (1e-9 rad slack), then the derivative limits
+        self._lo = np.concatenate((panda.q_min - 1e-9, -self._lim_tol))
+        self._hi = np.concatenate((panda.q_max + 1e-9, self._lim_tol))
         self.faults: list[str] = []
+
+    def _fault(self, q: np.ndarray, x: np.ndarray) -> str:
+        """Why a command failed the combined test; x = (dq, ddq, dddq) side by side (21,)."""
+        if not np.isfinite(q).all():
+            return "command not a finite (7,) joint position"
+        if not (np.abs(x) <= self._lim_tol).all():
+            i = int(np.argmax(np.abs(x) / self._lim))
+            name = ("velocity", "acceleration", "jerk")[i // 7]
+            return f"joint {i % 7 + 1} {name} {x[i]:.4g} exceeds {self._lim[i]:.4g} at t_ns={self._t_ns}"
+        return f"joint position outside limits at t_ns={self._t_ns}"
 
     def read_state(self) -> JointState:
         # the state arrays are frozen (read-only, never written after creation): JointState shares them
@@ -50,20 +62,17 @@ class SimulatedPanda:
     def command(self, cmd: JointCommand) -> None:
         q = np.asarray(cmd.q_rad, dtype=float)
         fault = None
-        if q.shape != (7,) or not np.isfinite(q).all():
+        if q.shape != (7,):
             fault = "command not a finite (7,) joint position"
         else:
             dt = self._dt_s
             dq = (q - self._q) / dt
             ddq = (dq - self._dq) / dt
             dddq = (ddq - self._ddq) / dt
-            x = np.concatenate((dq, ddq, dddq))
-            if (np.abs(x) > self._lim_tol).any():
-                i = int(np.argmax(np.abs(x) / self._lim))
-                name = ("velocity", "acceleration", "jerk")[i // 7]
-                fault = f"joint {i % 7 + 1} {name} {x[i]:.4g} exceeds {self._lim[i]:.4g} at t_ns={self._t_ns}"
-            elif ((q < self._q_lo) | (q > self._q_hi)).any():
-                fault = f"joint position outside limits at t_ns={self._t_ns}"
+            x = np.concatenate((q, dq, ddq, dddq))
+            # one test for the usual good command (NaN fails every comparison), then say what is wrong
+            if not ((x >= self._lo) & (x <= self._hi)).all():
+                fault = self._fault(q, x[7:])
         self._t_ns += self.cycle_ns
         if fault is not None:
             self.faults.append(fault)

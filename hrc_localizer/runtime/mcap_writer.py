@@ -14,6 +14,7 @@ followed by the payload.
     TOPIC    payload: JSON {"topic", "schema_name", "schema"}; registers topic index (in order 0, 1, ...)
     MESSAGE  payload: the message bytes of that topic
     PACKED   payload: a 1 kHz record packed by `topics.pack_record`; written as `topics.packed_json` of it
+    PICKLED  payload: a pickled message dict (plain types); written as `topics.encode` of it
     FLUSH    flush the MCAP writer (then rotate when the part reached max_bytes; log_time = the loop time)
     CLOSE    finish the file and exit 0
 
@@ -25,6 +26,7 @@ Failures go to stderr and exit status 1; the runtime sees a broken pipe and repo
 from __future__ import annotations
 
 import json
+import pickle
 import signal
 import struct
 import sys
@@ -32,7 +34,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 FRAME = struct.Struct("<BHqqI")
-OPEN, TOPIC, MESSAGE, FLUSH, CLOSE, PACKED = range(6)
+OPEN, TOPIC, MESSAGE, FLUSH, CLOSE, PACKED, PICKLED = range(7)
 
 
 def part_path(first: Path, index: int) -> Path:
@@ -98,7 +100,7 @@ class McapParts:
 
 def serve(inp: BinaryIO) -> int:
     """Read frames from `inp` until CLOSE (0) or end of input (0, file left unfinished)."""
-    from hrc_localizer.runtime.topics import packed_json
+    from hrc_localizer.runtime.topics import encode, packed_json
     parts: McapParts | None = None
     while True:
         head = inp.read(FRAME.size)
@@ -116,6 +118,8 @@ def serve(inp: BinaryIO) -> int:
             parts.message(index, log_time, publish_time, payload)
         elif kind == PACKED:
             parts.message(index, log_time, publish_time, packed_json(parts.topics[index][0], payload))
+        elif kind == PICKLED:
+            parts.message(index, log_time, publish_time, encode(pickle.loads(payload)))
         elif kind == TOPIC:
             t = json.loads(payload)
             parts.topics.append((t["topic"], t["schema_name"], t["schema"]))

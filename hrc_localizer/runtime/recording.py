@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,7 +55,8 @@ class Recorder:
     encoded; `tick(t_ns)` flushes (and rotates) when due, call it at tick boundaries; `close()` finishes.
     `sinks`: extra callables `(topic, log_time_ns, data)` (the live Foxglove view).
 
-    The loop thread only encodes (the 1 kHz records it only packs) and buffers; every `send_bytes` (and at every flush) the buffer goes into
+    The loop thread only buffers: the 1 kHz records packed in binary, dicts pickled (the writer encodes
+    both to JSON), bytes as they are; every `send_bytes` (and at every flush) the buffer goes into
     the pipe, whose capacity bounds how far the writer can lag (a full pipe blocks the loop: back-pressure,
     never unbounded memory).
     """
@@ -120,14 +122,20 @@ class Recorder:
         index = self._topics.get(topic)
         if index is None:
             index = self._topic(topic)
-        packed = None if self.sinks or isinstance(msg, (bytes, dict)) else T.pack_record(topic, msg)
-        if packed is not None:  # the writer process formats the JSON
-            self._frame(W.PACKED, index, log_time_ns, publish_time_ns, packed)
-        else:
-            data = T.message_bytes(topic, msg)
-            self._frame(W.MESSAGE, index, log_time_ns, publish_time_ns, data)
-            for sink in self.sinks:
-                sink(topic, int(log_time_ns), data)
+        kind = W.MESSAGE
+        if isinstance(msg, bytes):
+            payload = msg
+        elif self.sinks:  # the live view needs the JSON here
+            payload = T.message_bytes(topic, msg)
+        elif isinstance(msg, dict):  # e.g. the display scene: pickling is ~10x cheaper than JSON encoding
+            kind, payload = W.PICKLED, pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
+        else:  # a 1 kHz record: the writer process formats it (or, without a packed form, here)
+            kind, payload = W.PACKED, T.pack_record(topic, msg)
+            if payload is None:
+                kind, payload = W.MESSAGE, T.message_bytes(topic, msg)
+        self._frame(kind, index, log_time_ns, publish_time_ns, payload)
+        for sink in self.sinks:
+            sink(topic, int(log_time_ns), payload)
         if len(self._buf) >= self.send_bytes:
             self._send()
         self.messages += 1
