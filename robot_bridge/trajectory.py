@@ -147,7 +147,10 @@ class TrajectoryPlayer:
         return traj
 
     def _advance(self, dt: float, target: float) -> None:
-        if dt > 0.0:
+        if dt > 0.0 and self.s == target and self.sd == 0.0:
+            # at the commanded scale already: Ruckig's step is exactly this (checked bit for bit), for less
+            self.tau_s += dt * target
+        elif dt > 0.0:
             inp = self._s_inp
             inp.current_position, inp.current_velocity = [self.tau_s], [self.s]
             inp.current_acceleration, inp.target_velocity = [self.sd], [target]

@@ -163,17 +163,13 @@ class LocalizerProcess:
         self._schedule = schedule
         self._sent: deque[tuple] = deque()   # requests sent, results not yet taken
         self._next_ahead = 0                 # simulated mode: the next tick index not yet sent
+        self.pending = 0                     # requests the loop made whose results it has not taken yet
 
     def wait_ready(self, timeout_s: float = 120.0) -> "LocalizerProcess":
         self._receive(timeout_s, expect="ready")
         if self._schedule is not None:
             self._send_ahead(0)
         return self
-
-    @property
-    def pending(self) -> int:
-        """Requests the loop made whose results it has not taken yet."""
-        return sum(1 for r in self._sent if r[2] is not None)
 
     def _receive(self, timeout_s: float | None, expect: str):
         if timeout_s is not None and not self._conn.poll(timeout_s):
@@ -201,6 +197,7 @@ class LocalizerProcess:
 
     def request(self, j: int, now: int, misses: dict, late: dict) -> None:
         counts = (dict(misses), dict(late))
+        self.pending += 1
         if self._schedule is None:
             self._send(j, now)
             self._sent[-1][2] = counts
@@ -224,6 +221,7 @@ class LocalizerProcess:
             return None
         res: LocalizerTick = self._receive(None, expect="tick")
         _with_loop_counts(res, *self._sent.popleft()[2])
+        self.pending -= 1
         if res.hand is not None:
             from robot_bridge.records import HandObservation
             t, p, cov, age, status = res.hand
