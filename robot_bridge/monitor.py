@@ -188,11 +188,11 @@ class SafetyMonitor:
         q, dq = js.q_rad, js.dq_radps
         ddq = js.ddq_radps2 if js.ddq_radps2 is not None else np.zeros(7)
         c = self._query.compute(q, hand_p)
-        v_r = float(c.approach_row @ dq)
+        v_r = float(c.approach_row.dot(dq))
         stop = self._stops.simulate(q, dq, ddq)
         if not stop.ok:
             return 0.0, "stop_model_failed", _nan_separation(t_ns, age_ms)
-        s_s = max(0.0, float(c.approach_row @ stop.travel_rad))
+        s_s = max(0.0, float(c.approach_row.dot(stop.travel_rad)))
         s_p = protective_distance_m(v_r, stop.duration_s, s_s, z_d, self.ssm)
         sep = SeparationResult(
             t_ns=t_ns, distance_m=c.distance_m, protective_distance_m=s_p, closest_link=c.link,
@@ -201,7 +201,7 @@ class SafetyMonitor:
         if not c.distance_m >= s_p:
             return 0.0, "separation_violated", sep
         dq_nom = dq if nominal_dq is None else np.asarray(nominal_dq, dtype=float)
-        v_nom = float(c.approach_row @ dq_nom) if dq_nom.shape == (7,) else math.nan
+        v_nom = float(c.approach_row.dot(dq_nom)) if dq_nom.shape == (7,) else math.nan
         if not math.isfinite(v_nom):  # a non-finite entry always reaches the dot product (0 * inf = nan)
             return 0.0, "nominal_velocity_invalid", sep
         if v_r >= self.params.approach_fit_min_mps:
@@ -211,7 +211,7 @@ class SafetyMonitor:
             nom = self._stops.simulate(q, dq_nom, ddq)
             if not nom.ok:
                 return 0.0, "stop_model_failed", sep
-            braking = fit_braking(v_nom, nom.duration_s, max(0.0, float(c.approach_row @ nom.travel_rad)))
+            braking = fit_braking(v_nom, nom.duration_s, max(0.0, float(c.approach_row.dot(nom.travel_rad))))
         s = allowed_scale(c.distance_m, v_nom, z_d, braking, self.ssm)
         return s, ("clear" if s >= 1.0 else "ssm_speed_limit"), sep
 

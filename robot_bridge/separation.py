@@ -100,6 +100,6 @@ class SeparationQuery:
             # the joint origin to the witness point (written out in floats: this runs every millisecond)
             rx, ry, rz = (p_robot - data.oMi[jid].translation).tolist()
             nx, ny, nz = n.tolist()
-            row = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)) @ J
+            row = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(J)
         # fresh arrays handed over read-only, so the SeparationResult built from them shares them
         return Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), n, self._links[i], row)

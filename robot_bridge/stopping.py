@@ -54,7 +54,7 @@ class StopPlanner:
 
     def _calculate(self, inp, dq_radps, ddq_radps2, traj) -> bool:
         # lists: pybind11 converts them several times faster than numpy arrays
-        inp.current_velocity = np.asarray(dq_radps, dtype=float).tolist()
+        inp.current_velocity = (dq_radps if type(dq_radps) is np.ndarray else np.asarray(dq_radps, dtype=float)).tolist()
         # A measured acceleration can sit a hair outside the limit; Ruckig rejects that, so clip it.
         inp.current_acceleration = np.minimum(np.maximum(ddq_radps2, -self._a_in), self._a_in).tolist()
         try:

@@ -25,6 +25,8 @@ from .panda_model import PandaModel
 from .records import JointCommand, ScaleDecision, frozen
 from .stopping import StopPlanner
 
+_ZERO7 = frozen(np.zeros(7))
+
 
 @dataclass(frozen=True)
 class PlayerParams:
@@ -93,15 +95,15 @@ class TrajectoryPlayer:
         if self._seg is None:
             self.mode = "done"
         self._q, self._dq, self._ddq = wp[0].copy(), np.zeros(7), np.zeros(7)
-        self._dq_nom = np.zeros(7)
+        self._dq_nom = _ZERO7
         self._stop_traj, self._stop_t0 = None, 0.0
         self._t_ns: int | None = None
         self._scale, self._scale_t_ns = 0.0, None
 
     # -- public ------------------------------------------------------------------------------------------------
     def nominal_velocity_radps(self) -> np.ndarray:
-        """q'(tau) (7,) rad/s: the joint velocity at scale 1 here (feed it to ``SafetyMonitor.tick``)."""
-        return self._dq_nom.copy()
+        """q'(tau) (7,) rad/s, read-only: the joint velocity at scale 1 here (feed it to ``SafetyMonitor.tick``)."""
+        return self._dq_nom
 
     def step(self, t_ns: int, scale: ScaleDecision | float | None) -> JointCommand:
         """Advance to ``t_ns`` and return the joint command. ``scale``: the latest decision (its t_ns is used
@@ -170,12 +172,12 @@ class TrajectoryPlayer:
         self._q = np.asarray(q)
         self._dq = qd * self.s
         self._ddq = qdd * (self.s * self.s) + qd * self.sd
-        self._dq_nom = qd
+        self._dq_nom = frozen(qd)
 
     def _finish(self) -> None:
         self.mode = "done"
         self._q = self.waypoints[-1].copy()
-        self._dq, self._ddq, self._dq_nom = np.zeros(7), np.zeros(7), np.zeros(7)
+        self._dq, self._ddq, self._dq_nom = np.zeros(7), np.zeros(7), _ZERO7
         self.s = self.sd = 0.0
 
     def _begin_stop(self, t_ns: int) -> None:
@@ -184,7 +186,7 @@ class TrajectoryPlayer:
             raise RobotBridgeError("Ruckig could not plan the stop")
         self.mode, self._stop_traj, self._stop_t0 = "stopping", traj, t_ns
         self.s = self.sd = 0.0
-        self._dq_nom = np.zeros(7)
+        self._dq_nom = _ZERO7
 
     def _follow_stop(self, t_ns: int) -> None:
         el = (t_ns - self._stop_t0) * 1e-9

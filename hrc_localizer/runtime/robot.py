@@ -36,7 +36,8 @@ class SimRobotPort:
 
     def command(self, cmd) -> None:
         now = int(cmd.t_ns)
-        n = max(1, int(round((now - self._last_cmd_ns) / self.cycle_ns)))
+        step = now - self._last_cmd_ns
+        n = 1 if step == self.cycle_ns else max(1, int(round(step / self.cycle_ns)))
         q, dq, ddq = cmd.q_rad, cmd.dq_radps, cmd.ddq_radps2
         if n > 1:  # cycles the loop missed: the controller interpolates the lost commands (quintic Hermite)
             T = n * self.cycle_ns * 1e-9
