@@ -10,6 +10,7 @@ unit direction from robot to hand, for any joint velocity dq. Not thread-safe (s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,9 +28,9 @@ class PayloadCapsule:
     center_in_hand_m: tuple[float, float, float] = (0.0, 0.0, 0.1)
 
 
-@dataclass(frozen=True, eq=False)
-class Closest:
-    """Closest robot/hand pair. distance_m < 0 means penetration. approach_row: (7,) see module doc."""
+class Closest(NamedTuple):
+    """Closest robot/hand pair. distance_m < 0 means penetration. approach_row: (7,) see module doc. (A
+    NamedTuple: one is made every millisecond.)"""
 
     distance_m: float
     witness_robot_m: np.ndarray

@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -53,9 +54,9 @@ def _chi3_quantile(confidence: float) -> float:
     return float(math.sqrt(chi2.ppf(confidence, 3)))
 
 
-@dataclass(frozen=True)
-class BrakingModel:
-    """Robot stop as delay_s then constant decel_mps2 (inf = no distance travelled while braking)."""
+class BrakingModel(NamedTuple):
+    """Robot stop as delay_s then constant decel_mps2 (inf = no distance travelled while braking). A
+    NamedTuple: one is fitted every millisecond."""
 
     delay_s: float
     decel_mps2: float

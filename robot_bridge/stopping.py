@@ -7,16 +7,16 @@ the joint velocities proportional while braking, so the arm stays on its current
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .panda_model import PandaModel
 
 
-@dataclass(frozen=True, eq=False)
-class StopSim:
-    """A simulated stop: duration_s and joint displacement travel_rad (7,) until standstill; ok=False if Ruckig failed."""
+class StopSim(NamedTuple):
+    """A simulated stop: duration_s and joint displacement travel_rad (7,) until standstill; ok=False if Ruckig
+    failed. (A NamedTuple: one is made every millisecond, and a frozen dataclass costs three times as much.)"""
 
     ok: bool
     duration_s: float

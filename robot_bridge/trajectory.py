@@ -168,11 +168,14 @@ class TrajectoryPlayer:
             self._goal += 1
             self._seg = self._plan_segment(self.waypoints[self._goal - 1], self._goal)
         q, qd, qdd = self._seg.at_time(max(self.tau_s, 0.0))
-        qd, qdd = np.asarray(qd), np.asarray(qdd)
+        qd, qdd = frozen(np.asarray(qd)), np.asarray(qdd)
         self._q = np.asarray(q)
-        self._dq = qd * self.s
-        self._ddq = qdd * (self.s * self.s) + qd * self.sd
-        self._dq_nom = frozen(qd)
+        if self.s == 1.0 and self.sd == 0.0:  # full speed, steady (most of the time): the same numbers
+            self._dq, self._ddq = qd, qdd
+        else:
+            self._dq = qd * self.s
+            self._ddq = qdd * (self.s * self.s) + qd * self.sd
+        self._dq_nom = qd
 
     def _finish(self) -> None:
         self.mode = "done"

@@ -79,13 +79,11 @@ class _Runner:
 
 
 def _with_loop_counts(res: LocalizerTick, misses: dict, late: dict) -> LocalizerTick:
-    """The loop's deadline counts at the request go into the tick's /runtime/status, which is encoded then."""
-    out = []
-    for topic, lt, pt, msg in res.messages:
-        if isinstance(msg, dict):
-            msg = T.encode({**msg, "deadline_misses": dict(misses), "late_ticks": dict(late)})
-        out.append((topic, lt, pt, msg))
-    res.messages = out
+    """The loop's deadline counts at the request go into the tick's /runtime/status (a dict: the recorder
+    encodes it)."""
+    for topic, _lt, _pt, msg in res.messages:
+        if topic == T.STATUS:
+            msg["deadline_misses"], msg["late_ticks"] = dict(misses), dict(late)
     return res
 
 

@@ -133,10 +133,12 @@ class Recorder:
             kind, payload = W.PACKED, T.pack_record(topic, msg)
             if payload is None:
                 kind, payload = W.MESSAGE, T.message_bytes(topic, msg)
-        self._frame(kind, index, log_time_ns, publish_time_ns, payload)
+        buf = self._buf  # (the frame written inline: this runs three times a millisecond)
+        buf += W.FRAME.pack(kind, index, log_time_ns, publish_time_ns, len(payload))
+        buf += payload
         for sink in self.sinks:
             sink(topic, int(log_time_ns), payload)
-        if len(self._buf) >= self.send_bytes:
+        if len(buf) >= self.send_bytes:
             self._send()
         self.messages += 1
 
