@@ -74,9 +74,13 @@ class SeparationQuery:
             gm.addCollisionPair(pin.CollisionPair(i, self._hand))
         self._gm = gm
         self._gd = pin.GeometryData(gm)
-        self._hand_placement = self._gd.oMg[self._hand]  # a reference into the geometry data
-        self._pair_first = tuple(int(p.first) for p in gm.collisionPairs)
         self._data = model.createData()
+        # references into the scratch data, kept rather than looked up every millisecond
+        self._hand_placement = self._gd.oMg[self._hand]
+        self._results = [self._gd.distanceResults[k] for k in range(len(gm.collisionPairs))]
+        self._oMi = [self._data.oMi[j] for j in range(model.njoints)]
+        self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        self._pair_first = tuple(int(p.first) for p in gm.collisionPairs)
         self.n_objects = n_robot
 
     def compute(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> Closest:
@@ -87,7 +91,7 @@ class SeparationQuery:
         pin.updateGeometryPlacements(model, data, gm, gd)
         self._hand_placement.translation = hand_p_m
         k = pin.computeDistances(gm, gd)
-        res = gd.distanceResults[k]
+        res = self._results[k]
         i = self._pair_first[k]
         p_robot = np.array(res.getNearestPoint1())
         p_hand = np.array(res.getNearestPoint2())
@@ -96,10 +100,10 @@ class SeparationQuery:
         if jid == 0:
             row = np.zeros(7)  # the base does not move
         else:
-            J = pin.getJointJacobian(model, data, jid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            J = pin.getJointJacobian(model, data, jid, self._lwa)
             # v_point = J_lin dq + (J_ang dq) x r  =>  n . v_point = (n J_lin + (r x n) J_ang) dq, with r from
             # the joint origin to the witness point (written out in floats: this runs every millisecond)
-            rx, ry, rz = (p_robot - data.oMi[jid].translation).tolist()
+            rx, ry, rz = (p_robot - self._oMi[jid].translation).tolist()
             nx, ny, nz = n.tolist()
             row = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(J)
         # fresh arrays handed over read-only, so the SeparationResult built from them shares them

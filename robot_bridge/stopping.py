@@ -39,6 +39,8 @@ class StopPlanner:
         self._sim_inp = self._input(panda, jerk_fraction)
         self._sim_inp.current_position = [0.0] * 7
         self._sim_traj = ruckig.Trajectory(7)
+        self._working, self._finished = ruckig.Result.Working, ruckig.Result.Finished
+        self._clip_of, self._clip = None, []
 
     def _input(self, panda: PandaModel, jerk_fraction: float):
         ruckig = self._ruckig
@@ -55,13 +57,22 @@ class StopPlanner:
     def _calculate(self, inp, dq_radps, ddq_radps2, traj) -> bool:
         # lists: pybind11 converts them several times faster than numpy arrays
         inp.current_velocity = (dq_radps if type(dq_radps) is np.ndarray else np.asarray(dq_radps, dtype=float)).tolist()
-        # A measured acceleration can sit a hair outside the limit; Ruckig rejects that, so clip it.
-        inp.current_acceleration = np.minimum(np.maximum(ddq_radps2, -self._a_in), self._a_in).tolist()
+        inp.current_acceleration = self._clipped(ddq_radps2)
         try:
             res = self._otg.calculate(inp, traj)
         except Exception:  # ruckig raises RuckigError on invalid input (e.g. NaN)
             return False
-        return res in (self._ruckig.Result.Working, self._ruckig.Result.Finished)
+        return res is self._working or res is self._finished
+
+    def _clipped(self, ddq_radps2) -> list:
+        """A measured acceleration can sit a hair outside the limit; Ruckig rejects that, so clip it. The
+        monitor simulates two stops from one read-only state array: the second reuses the first's result."""
+        if ddq_radps2 is self._clip_of:
+            return self._clip
+        clip = np.minimum(np.maximum(ddq_radps2, -self._a_in), self._a_in).tolist()
+        read_only = type(ddq_radps2) is np.ndarray and not ddq_radps2.flags.writeable
+        self._clip_of, self._clip = (ddq_radps2 if read_only else None), clip
+        return clip
 
     def plan(self, q_rad, dq_radps, ddq_radps2):
         """A ruckig.Trajectory from the given state to standstill, or None when Ruckig cannot plan it."""
