@@ -163,6 +163,10 @@ class LocalizerProcess:
         self._next_ahead = 0                 # simulated mode: the next tick index not yet sent
         self.pending = 0                     # requests the loop made whose results it has not taken yet
 
+    @property
+    def pid(self) -> int:
+        return self._proc.pid
+
     def wait_ready(self, timeout_s: float = 120.0) -> "LocalizerProcess":
         self._receive(timeout_s, expect="ready")
         if self._schedule is not None:

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-
 @dataclass
 class LoopTrace:
     """Per-run record for the summary. Durations are wall nanoseconds (time.perf_counter_ns)."""

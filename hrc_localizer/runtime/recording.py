@@ -89,6 +89,11 @@ class Recorder:
         self._send()
 
     @property
+    def pid(self) -> int:
+        """The writer process's id."""
+        return self._proc.pid
+
+    @property
     def parts(self) -> list[Path]:
         return part_paths(self.first)
 

@@ -2,10 +2,15 @@
 the recording and the summary. Also `build_pipeline`, which `replay` uses to rebuild the identical stages
 from a recording's metadata.
 
+Three processes: this one runs the 1 kHz loop (monitor, program, robot port); the localizer process
+(`localizer_process`: devices, parsers, estimator) and the MCAP writer process (`mcap_writer`) start first
+and load while this one builds the rest.
+
 Simulated mode: `scenarios.simulate` -> `SimulatedDevices` (bytes) on a `ManualClock` + `SimulatedPacer`.
 Realtime mode (`--realtime`): the same, paced on the monotonic clock (sleep-then-spin), after
-`realtime_setup()`. Live hardware would swap `SimulatedDevices` for `LiveDevices(cell.devices, clock)` and
-`SimRobotPort` for a real `RobotPort` (robot_bridge.franka_port) -- the loop does not change.
+`realtime_setup()` (the loop on a CPU of its own). Live hardware would swap `SimulatedDevices` for
+`LiveDevices(cell.devices, clock)` (opened in the localizer process) and `SimRobotPort` for a real
+`RobotPort` (robot_bridge.franka_port) -- the loop does not change.
 """
 from __future__ import annotations
 
@@ -170,7 +175,8 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     from hrc_localizer.runtime.robot import SimRobotPort
     from hrc_localizer.runtime.scene import SceneBuilder
     from hrc_localizer.runtime.summary import summarize
-    from hrc_localizer.runtime.timing import LoopClock, RealtimePacer, SimulatedPacer, realtime_setup
+    from hrc_localizer.runtime.timing import (LoopClock, RealtimePacer, SimulatedPacer, realtime_setup,
+                                              realtime_teardown)
     from hrc_localizer.scenario_bridge import to_cell_spec
     from hrc_localizer.cell import load_cell
 
@@ -220,7 +226,8 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
         scene = SceneBuilder(cell, panda, recorder.write) if params.scene_period_ns else None
         localizer.wait_ready()
         if opts.realtime:
-            config["realtime_setup"] = realtime_setup()  # after every start-up allocation (gc.freeze)
+            # after every start-up allocation (gc.freeze) and once the helper processes run
+            config["realtime_setup"] = realtime_setup((localizer.pid, recorder.pid))
             clock = LoopClock(MonotonicClock())  # loop time 0 = now
             pacer = RealtimePacer(clock, params.spin_ns)
         else:
@@ -233,7 +240,11 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
         loop = CellLoop(clock=clock, pacer=pacer, localizer=localizer, monitor=monitor_stage,
                         robot=robot, recorder=recorder, params=params, duration_ns=duration_ns, scene=scene,
                         on_progress=progress)
-        trace = loop.run()
+        try:
+            trace = loop.run()
+        finally:
+            if opts.realtime:
+                realtime_teardown(config["realtime_setup"])
     finally:
         if localizer is not None:
             localizer.close()

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import os
 import time
 
 PR_SET_TIMERSLACK = 29
@@ -64,17 +65,37 @@ class RealtimePacer:
             pass
 
 
-def realtime_setup() -> dict[str, object]:
-    """Timer slack 1 ns (prctl through ctypes, Linux) and `gc.freeze()` of everything allocated during
-    start-up. Returns what was applied (written to the recording's `config`)."""
-    out: dict[str, object] = {"timerslack_ns": None, "gc_frozen": 0}
+def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
+    """Timer slack 1 ns (prctl through ctypes, Linux), `gc.freeze()` of everything allocated during
+    start-up and, with two CPUs or more, the loop on a CPU of its own: the loop thread on the last CPU and
+    the helper processes (localizer, writer) on the others, so they never preempt it. Returns what was
+    applied (written to the recording's `config`)."""
+    out: dict[str, object] = {"timerslack_ns": None, "gc_frozen": 0, "cpu_affinity": None}
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(1), 0, 0, 0) == 0:
             out["timerslack_ns"] = 1
     except (OSError, AttributeError):
         pass
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) >= 2:
+            loop_cpu, others = cpus[-1], set(cpus[:-1])
+            for pid in helper_pids:
+                os.sched_setaffinity(pid, others)
+            os.sched_setaffinity(0, {loop_cpu})
+            out["cpu_affinity"] = {"loop": loop_cpu, "helpers": sorted(others), "before": cpus}
+    except (AttributeError, OSError):  # not Linux, or not allowed: run unpinned
+        pass
     gc.collect()
     gc.freeze()
     out["gc_frozen"] = gc.get_freeze_count()
     return out
+
+
+def realtime_teardown(setup: dict[str, object]) -> None:
+    """Undo what `realtime_setup` changed for the calling process (CPU affinity, the gc freeze)."""
+    pinned = setup.get("cpu_affinity")
+    if pinned:
+        os.sched_setaffinity(0, set(pinned["before"]))
+    gc.unfreeze()

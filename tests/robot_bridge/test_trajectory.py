@@ -88,3 +88,21 @@ def test_bad_waypoints_are_refused():
         TrajectoryPlayer(PANDA, [PANDA.q_max + 0.1])
     with pytest.raises(RobotBridgeError):
         TrajectoryPlayer(PANDA, np.zeros((2, 6)))
+
+
+def test_the_constant_speed_shortcut_is_ruckigs_own_step():
+    # the player skips the 1-DoF Ruckig call when s is already at the target and s' = 0; that is only
+    # allowed while Ruckig's step is exactly tau + dt * s (a Ruckig upgrade that changes it fails here)
+    import ruckig
+    inp = ruckig.InputParameter(1)
+    inp.control_interface = ruckig.ControlInterface.Velocity
+    inp.max_acceleration, inp.max_jerk, inp.target_acceleration = [3.0], [40.0], [0.0]
+    otg, traj = ruckig.Ruckig(1), ruckig.Trajectory(1)
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        tau, s, dt = float(rng.uniform(0, 20)), float(rng.choice([1.0, rng.uniform(0, 1)])), 1e-3
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [tau], [s], [0.0]
+        inp.target_velocity = [s]
+        otg.calculate(inp, traj)
+        t2, s2, sd2 = traj.at_time(dt)
+        assert (t2[0], s2[0], sd2[0]) == (tau + dt * s, s, 0.0)

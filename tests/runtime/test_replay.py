@@ -96,3 +96,14 @@ def test_a_failed_writer_process_is_a_clear_error(tmp_path):
         for t in range(2000):  # the pipe takes a few writes before it reports the reader gone
             w.write("/safety/scale", t, t, b'{"t_ns":0,"scale":1.0,"reason":"clear"}' * 20)
         w.close()
+
+
+def test_the_localizer_process_reproduces_the_inline_stage_exactly(tmp_path):
+    # `run` computes the localizer in its own process (ahead of time); replay runs the same stage inline:
+    # with a deterministic estimator every output must be bit-identical
+    rec = tmp_path / "wls.mcap"
+    assert run_cli("run", "--scenario", "task3", "--method", "wls", "--duration", 3, "--out", rec, "--no-plot") == 0
+    res = replay(rec)
+    assert res.ok and res.tolerance == 0.0, res.report()
+    assert res.ticks["localizer"] == 60 and res.ticks["monitor"] == 3000
+    assert all(res.exact[t] == n for t, n in res.compared.items()), res.report()
