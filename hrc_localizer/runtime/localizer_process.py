@@ -10,11 +10,12 @@ and the 20 Hz work (parsing, the estimator, ONNX Runtime) no longer holds up the
 
 * `InlineLocalizer`: the tick runs inside `request`, in the loop's thread (tests, and the reference).
 * `LocalizerProcess`: the tick runs in a child process (`python -m hrc_localizer.runtime.localizer_process`:
-  a fresh interpreter, no forked ONNX Runtime threads; pickles over a socket pair). Simulated mode: the loop's schedule is known in advance (tick j at
-  j * period + phase, never missed), so the process is asked for the next `lookahead` ticks ahead and the
-  loop waits only when it catches up; `request` checks that the real request matches the one sent ahead.
-  Realtime mode: nothing is sent ahead; `result(block=False)` returns None until the tick is done, and the
-  loop keeps the previous hand observation meanwhile (it ages, the monitor accounts for that).
+  a fresh interpreter, no forked ONNX Runtime threads; pickles over a socket pair). Simulated mode: the
+  loop's schedule is known in advance (tick j at j * period + phase, never missed), so the process is asked
+  for the next `lookahead` ticks ahead and the loop waits only when it catches up; `request` checks that
+  the real request matches the one sent ahead. Realtime mode: nothing is sent ahead; `result(block=False)`
+  returns None until the tick is done, and the loop keeps the previous hand observation meanwhile (it
+  ages, the monitor accounts for that).
 
 A failure in the child (an exception, or the process gone) raises `LocalizerError` in the loop, as an
 exception of the in-loop stage did.
@@ -159,7 +160,7 @@ class LocalizerProcess:
         self._conn = Connection(mine.detach())
         self._conn.send(spec)
         self._schedule = schedule
-        self._sent: deque[tuple] = deque()   # requests sent, results not yet taken
+        self._sent: deque[list] = deque()    # [j, t_ns, (misses, late) once requested]: results not yet taken
         self._next_ahead = 0                 # simulated mode: the next tick index not yet sent
         self.pending = 0                     # requests the loop made whose results it has not taken yet
 
@@ -189,7 +190,7 @@ class LocalizerProcess:
 
     def _send(self, j: int, now: int) -> None:
         self._conn.send((j, now))
-        self._sent.append([j, now, None])  # [2]: the loop's (misses, late) once it requested the tick
+        self._sent.append([j, now, None])
 
     def _send_ahead(self, j: int) -> None:
         period, phase, end = self._schedule

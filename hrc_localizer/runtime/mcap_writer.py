@@ -2,8 +2,9 @@
 
 `Recorder` (recording.py) runs this module as a child process (`python -m hrc_localizer.runtime.mcap_writer`)
 so that MCAP bookkeeping, LZ4 chunk compression and file I/O run on the second core, off the loop thread.
-The loop thread only appends encoded messages (the 1 kHz records packed in binary: formatting floats as
-JSON text is the expensive part, and it happens here) to a byte buffer and writes it into the pipe. The
+The loop thread only appends messages to a byte buffer and writes it into the pipe: the 1 kHz records
+packed in binary and message dicts pickled (formatting floats as JSON text is the expensive part, and it
+happens here), other messages already encoded. The
 pipe keeps the order, so the file order is still the order the pipeline consumed and produced data (what
 `replay` relies on).
 
