@@ -21,10 +21,13 @@ def frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+_F64 = np.dtype(np.float64)
+
+
 def read_only(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     # An array this module froze (read-only float, owns its data, right shape) is shared, not copied: records
     # are passed on every millisecond (robot state -> monitor -> command).
-    if (type(a) is np.ndarray and not a.flags.writeable and a.flags.owndata and a.dtype == np.float64
+    if (type(a) is np.ndarray and a.base is None and a.dtype is _F64 and not a.flags.writeable
             and (shape is None or a.shape == shape)):
         return a
     arr = np.array(a, dtype=float, copy=True)
