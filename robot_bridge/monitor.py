@@ -94,12 +94,13 @@ class SafetyMonitor:
         ``nominal_velocity_radps()``); without it the measured velocity is taken as the nominal one.
         Returns the decision (scale in [0, 1] + reason) and the separation it was based on.
         """
+        t_ns = int(t_ns)
         try:
-            raw, reason, sep = self._evaluate(int(t_ns), hand, joint_state, nominal_dq_radps)
+            raw, reason, sep = self._evaluate(t_ns, hand, joint_state, nominal_dq_radps)
         except Exception as exc:  # never raise on the safety path: stop and say why
-            raw, reason, sep = 0.0, f"monitor_error:{type(exc).__name__}", _nan_separation(int(t_ns))
-        scale, reason = self._hysteresis(int(t_ns), raw, reason)
-        return ScaleDecision(int(t_ns), scale, reason), sep
+            raw, reason, sep = 0.0, f"monitor_error:{type(exc).__name__}", _nan_separation(t_ns)
+        scale, reason = self._hysteresis(t_ns, raw, reason)
+        return ScaleDecision(t_ns, scale, reason), sep
 
     # -- factors -------------------------------------------------------------------------------------------
     def _robot_factor(self, t_ns: int, js: JointState | None):
@@ -170,16 +171,15 @@ class SafetyMonitor:
         s_robot, r_robot = self._robot_factor(t_ns, js)
         s_hand, r_hand, age_ns, z_d = self._hand_factor(t_ns, hand)
         age_ms = math.nan if age_ns is None else age_ns * 1e-6
-        factors = [(s_robot, r_robot), (s_hand, r_hand)]
+        scale, reason = s_robot, r_robot  # the min of the factors; a tie keeps the earlier reason
+        if s_hand < scale:
+            scale, reason = s_hand, r_hand
         if s_robot == 0.0 or not math.isfinite(z_d):
             sep = _nan_separation(t_ns, age_ms)
         else:
             s_ssm, r_ssm, sep = self._ssm_factor(t_ns, hand.p_m, z_d, js, nominal_dq, age_ms)
-            factors.append((s_ssm, r_ssm))
-        scale, reason = factors[0]
-        for s, r in factors[1:]:
-            if s < scale:
-                scale, reason = s, r
+            if s_ssm < scale:
+                scale, reason = s_ssm, r_ssm
         if scale >= 1.0:
             reason = "clear"
         return float(min(max(scale, 0.0), 1.0)), reason, sep
