@@ -10,11 +10,13 @@ from hrc_localizer.cli._common import note, positive
 from hrc_localizer.errors import InputError
 
 COMMAND = "run"
-HELP = "run the cell on a scenario: devices -> localizer -> safety monitor -> Panda, recorded to MCAP"
+HELP = "run the cell on a scenario or live: devices -> localizer -> safety monitor -> Panda, recorded to MCAP"
 DESCRIPTION = HELP + """
 
 Simulated mode (default) runs as fast as the CPU allows on a manual clock; --realtime paces the same loop
-on the monotonic clock (1 kHz monitor, 20 Hz localizer, sleep-then-spin). The summary (JSON) has the
+on the monotonic clock (1 kHz monitor, 20 Hz localizer, sleep-then-spin). --live reads the tag and base
+from the serial ports of the cell's [devices] tables, in real time, until --duration or Ctrl-C, with the
+simulated Panda doing its pick-and-place cycle (docs/runtime.md: plugging in a real robot). The summary (JSON) has the
 INTERFACES.md keys: violations, min_separation_m, scaled_fraction, stopped_fraction, task_time_ratio,
 deadline_misses, tick_p99_us, and more. `replay RUN.mcap --check` re-runs the recording.
 """
@@ -24,12 +26,16 @@ SUMMARY_LINE_KEYS = ("violations", "min_separation_m", "scaled_fraction", "stopp
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", required=True, help="task1|task2|task3 (drill tasks) or arm1|arm2|arm3")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--scenario", help="task1|task2|task3 (drill tasks) or arm1|arm2|arm3")
+    what.add_argument("--live", action="store_true",
+                      help="the cell's [devices] on their serial ports, in real time (needs --cell)")
     p.add_argument("--seed", type=int, default=1, help="scenario seed (default 1)")
     p.add_argument("--method", help="estimator (default: the recommended one); e.g. wls, lskf, robust-ekf")
     p.add_argument("--model", help="learned model (.onnx) for learned methods")
     p.add_argument("--cell", help="cell file (default: the paper's cell with its [robot] table)")
-    p.add_argument("--duration", type=positive, help="seconds of the scenario to run (default: all of it)")
+    p.add_argument("--duration", type=positive,
+                   help="seconds to run (default: the whole scenario; live: until Ctrl-C)")
     p.add_argument("--realtime", action="store_true", help="pace the loop on the monotonic clock (wall time)")
     p.add_argument("--foxglove", action="store_true",
                    help="also serve the topics live over the Foxglove WebSocket on localhost (needs foxglove-sdk)")
@@ -47,7 +53,12 @@ def run(args) -> int:
     from hrc_localizer.runtime.params import RuntimeParams
     from hrc_localizer.runtime.session import RunOptions, run as run_session
 
-    if args.scenario not in scenarios.list_scenarios():
+    if args.live:
+        if not args.cell:
+            raise InputError("--live needs --cell CELL.toml with the [devices] of the tag and the base")
+        if args.fault:
+            raise InputError("--fault silences simulated ports; it does not apply to --live")
+    elif args.scenario not in scenarios.list_scenarios():
         raise InputError(f"unknown scenario {args.scenario!r} (known: {', '.join(scenarios.list_scenarios())})")
     if args.seed < 0:
         raise InputError(f"--seed must be non-negative, got {args.seed}")
@@ -67,9 +78,14 @@ def run(args) -> int:
         raise InputError(str(exc)) from None
     opts = RunOptions(scenario=args.scenario, seed=args.seed, method=args.method, duration_s=args.duration,
                       realtime=args.realtime, foxglove=args.foxglove, out=args.out, summary=args.summary,
-                      cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params)
-    mode = "realtime" if args.realtime else "simulated (as fast as possible)"
-    note(f"run {args.scenario} seed {args.seed}: {mode}")
+                      cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params,
+                      live=args.live)
+    if args.live:
+        until = f"for {args.duration:g} s" if args.duration else "until Ctrl-C"
+        note(f"run live on the devices of {args.cell} {until}")
+    else:
+        mode = "realtime" if args.realtime else "simulated (as fast as possible)"
+        note(f"run {args.scenario} seed {args.seed}: {mode}")
 
     def progress(t_ns, trace):
         note(f"  t = {t_ns / 1e9:5.1f} s  scale {trace.scale[-1]:.2f} ({trace.reason[-1]})")

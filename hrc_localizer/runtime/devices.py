@@ -175,3 +175,14 @@ class LiveDevices:
 
     def poll_truth(self, now_ns: int) -> list[TruthSample]:
         return []
+
+
+@dataclass(frozen=True)
+class LiveDeviceSpec:
+    """The cell's serial devices, not yet opened: a run hands this to the localizer process, which opens
+    them (`open`) on the loop's time base when the loop starts (ports and reader threads do not pickle)."""
+
+    configs: tuple[DeviceConfig, ...]
+
+    def open(self, clock) -> LiveDevices:
+        return LiveDevices(self.configs, clock)

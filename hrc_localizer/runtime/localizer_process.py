@@ -57,6 +57,19 @@ class _Runner:
         self._messages: list = []
         self.stage = make_stage(self._emit)
 
+    def start(self, origin_ns: int) -> None:
+        """The loop starts: devices not yet open (`LiveDeviceSpec`) open on its time base (loop time 0 =
+        CLOCK_MONOTONIC `origin_ns`, the same in every process), then start."""
+        if hasattr(self.devices, "open"):
+            from firmware_io.clock import MonotonicClock
+            from hrc_localizer.runtime.timing import LoopClock
+            self.devices = self.devices.open(LoopClock(MonotonicClock(), origin_ns))
+        self.devices.start()
+
+    def stop(self) -> None:
+        if not hasattr(self.devices, "open"):
+            self.devices.stop()
+
     def _emit(self, topic: str, log_time_ns: int, publish_time_ns: int, msg) -> None:
         # /runtime/status stays a dict: the loop fills in its deadline counts when it takes the result
         data = msg if topic == T.STATUS else T.message_bytes(topic, msg)
@@ -99,6 +112,9 @@ class InlineLocalizer:
     def pending(self) -> int:
         return len(self._done)
 
+    def start(self, origin_ns: int = 0) -> None:
+        self._runner.start(origin_ns)
+
     def request(self, j: int, now: int, misses: dict, late: dict) -> None:
         self._done.append(_with_loop_counts(self._runner.tick(j, now), misses, late))
 
@@ -106,7 +122,7 @@ class InlineLocalizer:
         return self._done.popleft() if self._done else None
 
     def close(self) -> None:
-        pass
+        self._runner.stop()
 
 
 def _child(conn) -> None:
@@ -118,13 +134,19 @@ def _child(conn) -> None:
         cell = parse_cell(cell_text, source="<cell of the run>")
         runner = _Runner(devices, lambda emit: build_localizer(cell, config, emit, params))
         conn.send(("ready", None))
-        while True:
-            req = conn.recv()
-            if req is None:
-                break
-            res = runner.tick(*req)
-            res.hand = _hand_fields(res.hand)  # plain values: rebuilt (frozen, read-only) in the loop's process
-            conn.send(("tick", res))
+        try:
+            while True:
+                req = conn.recv()
+                if req is None:
+                    break
+                if req[0] == "start":
+                    runner.start(req[1])
+                    continue
+                res = runner.tick(*req[1:])
+                res.hand = _hand_fields(res.hand)  # plain values: rebuilt (frozen, read-only) in the loop's process
+                conn.send(("tick", res))
+        finally:
+            runner.stop()
     except EOFError:  # the loop's process is gone
         pass
     except Exception:  # noqa: BLE001 - reported to the loop, which raises it
@@ -188,8 +210,12 @@ class LocalizerProcess:
             raise LocalizerError(f"the localizer process answered {kind!r}, expected {expect!r}")
         return payload
 
+    def start(self, origin_ns: int = 0) -> None:
+        """The loop starts now: loop time 0 is CLOCK_MONOTONIC `origin_ns` (live devices open on it)."""
+        self._conn.send(("start", int(origin_ns)))
+
     def _send(self, j: int, now: int) -> None:
-        self._conn.send((j, now))
+        self._conn.send(("tick", j, now))
         self._sent.append([j, now, None])
 
     def _send_ahead(self, j: int) -> None:

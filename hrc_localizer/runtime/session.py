@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import platform
+import signal
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +35,7 @@ LEARNED_TOLERANCE_M = 1e-5  # ONNX Runtime is not bit-exact across builds (FACTS
 class RunOptions:
     """Everything `run` was asked for (the command line, parsed)."""
 
-    scenario: str
+    scenario: str | None
     seed: int = 1
     method: str | None = None
     duration_s: float | None = None
@@ -47,6 +48,68 @@ class RunOptions:
     faults: tuple[str, ...] = ()
     plot: bool = True
     params: RuntimeParams = field(default_factory=RuntimeParams)
+    live: bool = False  # the cell's [devices] on serial ports, in real time, until duration_s or Ctrl-C
+
+
+@dataclass
+class RunInputs:
+    """Where a run's data comes from: the cell (TOML text and parsed), the devices (`SimulatedDevices`, or a
+    `LiveDeviceSpec` opened in the localizer process), loop time to run (ns), the robot program and, for the
+    scripted arm scenarios, their joint trajectory (t_s, q_rad)."""
+
+    cell_text: str
+    cell: Any
+    devices: Any
+    device_configs: tuple
+    duration_ns: int
+    program: Any
+    joints: Any = None
+
+
+def scenario_inputs(opts: RunOptions) -> RunInputs:
+    """A simulated scenario: the scenario's records turned into device bytes."""
+    import scenarios
+    from hrc_localizer.cell import load_cell
+    from hrc_localizer.runtime.devices import Outage, SimulatedDevices
+    from hrc_localizer.runtime.programs import program_for
+    from hrc_localizer.scenario_bridge import to_cell_spec
+
+    outages = tuple(Outage.parse(f) for f in opts.faults)
+    base_cell = load_cell(opts.cell or scenarios.default_cell_path())
+    overrides = {} if opts.duration_s is None else {"duration_s": float(opts.duration_s)}
+    sim = scenarios.simulate(opts.scenario, opts.seed, to_cell_spec(base_cell), **overrides)
+    cell_text, cell = scenario_cell(opts.cell, dict(sim.calibrated_offsets_m), sim.calibration_sd_m, sim.range_sd_m)
+    epoch_ns = int(round(1e9 / float(sim.metadata["sensor_params"]["timing"]["tick_hz"])))
+    devices = SimulatedDevices(sim.records, cell.anchor_ids, epoch_ns=epoch_ns, outages=outages)
+    prog = program_for(opts.scenario)
+    if prog.kind == "scenario" and sim.joints is None:
+        raise ValueError(f"scenario {opts.scenario!r} has no joint trajectory for its scripted robot")
+    return RunInputs(cell_text, cell, devices, devices.configs, int(round(float(sim.metadata["duration_s"]) * 1e9)),
+                     prog, sim.joints)
+
+
+# a live run without --duration runs until Ctrl-C (or this long)
+LIVE_UNTIL_STOPPED_NS = 10 * 365 * 24 * 3600 * 10**9
+
+
+def live_inputs(opts: RunOptions) -> RunInputs:
+    """Live hardware: the cell's `[devices]` on their serial ports; the robot program is the default cycle."""
+    from hrc_localizer.cell import load_cell
+    from hrc_localizer.errors import InputError
+    from hrc_localizer.runtime.devices import LiveDeviceSpec
+    from hrc_localizer.runtime.programs import program_for
+
+    if not opts.cell:
+        raise InputError("a live run needs --cell CELL.toml with the [devices] of the tag and the base")
+    cell = load_cell(opts.cell)
+    if not cell.devices:
+        raise InputError("the cell has no [devices] tables: a live run reads its sensors from serial ports",
+                         file=opts.cell)
+    if cell.robot is None:
+        raise InputError("the cell has no [robot] table: a live run needs the robot's base pose", file=opts.cell)
+    duration_ns = LIVE_UNTIL_STOPPED_NS if opts.duration_s is None else int(round(opts.duration_s * 1e9))
+    return RunInputs(cell.to_toml(), cell, LiveDeviceSpec(tuple(cell.devices)), tuple(cell.devices), duration_ns,
+                     program_for("live"))
 
 
 def build_metadata(cell_toml: str, config: dict, estimator) -> dict[str, dict[str, str]]:
@@ -161,44 +224,33 @@ def build_pipeline(cell, config: dict, emit: Callable, params: RuntimeParams):
 
 def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, trace_out: list | None = None,
         summarize_run: bool = True) -> tuple[dict, list[Path]]:
-    """Run one scenario end to end. Returns (summary, recording parts). `progress(t_ns, trace)` is called
+    """Run one scenario (or, with `opts.live`, the cell's devices) end to end. Returns (summary, recording parts). `progress(t_ns, trace)` is called
     every 10 s of loop time."""
-    import scenarios
     from firmware_io.clock import ManualClock, MonotonicClock
     from robot_bridge.monitor import MonitorParams
     from robot_bridge.ssm import SsmParams
-    from hrc_localizer.runtime.devices import Outage, SimulatedDevices
     from hrc_localizer.runtime.localizer_process import LocalizerProcess
     from hrc_localizer.runtime.loop import CellLoop
-    from hrc_localizer.runtime.programs import ScriptedPanda, nominal_cycle_s, program_for
+    from hrc_localizer.runtime.programs import ScriptedPanda, nominal_cycle_s
     from hrc_localizer.runtime.recording import Recorder
     from hrc_localizer.runtime.robot import SimRobotPort
     from hrc_localizer.runtime.scene import SceneBuilder
     from hrc_localizer.runtime.summary import summarize
     from hrc_localizer.runtime.timing import (LoopClock, RealtimePacer, SimulatedPacer, realtime_setup,
                                               realtime_teardown)
-    from hrc_localizer.scenario_bridge import to_cell_spec
-    from hrc_localizer.cell import load_cell
 
     params = opts.params
-    outages = tuple(Outage.parse(f) for f in opts.faults)
-    base_cell = load_cell(opts.cell or scenarios.default_cell_path())
-    overrides = {} if opts.duration_s is None else {"duration_s": float(opts.duration_s)}
-    sim = scenarios.simulate(opts.scenario, opts.seed, to_cell_spec(base_cell), **overrides)
-    cell_text, cell = scenario_cell(opts.cell, dict(sim.calibrated_offsets_m), sim.calibration_sd_m, sim.range_sd_m)
-    duration_ns = int(round(float(sim.metadata["duration_s"]) * 1e9))
-    epoch_ns = int(round(1e9 / float(sim.metadata["sensor_params"]["timing"]["tick_hz"])))
-    devices = SimulatedDevices(sim.records, cell.anchor_ids, epoch_ns=epoch_ns, outages=outages)
-
+    realtime = opts.realtime or opts.live
+    inputs = live_inputs(opts) if opts.live else scenario_inputs(opts)
+    cell_text, cell, devices, duration_ns, prog = (inputs.cell_text, inputs.cell, inputs.devices,
+                                                   inputs.duration_ns, inputs.program)
     est, desc, method_arg = make_estimator(cell, opts.method, opts.model)
-    prog = program_for(opts.scenario)
-    if prog.kind == "scenario" and sim.joints is None:
-        raise ValueError(f"scenario {opts.scenario!r} has no joint trajectory for its scripted robot")
     config: dict[str, Any] = {
-        "scenario": opts.scenario, "seed": opts.seed, "method_arg": method_arg, "estimator": est.method,
+        "scenario": "live" if opts.live else opts.scenario, "seed": None if opts.live else opts.seed,
+        "method_arg": method_arg, "estimator": est.method,
         "estimator_description": desc, "model": opts.model, "duration_s": duration_ns / 1e9,
-        "mode": "realtime" if opts.realtime else "simulated", "runtime": params.to_dict(),
-        "devices": [_device_dict(c) for c in devices.configs], "monitor": dataclasses.asdict(MonitorParams()),
+        "mode": "live" if opts.live else "realtime" if realtime else "simulated", "runtime": params.to_dict(),
+        "devices": [_device_dict(c) for c in inputs.device_configs], "monitor": dataclasses.asdict(MonitorParams()),
         "ssm": dataclasses.asdict(SsmParams()), "faults": list(opts.faults),
         "program": {"name": prog.name, "kind": prog.kind, "description": prog.description,
                     "cycle_rad": None if prog.cycle_rad is None else prog.cycle_rad.tolist()},
@@ -219,13 +271,13 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     try:
         # the localizer process starts first: it loads its model while this process builds the rest
         # a pacer whose ticks always land on their deadlines lets the process compute localizer ticks ahead
-        exact = not opts.realtime and SimulatedPacer.lands_on_deadlines
+        exact = not realtime and SimulatedPacer.lands_on_deadlines
         schedule = (params.localizer_period_ns, params.localizer_phase_ns, duration_ns) if exact else None
         localizer = LocalizerProcess((cell_text, config, params, devices), schedule)
         monitor_stage, program, panda = build_monitor(cell, config, recorder.write)
         scene = SceneBuilder(cell, panda, recorder.write) if params.scene_period_ns else None
         localizer.wait_ready()
-        if opts.realtime:
+        if realtime:
             # after every start-up allocation (gc.freeze) and once the helper processes run
             config["realtime_setup"] = realtime_setup((localizer.pid, recorder.pid))
             clock = LoopClock(MonotonicClock())  # loop time 0 = now
@@ -236,14 +288,19 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
         if program is not None:
             robot = SimRobotPort(panda, prog.cycle_rad[0], clock, params.monitor_period_ns)
         else:
-            robot = ScriptedPanda(sim.joints[0], sim.joints[1], t0_ns=clock.now_ns(), cycle_ns=params.monitor_period_ns)
+            robot = ScriptedPanda(*inputs.joints, t0_ns=clock.now_ns(), cycle_ns=params.monitor_period_ns)
         loop = CellLoop(clock=clock, pacer=pacer, localizer=localizer, monitor=monitor_stage,
                         robot=robot, recorder=recorder, params=params, duration_ns=duration_ns, scene=scene,
                         on_progress=progress)
+        # a live run ends with Ctrl-C: the loop finishes its tick, the recording and summary are complete
+        previous = signal.signal(signal.SIGINT, lambda *_: loop.stop()) if opts.live else None
+        localizer.start(getattr(clock, "origin_ns", 0))  # live devices open now, on the loop's time base
         try:
             trace = loop.run()
         finally:
-            if opts.realtime:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+            if realtime:
                 realtime_teardown(config["realtime_setup"])
     finally:
         if localizer is not None:
@@ -256,7 +313,7 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     if not summarize_run:
         return {}, recorder.parts
     nominal = nominal_cycle_s(panda, prog.cycle_rad) if prog.kind == "cycle" else None
-    meta = {"scenario": opts.scenario, "seed": opts.seed, "method": est.method, "estimator": desc,
+    meta = {"scenario": config["scenario"], "seed": config["seed"], "method": est.method, "estimator": desc,
             "mode": config["mode"], "recording": [str(p) for p in recorder.parts]}
     summary = summarize(trace, panda=panda, monitor=monitor_stage.monitor, program=program, nominal_cycle_s=nominal,
                         scripted=program is None, meta=meta, robot_faults=len(robot.faults))

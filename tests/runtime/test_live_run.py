@@ -1,0 +1,87 @@
+"""`run --live`: the cell's [devices] on serial ports (two pseudo-terminals fed by a thread that plays the
+tag and the base microcontrollers), in real time, end to end: recording, estimate, replay."""
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+
+import numpy as np
+
+import scenarios
+from firmware_io.parsers.tag_frame import BaseEncoder, TagEncoder
+from firmware_io.records import BaroSample, RangeFrame
+from hrc_localizer.cell import load_cell
+from hrc_localizer.height import height_to_pressure_pa
+from hrc_localizer.runtime.recording import read_messages
+from hrc_localizer.runtime.replay import replay
+
+from tests.runtime.conftest import run_cli
+
+HAND_M = np.array([-2.0, -1.8, 1.2])  # where the simulated tag sits (world frame, m): ~3 m from the robot
+
+
+def _feed(tag_fd: int, base_fd: int, anchors: dict, base_height_m: float, stop: threading.Event) -> None:
+    """20 Hz tag frames (ranges to every anchor, tag barometer) and base-barometer frames, as bytes."""
+    amap = {str(i): a for i, a in enumerate(anchors)}
+    tag, base = TagEncoder(anchor_map=amap), BaseEncoder()
+    ranges = {a: float(np.linalg.norm(HAND_M - p)) for a, p in anchors.items()}
+    k = 0
+    while not stop.is_set():
+        t_us = k * 50_000
+        os.write(tag_fd, tag.encode(t_us, ranges=RangeFrame(0, ranges),
+                                    baro=BaroSample(0, "tag", height_to_pressure_pa(HAND_M[2]), 21.0)))
+        os.write(base_fd, base.encode(t_us, baro=BaroSample(0, "base", height_to_pressure_pa(base_height_m), 21.0)))
+        k += 1
+        stop.wait(0.05)
+
+
+def test_a_live_run_records_localises_and_replays(tmp_path):
+    cell = load_cell(scenarios.default_cell_path())
+    anchors = {a.id: np.asarray(a.position_m) for a in cell.anchors}
+    ptys = [os.openpty() for _ in range(2)]
+    (tag_m, tag_s), (base_m, base_s) = ptys
+    amap = ", ".join(f'"{i}" = "{a}"' for i, a in enumerate(anchors))
+    cell_file = tmp_path / "live-cell.toml"
+    cell_file.write_text(cell.to_toml() + f"""
+[devices.tag]
+port = "{os.ttyname(tag_s)}"
+baud = 921600
+protocol = "tag"
+anchor_map = {{ {amap} }}
+
+[devices.base]
+port = "{os.ttyname(base_s)}"
+baud = 921600
+protocol = "base"
+""")
+    stop = threading.Event()
+    feeder = threading.Thread(target=_feed, args=(tag_m, base_m, anchors, cell.barometer.base_height_m, stop),
+                              daemon=True)
+    feeder.start()
+    rec, summ = tmp_path / "live.mcap", tmp_path / "live.json"
+    try:
+        assert run_cli("run", "--live", "--cell", cell_file, "--method", "wls", "--duration", 2.5, "--out", rec,
+                       "--summary", summ, "--no-plot") == 0
+    finally:
+        stop.set()
+        feeder.join(2.0)
+        for fd in (tag_m, tag_s, base_m, base_s):
+            os.close(fd)
+    info, msgs = read_messages(rec)
+    topics = {m[0] for m in msgs}
+    assert {"/raw/tag", "/raw/base", "/sensors/uwb", "/sensors/baro_tag", "/sensors/baro_base",
+            "/localizer/estimate", "/safety/scale"} <= topics
+    assert info.config()["mode"] == "live" and "/truth/hand" not in topics
+    missed = json.loads(summ.read_text())["deadline_misses_by_loop"]  # real time: a busy machine can miss one
+    est = [m[3] for m in msgs if m[0] == "/localizer/estimate"]
+    assert len(est) + missed["localizer"] == 50  # 2.5 s at 20 Hz
+    good = [e for e in est if e["status"] != "lost"]
+    assert len(good) > 20, [e["reason"] for e in est[-3:]]
+    assert np.linalg.norm(np.asarray(good[-1]["p_m"]) - HAND_M) < 0.2
+    scale = [m[3]["scale"] for m in msgs if m[0] == "/safety/scale"]
+    # it starts stopped (no hand yet, then a wide covariance) and moves once the estimate has settled
+    assert len(scale) + missed["monitor"] == 2500 and scale[0] == 0.0 and scale[-1] > 0.2
+    res = replay(rec)  # raw bytes -> parsers -> pipeline, as for a simulated run
+    assert res.ok and res.tolerance == 0.0, res.report()
