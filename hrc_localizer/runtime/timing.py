@@ -65,11 +65,14 @@ class RealtimePacer:
             pass
 
 
+LOOP_RT_PRIORITY = 50  # SCHED_FIFO priority of the loop thread in --realtime runs (1..99)
+
+
 def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
     """Timer slack 1 ns (prctl through ctypes, Linux), `gc.freeze()` of everything allocated during
-    start-up and, with two CPUs or more, the loop on a CPU of its own: the loop thread on the last CPU and
-    the helper processes (localizer, writer) on the others, so they never preempt it. Returns what was
-    applied (written to the recording's `config`)."""
+    start-up, SCHED_FIFO for the loop thread where allowed and, with two CPUs or more, the loop on a CPU of
+    its own (the last one; the helper processes, localizer and writer, on the others, so they never
+    preempt it). Returns what was applied (written to the recording's `config`)."""
     out: dict[str, object] = {"timerslack_ns": None, "gc_frozen": 0, "cpu_affinity": None}
     try:
         libc = ctypes.CDLL(None, use_errno=True)
@@ -87,6 +90,12 @@ def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
             out["cpu_affinity"] = {"loop": loop_cpu, "helpers": sorted(others), "before": cpus}
     except (AttributeError, OSError):  # not Linux, or not allowed: run unpinned
         pass
+    try:  # a real-time priority where the machine allows it (Linux, root or CAP_SYS_NICE): nothing preempts
+        # the loop but the kernel; it sleeps most of each millisecond, and RT throttling guards the rest
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(LOOP_RT_PRIORITY))
+        out["sched_fifo_priority"] = LOOP_RT_PRIORITY
+    except (AttributeError, OSError):
+        out["sched_fifo_priority"] = None
     gc.collect()
     gc.freeze()
     out["gc_frozen"] = gc.get_freeze_count()
@@ -94,8 +103,10 @@ def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
 
 
 def realtime_teardown(setup: dict[str, object]) -> None:
-    """Undo what `realtime_setup` changed for the calling process (CPU affinity, the gc freeze)."""
+    """Undo what `realtime_setup` changed for the calling process (CPU affinity, scheduling, gc freeze)."""
     pinned = setup.get("cpu_affinity")
     if pinned:
         os.sched_setaffinity(0, set(pinned["before"]))
+    if setup.get("sched_fifo_priority"):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     gc.unfreeze()
