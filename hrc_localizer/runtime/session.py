@@ -315,6 +315,8 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     nominal = nominal_cycle_s(panda, prog.cycle_rad) if prog.kind == "cycle" else None
     meta = {"scenario": config["scenario"], "seed": config["seed"], "method": est.method, "estimator": desc,
             "mode": config["mode"], "recording": [str(p) for p in recorder.parts]}
+    if "realtime_setup" in config:  # (applied after the recording's metadata was written)
+        meta["realtime_setup"] = config["realtime_setup"]
     summary = summarize(trace, panda=panda, monitor=monitor_stage.monitor, program=program, nominal_cycle_s=nominal,
                         scripted=program is None, meta=meta, robot_faults=len(robot.faults))
     if opts.summary:

@@ -72,7 +72,7 @@ def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
     """Timer slack 1 ns (prctl through ctypes, Linux), `gc.freeze()` of everything allocated during
     start-up, SCHED_FIFO for the loop thread where allowed and, with two CPUs or more, the loop on a CPU of
     its own (the last one; the helper processes, localizer and writer, on the others, so they never
-    preempt it). Returns what was applied (written to the recording's `config`)."""
+    preempt it). Returns what was applied (the run summary's `realtime_setup`)."""
     out: dict[str, object] = {"timerslack_ns": None, "gc_frozen": 0, "cpu_affinity": None}
     try:
         libc = ctypes.CDLL(None, use_errno=True)
