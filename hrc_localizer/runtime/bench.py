@@ -4,10 +4,12 @@ Runs the simulated task2 scenario (seed 1) through `session.run` -- the very loo
 a temporary MCAP, display topics on -- for n localizer ticks (n x 50 ms of loop time) and returns the
 wall durations in ns of every whole tick:
 
-    tick_localizer   one 20 Hz tick: poll devices, log raw bytes, parse, log sensors, watchdog, front end,
-                     estimator (the recommended one), log estimate and status
-    tick_monitor     one 1 kHz tick: read the robot state, log it, SafetyMonitor.tick, log separation and
-                     scale, program step, command
+    tick_localizer   one 20 Hz tick, in the localizer process: poll devices, parse, watchdog, front end,
+                     estimator (the recommended one), its messages encoded (raw bytes, sensors,
+                     estimate; the status stays a dict for the loop's deadline counts); the loop then
+                     hands them to the recorder (~50 us, not included)
+    tick_monitor     one 1 kHz tick: read the robot state, SafetyMonitor.tick, program step, command, the
+                     three records handed to the recorder (the writer process formats their JSON)
     scene            one Foxglove scene + transforms publish (every 100 ms, in its own slot)
 
 `python -m hrc_localizer.runtime.bench [n]` prints median / p99 / max in microseconds.
