@@ -35,7 +35,7 @@ class SimulatedPanda:
         self.panda = panda
         q0 = np.array(panda.q_ready if q0_rad is None else q0_rad, dtype=float)
         self._q, self._dq, self._ddq = frozen(q0), _ZERO7, _ZERO7
-        self._t_ns, self.cycle_ns, self.strict, self.tol = int(t0_ns), int(cycle_ns), strict, limit_tol
+        self._t_ns, self.cycle_ns, self.strict = int(t0_ns), int(cycle_ns), strict
         self._dt_s = self.cycle_ns * 1e-9
         # velocity, acceleration and jerk limits side by side (21,), with the tolerance, for one comparison
         self._lim = np.concatenate((panda.v_max, panda.a_max, panda.j_max))

@@ -54,6 +54,7 @@ class _Runner:
 
     def __init__(self, devices, make_stage) -> None:
         self.devices = devices
+        self._started = False
         self._messages: list = []
         self.stage = make_stage(self._emit)
 
@@ -65,10 +66,12 @@ class _Runner:
             from hrc_localizer.runtime.timing import LoopClock
             self.devices = self.devices.open(LoopClock(MonotonicClock(), origin_ns))
         self.devices.start()
+        self._started = True
 
     def stop(self) -> None:
-        if not hasattr(self.devices, "open"):
+        if self._started:
             self.devices.stop()
+            self._started = False
 
     def _emit(self, topic: str, log_time_ns: int, publish_time_ns: int, msg) -> None:
         # /runtime/status stays a dict: the loop fills in its deadline counts when it takes the result
