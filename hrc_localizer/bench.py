@@ -11,7 +11,7 @@ from typing import Callable
 
 from firmware_io.records import BaroSample, ImuSample, SensorRecord, TruthSample
 from hrc_localizer.cell import Cell
-from hrc_localizer.estimators import make_estimator
+from hrc_localizer.methods import make_estimator, recommended_estimator
 from hrc_localizer.frontend import Frontend
 from hrc_localizer.pipeline import ticks
 
@@ -59,7 +59,6 @@ def localizer_stages() -> tuple[dict[str, list[int]], str]:
     cell, records, source = bench_data()
     tick_inputs = list(ticks([r for r in records if not isinstance(r, TruthSample)], Frontend(cell)))
     stages: dict[str, list[int]] = {"height": _height_durations(cell, records)}
-    from hrc_localizer.recommended import recommended_estimator
     estimators = {stage: make_estimator(method, cell)
                   for stage, method in (("sgl", "sgl"), ("wls", "wls"), ("lskf", "lskf"), ("robust_ekf", "robust-ekf"))}
     estimators["recommended"] = recommended_estimator(cell)[0]  # what `locate` runs by default

@@ -17,6 +17,7 @@ import numpy as np
 
 from firmware_io.config import ConfigError, DeviceConfig
 from hrc_localizer.errors import InputError
+from robot_bridge.panda_model import DEFAULT_BASE_POSITION_M, DEFAULT_BASE_RPY_DEG
 
 ANCHOR_ID = re.compile(r"^[A-Za-z0-9_-]+$")
 DEFAULT_RANGE_SD_M = 0.10  # LOS ranging sd before calibration (FACTS: 0.05-0.15 m)
@@ -47,10 +48,18 @@ class BarometerConfig:
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Panda base (panda_link0) pose in the world frame."""
+    """Panda base (panda_link0) pose in the world frame: position (m) and roll, pitch, yaw (deg)."""
 
-    base_position_m: tuple[float, float, float] = (0.0, 0.6, 0.75)
-    base_rpy_deg: tuple[float, float, float] = (0.0, 0.0, -90.0)
+    base_position_m: tuple[float, float, float] = DEFAULT_BASE_POSITION_M
+    base_rpy_deg: tuple[float, float, float] = DEFAULT_BASE_RPY_DEG
+
+
+@dataclass(frozen=True)
+class RoomBox:
+    """The cell's volume, world frame: opposite corners `min_m` < `max_m` (m) of an axis-aligned box."""
+
+    min_m: tuple[float, float, float]
+    max_m: tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -59,6 +68,7 @@ class Cell:
     anchors: tuple[Anchor, ...]
     barometer: BarometerConfig = BarometerConfig()
     robot: RobotConfig | None = None
+    room: RoomBox | None = None  # [room]: the cell's volume, when the file gives it
     devices: tuple[DeviceConfig, ...] = ()  # serial devices for live mode ([devices.<name>] tables)
     source: str = field(default="", compare=False)  # file the cell was read from (for messages)
 
@@ -114,6 +124,8 @@ class Cell:
             if b.start_height_m is not None:
                 lines.append(f"start_height_m = {b.start_height_m!r}")
             lines.append("")
+        if self.room is not None:
+            lines += ["[room]", f"min_m = {_toml_list(self.room.min_m)}", f"max_m = {_toml_list(self.room.max_m)}", ""]
         if self.robot is not None:
             lines += ["[robot]", f"base_position_m = {_toml_list(self.robot.base_position_m)}",
                       f"base_rpy_deg = {_toml_list(self.robot.base_rpy_deg)}", ""]
@@ -156,13 +168,15 @@ def parse_cell(text: str, source: str = "<cell>") -> Cell:
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML ({exc})", file=source) from None
     p = _Parser(source)
-    p.check_keys(doc, {"name", "anchors", "barometer", "robot", "devices"}, "")
+    p.check_keys(doc, {"name", "anchors", "barometer", "robot", "room", "devices"}, "")
     name = p.string(doc, "name", "", default="cell")
     anchors = p.anchors(doc.get("anchors"))
     barometer = p.barometer(doc.get("barometer", {}))
     robot = p.robot(doc["robot"]) if "robot" in doc else None
+    room = p.room(doc["room"]) if "room" in doc else None
     devices = p.devices(doc.get("devices", {}))
-    cell = Cell(name=name, anchors=anchors, barometer=barometer, robot=robot, devices=devices, source=source)
+    cell = Cell(name=name, anchors=anchors, barometer=barometer, robot=robot, room=room, devices=devices,
+                source=source)
     _check_geometry(cell, source)
     return cell
 
@@ -265,6 +279,15 @@ class _Parser:
         return RobotConfig(
             base_position_m=self.vector3(table, "base_position_m", "robot", required=False) or default.base_position_m,
             base_rpy_deg=self.vector3(table, "base_rpy_deg", "robot", required=False) or default.base_rpy_deg)
+
+    def room(self, value: Any) -> RoomBox:
+        table = self.table(value, "room")
+        self.check_keys(table, {"min_m", "max_m"}, "room")
+        lo = self.vector3(table, "min_m", "room", required=True)
+        hi = self.vector3(table, "max_m", "room", required=True)
+        if not all(a < b for a, b in zip(lo, hi)):
+            raise self.fail("room", f"min_m {list(lo)} must be below max_m {list(hi)} on every axis")
+        return RoomBox(lo, hi)
 
     def devices(self, value: Any) -> tuple[DeviceConfig, ...]:
         """`[devices.<name>]` tables: port, baud, protocol (+ optional keys of firmware_io's DeviceConfig)."""

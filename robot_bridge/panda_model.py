@@ -30,6 +30,12 @@ J_MAX_RADPS3 = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.
 # Franka's documented "ready" pose (elbow up, hand down).
 Q_READY_RAD = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 
+# Where the Panda's base (panda_link0) stands in the world when a cell file's [robot] table leaves a key
+# out: on its table (top at 0.75 m) 0.6 m from the room centre along +y, its +x facing world -y. The one
+# definition: the cell parser, the simulator and the runtime all take it from here.
+DEFAULT_BASE_POSITION_M = (0.0, 0.6, 0.75)
+DEFAULT_BASE_RPY_DEG = (0.0, 0.0, -90.0)
+
 
 def share_dir() -> str:
     """``.../cmeel.prefix/share``: the package dir for ``package://example-robot-data/...`` URIs."""
@@ -181,12 +187,3 @@ def _load(base_position_m, base_rpy_deg, finger_opening_m) -> PandaModel:
         q_min=lo, q_max=hi, v_max=_ro(V_MAX_RADPS), a_max=_ro(A_MAX_RADPS2), j_max=_ro(J_MAX_RADPS3),
         q_ready=_ro(Q_READY_RAD), ee_frame_id=int(model.getFrameId(EE_FRAME)), _data=model.createData(),
     )
-
-
-def load_panda_from_cell(robot_table: dict | None) -> PandaModel:
-    """The Panda of a cell file's optional ``[robot]`` table (keys ``base_position_m``, ``base_rpy_deg``)."""
-    table = dict(robot_table or {})
-    unknown = set(table) - {"base_position_m", "base_rpy_deg"}
-    if unknown:
-        raise RobotBridgeError(f"[robot]: unknown key(s) {sorted(unknown)}")
-    return load_panda(table.get("base_position_m", (0.0, 0.0, 0.0)), table.get("base_rpy_deg", (0.0, 0.0, 0.0)))

@@ -4,14 +4,13 @@ trajectories (drill tasks task1-3, robot-arm trajectories arm1-3). Emits firmwar
 ground truth. Scenario definitions and every parameter live in scenarios/data/*.toml.
 
     import scenarios
-    run = scenarios.simulate("task1", seed=1)
+    run = scenarios.simulate("task1", 1, cell_spec)   # cell_spec: a CellSpec (hrc_localizer converts cell files)
     run.records, run.truth, run.ranges.nlos_fraction()
 
-This package imports firmware_io and robot_bridge only, never hrc_localizer.
+This package imports firmware_io and robot_bridge only, never hrc_localizer, and reads no cell file.
 """
 from scenarios.config import list_scenarios
 from scenarios.runner import RangeLabels, SimulatedRun, simulate
-from scenarios.spec import CellSpec, default_cell_path, paper_cell
+from scenarios.spec import CellSpec, default_cell_path
 
-__all__ = ["CellSpec", "RangeLabels", "SimulatedRun", "default_cell_path", "list_scenarios", "paper_cell",
-           "simulate"]
+__all__ = ["CellSpec", "RangeLabels", "SimulatedRun", "default_cell_path", "list_scenarios", "simulate"]

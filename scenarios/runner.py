@@ -17,7 +17,7 @@ from scenarios import config
 from scenarios.body import body_capsules
 from scenarios.geometry import obstacle_kind, true_ranges
 from scenarios.measurement import barometers, imu, uwb_ranges
-from scenarios.spec import CellSpec, paper_cell
+from scenarios.spec import CellSpec
 from scenarios.trajectories import worker_motion
 from scenarios.world import BODY, KIND_NAMES, LOS, Boxes, Placement, concat, furniture_boxes, placement_for, robot_table_box
 
@@ -152,14 +152,13 @@ def _world_boxes(scn, cell, placement, room_lo, room_hi) -> Boxes:
     return concat(boxes, table)
 
 
-def simulate(name: str, seed: int = 0, cell: CellSpec | None = None, **overrides: Any) -> SimulatedRun:
-    """Simulate scenario `name` (see `list_scenarios()`) with `seed` in `cell` (default: the paper cell).
+def simulate(name: str, seed: int, cell: CellSpec, **overrides: Any) -> SimulatedRun:
+    """Simulate scenario `name` (see `list_scenarios()`) with `seed` in `cell`.
 
     Keyword overrides change parameters by key path (see scenarios.config), e.g. `duration_s=30`,
     `uwb__mode="round_robin"`. Raises ValueError for an unknown scenario, seed or override.
     """
     scn, p = config.resolve(config.load_scenario(name), overrides)
-    cell = cell or paper_cell()
     rng = _rng_streams(name, seed)
     room_lo, room_hi = cell.room_box()
     duration = float(scn["duration_s"])

@@ -1,12 +1,12 @@
 """The cell as the simulator sees it: anchors, barometer, robot base pose and the room box.
 
-`CellSpec` is a plain frozen record so this package never imports `hrc_localizer` (ARCHITECTURE.md: the
-simulator sits below the estimation core). The command line converts its `Cell` into a `CellSpec`.
+`CellSpec` is a plain frozen record so this package never imports `hrc_localizer` (the simulator sits below
+the estimation core): the simulator never reads a cell file. `hrc_localizer.cell` parses cell files, and
+`hrc_localizer.scenario_bridge.to_cell_spec` turns its `Cell` into a `CellSpec`.
 """
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -14,15 +14,13 @@ from typing import Mapping
 
 import numpy as np
 
+from robot_bridge.panda_model import DEFAULT_BASE_POSITION_M, DEFAULT_BASE_RPY_DEG
+
 Vec3 = tuple[float, float, float]
 
-# The paper's room (Sec. IV-A: 7 x 5 x 2.6 m) in the frame of paper-lab.toml (origin at the room centre).
-PAPER_ROOM_MIN_M: Vec3 = (-3.5, -2.5, 0.0)
-PAPER_ROOM_MAX_M: Vec3 = (3.5, 2.5, 2.6)
-# A cell whose anchors all lie within this distance of the paper's gets the paper's room and furniture as is.
-PAPER_MATCH_TOLERANCE_M = 0.05
-# Room derived from a user's anchors: their horizontal extent plus this margin (the paper's anchors sit
-# 0.015-1.0 m inside the walls), floor at z = 0 and the ceiling at least this far above the highest anchor.
+# Room derived from a cell's anchors when the cell file gives no [room]: their horizontal extent plus this
+# margin (the paper's anchors sit 0.015-1.0 m inside the walls), floor at z = 0 and the ceiling at least this
+# far above the highest anchor.
 DERIVED_ROOM_MARGIN_M = 0.5
 DERIVED_CEILING_ABOVE_ANCHORS_M = 0.5
 DEFAULT_ROOM_HEIGHT_M = 2.6
@@ -40,13 +38,13 @@ class CellSpec:
     anchors: anchor id -> (x, y, z), in reporting order.
     base_height_m: world z of the fixed base barometer; None when the cell has none (no base samples).
     robot_base_position_m / robot_base_rpy_deg: Panda base (panda_link0) pose.
-    room_min_m / room_max_m: the room box; None derives it from the anchors (see `room_box`).
+    room_min_m / room_max_m: the room box (the cell file's [room]); None derives it from the anchors.
     """
 
     anchors: Mapping[str, Vec3]
     base_height_m: float | None = 1.914
-    robot_base_position_m: Vec3 = (0.0, 0.6, 0.75)
-    robot_base_rpy_deg: Vec3 = (0.0, 0.0, -90.0)
+    robot_base_position_m: Vec3 = DEFAULT_BASE_POSITION_M
+    robot_base_rpy_deg: Vec3 = DEFAULT_BASE_RPY_DEG
     room_min_m: Vec3 | None = None
     room_max_m: Vec3 | None = None
     name: str = "cell"
@@ -72,47 +70,15 @@ class CellSpec:
         """(K, 3) anchor positions in `anchor_ids` order, metres."""
         return np.array([self.anchors[a] for a in self.anchor_ids], dtype=float)
 
-    def matches_paper(self) -> bool:
-        """True when the anchors are the paper's A-D (ids and positions within 5 cm)."""
-        paper = paper_cell()
-        if set(self.anchors) != set(paper.anchors):
-            return False
-        return all(math.dist(self.anchors[k], paper.anchors[k]) <= PAPER_MATCH_TOLERANCE_M for k in paper.anchors)
-
     def room_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """(min, max) corners of the room, metres. Explicit box if given; the paper's room for the paper's
-        anchors; otherwise the anchors' horizontal extent plus a margin, floor at 0, ceiling at least
-        `DERIVED_CEILING_ABOVE_ANCHORS_M` above the highest anchor (and not lower than 2.6 m)."""
+        """(min, max) corners of the room, metres. The explicit box if given; otherwise the anchors'
+        horizontal extent plus a margin, floor at 0, ceiling at least `DERIVED_CEILING_ABOVE_ANCHORS_M` above
+        the highest anchor (and not lower than 2.6 m)."""
         if self.room_min_m is not None:
             return np.array(self.room_min_m, float), np.array(self.room_max_m, float)
-        if self.matches_paper():
-            return np.array(PAPER_ROOM_MIN_M), np.array(PAPER_ROOM_MAX_M)
         p = self.anchor_array()
         lo = p.min(axis=0) - DERIVED_ROOM_MARGIN_M
         hi = p.max(axis=0) + DERIVED_ROOM_MARGIN_M
         lo[2] = min(0.0, float(p[:, 2].min()))
         hi[2] = max(DEFAULT_ROOM_HEIGHT_M, float(p[:, 2].max()) + DERIVED_CEILING_ABOVE_ANCHORS_M)
         return lo, hi
-
-
-def parse_cell_toml(text: str, name: str = "cell") -> CellSpec:
-    """A `CellSpec` from cell-file text (INTERFACES.md section 1). Used for the packaged paper cell only:
-    user cell files are validated by `hrc_localizer.cell.load_cell` and converted by the command line."""
-    doc = tomllib.loads(text)
-    anchors = {k: tuple(v["position_m"]) for k, v in doc["anchors"].items()}
-    baro = doc.get("barometer", {})
-    robot = doc.get("robot", {})
-    return CellSpec(anchors=anchors, base_height_m=baro.get("base_height_m"),
-                    robot_base_position_m=tuple(robot.get("base_position_m", (0.0, 0.6, 0.75))),
-                    robot_base_rpy_deg=tuple(robot.get("base_rpy_deg", (0.0, 0.0, -90.0))),
-                    name=doc.get("name", name))
-
-
-_PAPER: list[CellSpec] = []
-
-
-def paper_cell() -> CellSpec:
-    """The packaged paper cell (anchors A-D, base barometer at 1.914 m, the default robot pose)."""
-    if not _PAPER:
-        _PAPER.append(parse_cell_toml(default_cell_path().read_text(encoding="utf-8"), "paper-lab"))
-    return _PAPER[0]

@@ -12,7 +12,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from scenarios.spec import PAPER_ROOM_MAX_M, PAPER_ROOM_MIN_M, CellSpec
+from scenarios.spec import CellSpec
+
+# The frame every layout is written in: the paper's room (Sec. IV-A: 7 x 5 x 2.6 m), origin at its centre on
+# the floor (the [room] of scenarios/data/paper-lab.toml).
+PAPER_ROOM_MIN_M = (-3.5, -2.5, 0.0)
+PAPER_ROOM_MAX_M = (3.5, 2.5, 2.6)
 
 # Codes of the obstacle kinds in the per-range labels (0 = line of sight). The order is the severity:
 # when several obstacles block one range the worst one decides the NLOS bias model.

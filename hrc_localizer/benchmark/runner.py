@@ -18,7 +18,6 @@ from hrc_localizer.errors import InputError
 
 # Table order: the paper's Table III rows, then the non-learned robust filter and the recommended one.
 METHODS = ("geo-lstm", "wls", "lskf", "sgl", "lstm", "robust-ekf", "recommended")
-LEARNED = ("lstm", "geo-lstm")
 REFERENCES = ("geo-lstm", "recommended")  # improvements and Wilcoxon p are reported for these
 
 
@@ -70,19 +69,6 @@ class BenchmarkRun:
     seed_warnings: list[str] = field(default_factory=list)
 
 
-def _register_learned() -> str | None:
-    """Register lstm/geo-lstm in the estimator registry; the reason when the learned package is absent."""
-    from hrc_localizer.estimators import ESTIMATORS
-    if all(m in ESTIMATORS for m in LEARNED):
-        return None
-    try:
-        from hrc_localizer.learned import register
-    except ImportError as exc:
-        return f"learned models unavailable ({exc})"
-    register(ESTIMATORS)
-    return None
-
-
 def _sha256s(est) -> dict[str, str]:
     """Model sha256s of an estimator (and of any learned estimator inside it), when it exposes them."""
     out = {}
@@ -115,17 +101,9 @@ def _trainings(est) -> dict[str, dict]:
 
 def build_estimator(method: str, cell):
     """(estimator, description). `InputError` when it cannot be built (e.g. no model for this cell)."""
-    if method == "recommended":
-        from hrc_localizer.recommended import recommended_estimator
-        return recommended_estimator(cell)
-    from hrc_localizer.estimators import ESTIMATORS, make_estimator
-    if method in LEARNED:
-        why = _register_learned()
-        if why:
-            raise InputError(why)
-    if method not in ESTIMATORS:
-        raise InputError(f"unknown method '{method}'")
-    return make_estimator(method, cell), ESTIMATORS[method][1]
+    from hrc_localizer.methods import METHODS, build, resolve
+    spec = resolve(method, cell)
+    return build(spec, cell), spec.description if method == "recommended" else METHODS[method]
 
 
 def _trace(estimates, truth_t_ns, truth_p_m) -> Trace:

@@ -15,7 +15,7 @@ HELP = "time every stage of the 20 Hz localisation tick and the 1 kHz safety tic
 DESCRIPTION = HELP + """
 
 Stages come from each package's bench module: hrc_localizer.bench (height, sgl, wls, lskf, robust_ekf,
-recommended), hrc_localizer.runtime.bench (tick_localizer: one whole 20 Hz tick of the real loop with MCAP
+recommended), hrc_localizer.bench_loop (tick_localizer: one whole 20 Hz tick of the real loop with MCAP
 logging; tick_monitor_loop: its 1 kHz tick with logging; scene), hrc_localizer.learned.bench (lstm/geo-lstm with ONNX Runtime and PyTorch side by side),
 robot_bridge.bench (separation, speed scale, trajectory step, tick_monitor) and firmware_io.bench (parsing).
 A stage whose optional dependency is missing is reported as skipped. Timing is wall clock on a shared
@@ -24,7 +24,7 @@ machine: compare the ratios within one run (they are printed at the end)."""
 # (module, callable, description): each returns {stage: [durations_ns] | "skipped: why"}
 SOURCES = [
     ("hrc_localizer.bench", "localizer_stages", "localizer"),
-    ("hrc_localizer.runtime.bench", "runtime_stages", "cell loop (simulated task2, MCAP logging)"),
+    ("hrc_localizer.bench_loop", "runtime_stages", "cell loop (simulated task2, MCAP logging)"),
     ("hrc_localizer.learned.bench", "bench_stages", "learned inference"),
     ("robot_bridge.bench", "bench_stages", "safety monitor"),
     ("firmware_io.bench", "bench_stages", "parsers"),

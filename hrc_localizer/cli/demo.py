@@ -8,12 +8,12 @@ from firmware_io.records import TruthSample
 from hrc_localizer.calibrate import calibrate
 from hrc_localizer.cell import load_cell
 from hrc_localizer.cli._common import note
-from hrc_localizer.estimators import ESTIMATORS, make_estimator
+from hrc_localizer.estimators import ESTIMATORS
+from hrc_localizer.methods import make_estimator, recommended_estimator
 from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.frontend import FrontendParams
 from hrc_localizer.height import HeightParams
 from hrc_localizer.pipeline import localize
-from hrc_localizer.recommended import recommended_estimator
 from hrc_localizer.sensor_log import read_sensor_log, write_sensor_log
 
 COMMAND = "demo"
@@ -67,12 +67,11 @@ def run(args) -> int:
         plain = localize(records, cell, make_estimator("wls", cell),
                          frontend_params=FrontendParams(height=HeightParams(dynamic=False)))
         print(_row("plain reference", metrics(Track.from_estimates(plain), truth_t, truth_p)))
-        methods = [m for m in ESTIMATORS if m not in ("lstm", "geo-lstm")]
-        for method in methods:
+        for method in ESTIMATORS:
             est = localize(records, cell, make_estimator(method, cell))
             print(_row(method, metrics(Track.from_estimates(est), truth_t, truth_p)))
         rec, choice = recommended_estimator(cell)
-        if rec.method not in methods:
+        if rec.method not in ESTIMATORS:
             est = localize(records, cell, rec)
             print(_row("recommended", metrics(Track.from_estimates(est), truth_t, truth_p)))
         print(f"recommended = {choice}")

@@ -5,17 +5,15 @@ from collections import Counter
 
 from hrc_localizer.cli._common import load_inputs, note, positive
 from hrc_localizer.estimate_csv import write_estimates
-from hrc_localizer.estimators import ESTIMATORS, make_estimator
 from hrc_localizer.pipeline import localize
-from hrc_localizer.recommended import RECOMMENDED, recommended_estimator
+from hrc_localizer.methods import METHODS, RECOMMENDED, resolve, build
 
 COMMAND = "locate"
 HELP = "run an estimator over a CSV sensor log (or MCAP recording) and write the estimate CSV"
 
 
 def _methods_help() -> str:
-    lines = [f"  {RECOMMENDED:12s} (default) the robust EKF, fusing a Geo-LSTM trained for this cell when one is available"]
-    lines += [f"  {name:12s} {desc}" for name, (_, desc) in ESTIMATORS.items()]
+    lines = [f"  {name:12s} {desc}" for name, desc in METHODS.items()]
     return "methods:\n" + "\n".join(lines)
 
 
@@ -33,12 +31,9 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     cell, log = load_inputs(args.log, args.cell)
-    if args.method == RECOMMENDED:
-        estimator, choice = recommended_estimator(cell, args.model)
-        note(f"method: {choice}")
-    else:
-        kwargs = {"model_path": args.model} if args.model else {}
-        estimator = make_estimator(args.method, cell, **kwargs)
+    spec = resolve(args.method, cell, args.model)
+    estimator = build(spec, cell)
+    note(f"method: {spec.description}")
     estimates = localize(log.sensor_records(), cell, estimator, rate_hz=args.rate_hz)
     n = write_estimates(args.out, estimates)
     counts = Counter(str(e.status) for e in estimates)

@@ -17,7 +17,7 @@ import numpy as np
 
 from firmware_io.records import TruthSample
 from hrc_localizer.cell import Cell, load_cell
-from hrc_localizer.estimators import ESTIMATORS, make_estimator
+from hrc_localizer.methods import make_estimator
 from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.pipeline import localize
 
@@ -30,9 +30,7 @@ def evaluate_runs(cell: Cell, scenario_names: Sequence[str], seeds: Sequence[int
     "sequences": {"seeds": seeds, method: [RMSE pooled over the scenarios of each seed]}} - the paper's
     "Seq k" of Table III is one experiment holding all three drill tasks."""
     import scenarios
-    from hrc_localizer.learned import register
     from hrc_localizer.scenario_bridge import to_cell_spec
-    register(ESTIMATORS)
     models = models or {}
     out: dict = {}
     spec = to_cell_spec(cell)

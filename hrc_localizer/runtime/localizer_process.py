@@ -129,13 +129,14 @@ class InlineLocalizer:
 
 
 def _child(conn) -> None:
-    """The child process: build the stage, then answer tick requests in order until told to stop."""
-    from hrc_localizer.cell import parse_cell
-    from hrc_localizer.runtime.session import build_localizer
+    """The child process: build the stage from the run spec's metadata (what the recording holds and
+    replay reads back), then answer tick requests in order until told to stop."""
+    from hrc_localizer.runtime import compose
+    from hrc_localizer.runtime.spec import RunSpec
     try:
-        cell_text, config, params, devices = conn.recv()
-        cell = parse_cell(cell_text, source="<cell of the run>")
-        runner = _Runner(devices, lambda emit: build_localizer(cell, config, emit, params))
+        metadata, devices = conn.recv()
+        spec = RunSpec.from_metadata(metadata)
+        runner = _Runner(devices, lambda emit: compose.build_localizer(spec, emit))
         conn.send(("ready", None))
         try:
             while True:
@@ -166,14 +167,14 @@ def _hand_fields(h) -> tuple | None:
 
 
 class LocalizerProcess:
-    """The localizer in a child process. `spec` = (cell TOML text, run config, RuntimeParams, devices);
+    """The localizer in a child process, built from the run's `spec` (a `RunSpec`) on its `devices`;
     `schedule` = (period_ns, phase_ns, end_ns) in simulated mode (requests go out `lookahead` ticks
     ahead), None in realtime mode. The child starts at once; `wait_ready` waits until it has built its
     stage (model loading is setup, not loop time)."""
 
     lookahead = 4
 
-    def __init__(self, spec, schedule: tuple[int, int, int] | None = None) -> None:
+    def __init__(self, spec, devices, schedule: tuple[int, int, int] | None = None) -> None:
         import socket
         import subprocess
         import sys
@@ -183,7 +184,7 @@ class LocalizerProcess:
                                        str(theirs.fileno())], pass_fds=(theirs.fileno(),))
         theirs.close()
         self._conn = Connection(mine.detach())
-        self._conn.send(spec)
+        self._conn.send((spec.to_metadata(), devices))
         self._schedule = schedule
         self._sent: deque[list] = deque()    # [j, t_ns, (misses, late) once requested]: results not yet taken
         self._next_ahead = 0                 # simulated mode: the next tick index not yet sent

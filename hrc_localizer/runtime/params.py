@@ -1,11 +1,10 @@
-"""Runtime configuration, read once at the composition root and written into every recording (`config`).
+"""Runtime parameters, read once at the composition root and written into every recording (its run spec).
 
 All times are integer nanoseconds unless a name says otherwise.
 """
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,13 +55,3 @@ class RuntimeParams:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "RuntimeParams":
-        known = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in known})
-
-
-def dumps(obj: Any) -> str:
-    """Canonical JSON for metadata (sorted keys)."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"))

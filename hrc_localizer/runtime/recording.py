@@ -3,8 +3,9 @@
 Writer. One channel per topic (JSON + JSON Schema, see `topics`), registered on first use. Messages are
 written in the order the pipeline consumed them (ARCHITECTURE.md: log where data is consumed), with
 `log_time` = consumption time on the loop clock and `publish_time` = the source's own time (rosbag2
-convention). Metadata records: `cell` (key `toml`: the cell file text the run used), `build` (package
-version, model sha256s), `config` (key `json`: runtime parameters, scenario, method, robot program).
+convention). Metadata records: `cell` (key `toml`: the cell file text the run used), `run_spec` (keys
+`version`, `json`: everything replay needs to rebuild the run, `spec.RunSpec`), `build` (package version,
+model sha256s, source sha256).
 The MCAP writing itself runs in a child process (`mcap_writer`), fed in order through a pipe, so the loop
 thread only encodes. It uses LZ4 chunks of `chunk_bytes` and `flush()` (mcap >= 1.5) at least every
 `flush_period_ns` of loop time: a run killed with SIGKILL leaves a file readable up to its last flush
@@ -201,9 +202,10 @@ class RecordingInfo:
         except KeyError:
             raise ValueError("recording has no 'cell' metadata (key 'toml')") from None
 
-    def config(self) -> dict[str, Any]:
-        c = self.metadata.get("config", {}).get("json")
-        return json.loads(c) if c else {}
+    def run_spec(self):
+        """The recording's `RunSpec` (`InputError` when it has none or of an unknown version)."""
+        from hrc_localizer.runtime.spec import RunSpec
+        return RunSpec.from_metadata(self.metadata, source=str(self.parts[0]) if self.parts else "<recording>")
 
 
 def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = None,

@@ -2,8 +2,9 @@
 
 The recording is read linearly in file order (= the order the loop consumed and produced data), across
 rotated parts and up to the last flush of a truncated file. Inputs drive the same stage objects `run`
-used (`stages.LocalizerStage`, `stages.MonitorStage`, rebuilt by `session.build_pipeline` from the `cell`
-and `config` metadata):
+used (`stages.LocalizerStage`, `stages.MonitorStage`), built by `compose.build_pipeline` from the run spec
+in the recording's metadata (`spec.RunSpec.from_metadata`: a recording without one, or of a spec version
+this code does not know, is refused):
 
     /raw/<port>          bytes -> parsers -> front end (as consumed)        input
     /sensors/*           parsed records                                     output when raw bytes exist, else input
@@ -13,8 +14,8 @@ and `config` metadata):
     /truth/hand, /viz/*  passed through, not compared
 
 Deterministic estimators are compared exactly (the JSON values, i.e. bit-identical floats); learned ones
-(ONNX Runtime: not bit-exact across builds, FACTS) within `learned_tolerance_m` on every number of the
-estimate and everything downstream. `/runtime/status` is compared without its timing fields (deadline
+(ONNX Runtime: not bit-exact across builds) within the spec's `estimator.tolerance_m` on every number of
+the estimate and everything downstream. `/runtime/status` is compared without its timing fields (deadline
 misses, late ticks), which depend on the machine, not on the data.
 """
 from __future__ import annotations
@@ -107,28 +108,22 @@ def _diff(a, b, path="") -> str:
 def replay(path, out: str | None = None, note=None) -> ReplayResult:
     """Re-run the recording at `path` (first part); optionally write the replayed run to `out`."""
     from robot_bridge.records import JointState
-    from hrc_localizer.cell import parse_cell
-    from hrc_localizer.runtime.params import RuntimeParams
+    from hrc_localizer.runtime import compose
     from hrc_localizer.runtime.recording import Recorder
-    from hrc_localizer.runtime.session import build_pipeline
+    from hrc_localizer.runtime.provenance import source_sha256
+    from hrc_localizer.runtime.spec import RunSpec
 
     info = RecordingInfo()
     msgs = iter_recording(path, info)
     first = next(msgs, None)  # reading the first message also reads the metadata before it
     res = ReplayResult(info=info)
-    if not info.metadata.get("cell"):
-        raise ValueError(f"{path}: no 'cell' metadata: not a recording of this runtime")
-    config = info.config()
-    if not config:
-        raise ValueError(f"{path}: no 'config' metadata: cannot rebuild the pipeline")
-    cell = parse_cell(info.cell_toml(), source=f"<cell of {path}>")
-    from hrc_localizer.runtime.session import source_sha256
+    spec = RunSpec.from_metadata(info.metadata, source=str(path))
     recorded_src = info.metadata.get("build", {}).get("source_sha256")
     res.code_changed = bool(recorded_src) and recorded_src != source_sha256()
-    params = RuntimeParams.from_dict(config.get("runtime", {}))
-    res.tolerance = 0.0 if config.get("deterministic", True) else float(config.get("learned_tolerance_m", 1e-5))
+    res.tolerance = spec.estimator.tolerance_m
     produced: dict[str, deque] = defaultdict(deque)
-    writer = Recorder(out, {**info.metadata, "replay": {"of": str(path)}}, flush_period_ns=params.flush_period_ns) if out else None
+    writer = (Recorder(out, {**info.metadata, "replay": {"of": str(path)}}, flush_period_ns=spec.runtime.flush_period_ns)
+              if out else None)
 
     def emit(topic, log_time, publish_time, msg):
         if writer is not None:
@@ -136,8 +131,9 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
         if topic in COMPARED:
             produced[topic].append(json.loads(T.message_bytes(topic, msg)))
 
-    localizer, mon, _program, _panda = build_pipeline(cell, config, emit, params)
-    has_raw = bool(config.get("devices"))
+    pipeline = compose.build_pipeline(spec, emit)
+    localizer, mon = pipeline.localizer, pipeline.monitor.stage
+    has_raw = bool(spec.devices)
     tol = res.tolerance
 
     def compare(topic, recorded):

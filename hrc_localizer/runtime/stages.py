@@ -9,13 +9,8 @@ Both stages report what they consume and produce through `emit(topic, log_time_n
 in pipeline order: the recorder in `run`, the comparator in `replay`. Neither reads a clock: the loop passes
 `t_ns`.
 
-Hand observation policy (status is an output, it drives the safety policy):
-* position/covariance: the estimate's; a `lost` estimate without a finite position keeps the last finite
-  one (the monitor answers `hand_lost` with scale 0, never "no human");
-* `age_ns`: tick time minus the newest accepted UWB range (the only absolute xy information); never seen
-  -> 10 s, so the monitor sees it stale;
-* status: the estimator's word, made worse by the watchdog: UWB stale or disconnected -> `lost`; IMU or a
-  barometer stale/disconnected, or UWB `rate_low` -> at least `degraded` (the monitor caps the scale).
+How an estimate and the sensors' health become the monitor's `HandObservation` is the policy of
+`hand_observation` (its own module).
 """
 from __future__ import annotations
 
@@ -29,10 +24,9 @@ from firmware_io.errors import ParseErrorEvent
 from firmware_io.records import RangeFrame, SensorStatus
 from firmware_io.watchdog import Watchdog, WatchdogParams, sensor_key
 from hrc_localizer.runtime import topics as T
+from hrc_localizer.runtime.hand_observation import hand_observation
 
 Emit = Callable[[str, int, int, dict], None]
-NEVER_AGE_NS = 10_000_000_000
-_SEVERITY = {"ok": 0, "degraded": 1, "lost": 2}
 
 # which watchdog streams a device protocol carries
 _STREAMS = {"tag": ("uwb", "imu", "baro_tag"), "base": ("baro_base",), "nlink": ("uwb",), "dwm1001-lec": ("uwb",),
@@ -74,7 +68,8 @@ class LocalizerStage:
         self.statuses: list[SensorStatus] = []
         self.parse_errors = 0
         self._last_range_ns: int | None = None
-        self._last_p = None
+        self._last_finite_p = None
+        self._anchor_centroid = cell.positions_m().mean(axis=0)
 
     # -- inputs -----------------------------------------------------------------------------------------
     def capture(self, t_ns: int, cap: CaptureRecord) -> None:
@@ -107,38 +102,24 @@ class LocalizerStage:
                 self.watchdog.set_connected(stream, st.state != "disconnected", st.detail)
 
     # -- the 20 Hz tick ---------------------------------------------------------------------------------------
-    def tick(self, t_ns: int, misses: dict | None = None, late: dict | None = None) -> None:
-        from robot_bridge.records import HandObservation
-
+    def tick(self, t_ns: int) -> None:
+        """The 20 Hz tick at `t_ns`: watchdog, front end, estimator, hand observation; emits the estimate
+        and `/runtime/status` (its deadline counts are the loop's: it fills them in when it takes them)."""
         statuses = self.watchdog.check(t_ns)
         self.statuses = statuses
         for st in statuses:
             self.frontend.feed(st)
-        inputs = self.frontend.tick(t_ns)
-        est = self.estimator.step(inputs)
+        est = self.estimator.step(self.frontend.tick(t_ns))
         self.estimate = est
-        newest = self._last_range_ns
-        age_ns = NEVER_AGE_NS if newest is None else max(0, t_ns - newest)
-        status = str(est.status)
-        state = {s.sensor: s.state for s in statuses}
-        if state.get("uwb") in ("stale", "disconnected"):
-            status = "lost"
-        elif status == "ok" and (any(state.get(k) in ("stale", "disconnected") for k in ("imu", "baro_tag", "baro_base"))
-                                 or state.get("uwb") == "rate_low"):
-            status = "degraded"
-        p = np.asarray(est.p_m, dtype=float)
-        if np.isfinite(p).all():
-            self._last_p = p
-        elif self._last_p is not None:
-            p = self._last_p
-        else:
-            p = self.cell.positions_m().mean(axis=0)
-        self.hand = HandObservation(t_ns, p, est.cov_m2, age_ns=age_ns, status=status)
+        self.hand, self._last_finite_p = hand_observation(t_ns, est, {s.sensor: s.state for s in statuses},
+                                                          self._last_range_ns, self._last_finite_p,
+                                                          self._anchor_centroid)
+        age_ns, status = self.hand.age_ns, self.hand.status
         self.emit(T.ESTIMATE, t_ns, t_ns, T.estimate_msg(est, age_ns))
         self.emit(T.STATUS, t_ns, t_ns, {
             "t_ns": t_ns, "hand_status": status, "parse_errors": self.parse_errors,
             "sensors": {s.sensor: {"state": s.state, "detail": s.detail, "age_ms": T.num(s.age_ms)} for s in statuses},
-            "deadline_misses": dict(misses or {}), "late_ticks": dict(late or {})})
+            "deadline_misses": {}, "late_ticks": {}})
 
 
 class MonitorStage:

@@ -29,6 +29,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from hrc_localizer.runtime.foxglove_schemas import SCENE_SCHEMA, TF_SCHEMA
+
 UWB = "/sensors/uwb"
 BARO_TAG = "/sensors/baro_tag"
 BARO_BASE = "/sensors/baro_base"
@@ -317,6 +319,8 @@ SCHEMAS: dict[str, tuple[str, dict]] = {
         ("t_ns", "sensors", "hand_status"), "health: watchdog states, hand status given to the monitor, misses")),
 }
 SCHEMAS[BARO_BASE] = SCHEMAS[BARO_TAG]
+SCHEMAS[SCENE] = ("foxglove.SceneUpdate", SCENE_SCHEMA)
+SCHEMAS[TF] = ("foxglove.FrameTransform", TF_SCHEMA)
 RAW_SCHEMA = ("hrc.RawChunk", _obj("hrc.RawChunk", {"t_ns": _I, "port": _S, "seq": _I, "data_b64": _S},
                                    ("t_ns", "port", "seq", "data_b64"), "one read of device bytes, base64"))
 
@@ -326,7 +330,4 @@ def schema_for(topic: str) -> tuple[str, dict]:
         return RAW_SCHEMA
     if topic in SCHEMAS:
         return SCHEMAS[topic]
-    from hrc_localizer.runtime import scene
-    if topic in scene.SCHEMAS:
-        return scene.SCHEMAS[topic]
     raise KeyError(f"no schema for topic {topic!r}")

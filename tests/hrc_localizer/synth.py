@@ -43,6 +43,9 @@ position_m = [2.485, 2.485, 1.914]
 position_m = [-2.485, 2.485, 1.914]
 [barometer]
 base_height_m = 1.914
+[room]
+min_m = [-3.5, -2.5, 0.0]
+max_m = [3.5, 2.5, 2.6]
 """
 # A non-coplanar layout: every anchor at its own height.
 MIXED_ANCHORS: dict[str, Vec3] = {

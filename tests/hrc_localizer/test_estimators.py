@@ -8,7 +8,7 @@ import pytest
 
 from firmware_io.records import BaroSample, ImuSample, RangeFrame
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators import ESTIMATORS, make_estimator
+from hrc_localizer.methods import METHODS as ALL_METHODS, make_estimator
 from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.height import HeightFusion
 from hrc_localizer.pipeline import localize
@@ -26,7 +26,7 @@ def run(anchors, traj, config, method, cell=None):
 
 
 def test_every_method_is_registered():
-    assert set(METHODS) <= set(ESTIMATORS)
+    assert set(METHODS) <= set(ALL_METHODS)
 
 
 # --- noise-free exactness -----------------------------------------------------------------------------------
@@ -346,7 +346,7 @@ def test_recommended_survives_an_out_of_distribution_learned_model():
     middle of the cell its output is 0.37 m off (stuck near one point). Fed back into the filter state it
     dragged the filter to 0.34 m. Fused at the output, the filter inside stays exactly what it is alone,
     and the gate bounds what the network can do to the output."""
-    from hrc_localizer.recommended import recommended_estimator
+    from hrc_localizer.methods import recommended_estimator
     cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=S.PAPER_BASE_HEIGHT_M)
     rec, choice = recommended_estimator(cell)
     if "geo-lstm" not in choice:

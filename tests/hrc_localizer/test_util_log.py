@@ -9,7 +9,7 @@ import pytest
 
 from hrc_localizer.calibrate import calibrate
 from hrc_localizer.cell import load_cell
-from hrc_localizer.estimators import make_estimator
+from hrc_localizer.methods import make_estimator
 from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.frontend import FrontendParams
 from hrc_localizer.height import HeightParams

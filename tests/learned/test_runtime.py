@@ -22,7 +22,7 @@ def test_runtime_and_registry_never_import_torch():
     code = ("import sys\n"
             "import hrc_localizer.learned as L, hrc_localizer.learned.runtime, hrc_localizer.learned.manifest\n"
             "import hrc_localizer.learned.dataset\n"
-            "d = {}; L.register(d); assert set(d) == {'lstm', 'geo-lstm'}\n"
+            "import hrc_localizer.methods as M; assert {'lstm', 'geo-lstm'} <= set(M.METHODS)\n"
             "print('torch' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
@@ -83,20 +83,17 @@ def test_find_model_picks_the_matching_kind_and_cell(tiny_models, tmp_path):
 
 
 def test_estimator_without_any_model_says_how_to_get_one(tmp_path, monkeypatch):
-    from hrc_localizer.learned import manifest, register
+    from hrc_localizer.learned import manifest
+    from hrc_localizer.methods import make_estimator
     monkeypatch.setenv(manifest.MODELS_ENV, str(tmp_path))
-    reg = {}
-    register(reg)
     with pytest.raises(InputError, match="no shipped geo-lstm model matches cell 'paper-lab'.*hrc-localizer train"):
-        reg["geo-lstm"][0](CELL)
+        make_estimator("geo-lstm", CELL)
 
 
 @pytest.mark.parametrize("kind", ["lstm", "geo-lstm"])
 def test_streaming_estimator_warms_up_then_reports_ok(tiny_models, kind):
-    from hrc_localizer.learned import register
-    reg = {}
-    register(reg)
-    est = reg[kind][0](CELL, model=str(tiny_models[kind].onnx_path))
+    from hrc_localizer.methods import make_estimator
+    est = make_estimator(kind, CELL, model=str(tiny_models[kind].onnx_path))
     out = localize(synthetic.records(50, 3.0, dropout=0.0, nlos=0.0), CELL, est)
     assert [e.status for e in out[:9]] == [Status.DEGRADED] * 9
     assert out[0].reason == "warming up (1/10 ticks)"

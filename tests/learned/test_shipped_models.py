@@ -10,6 +10,7 @@ from hrc_localizer.estimate import Status
 from hrc_localizer.learned import find_model
 from hrc_localizer.learned.dataset import TEST_SEED_MIN
 from hrc_localizer.learned.manifest import models_dir, verified_manifest
+from hrc_localizer.scenario_bridge import paper_cell_spec
 
 KINDS = ("lstm", "geo-lstm")
 
@@ -41,14 +42,12 @@ def test_shipped_model_tracks_a_held_out_run(kind, paper_cell):
     import scenarios
     from firmware_io.records import TruthSample
     from hrc_localizer.evaluate import Track, metrics
-    from hrc_localizer.learned import register
+    from hrc_localizer.methods import make_estimator
     from hrc_localizer.pipeline import localize
-    run = scenarios.simulate("task2", TEST_SEED_MIN, duration_s=15)
+    run = scenarios.simulate("task2", TEST_SEED_MIN, paper_cell_spec(), duration_s=15)
     cell = paper_cell.with_offsets({a: (o, run.calibration_sd_m, run.range_sd_m)
                                     for a, o in run.calibrated_offsets_m.items()})
-    reg = {}
-    register(reg)
-    est = localize([r for r in run.records if not isinstance(r, TruthSample)], cell, reg[kind][0](cell))
+    est = localize([r for r in run.records if not isinstance(r, TruthSample)], cell, make_estimator(kind, cell))
     assert sum(e.status == Status.OK for e in est) > 0.9 * len(est)
     p = np.array([e.p_m for e in est])
     assert np.all(p >= np.array([-3.6, -2.6, -0.1])) and np.all(p <= np.array([3.6, 2.6, 2.7]))

@@ -47,13 +47,3 @@ def test_model_is_cached_and_limits_are_the_libfranka_ones():
 def test_bad_base_pose_is_a_clear_error():
     with pytest.raises(RobotBridgeError, match="base pose"):
         load_panda(base_position_m=(0.0, float("nan"), 0.0))
-
-
-def test_cell_robot_table_gives_the_same_cached_model():
-    from robot_bridge.panda_model import load_panda_from_cell
-
-    cell = {"base_position_m": [0.0, 0.6, 0.75], "base_rpy_deg": [0.0, 0.0, -90.0]}
-    assert load_panda_from_cell(cell) is load_panda((0.0, 0.6, 0.75), (0.0, 0.0, -90.0))
-    assert load_panda_from_cell(None) is load_panda()
-    with pytest.raises(RobotBridgeError, match="base_yaw"):
-        load_panda_from_cell({"base_yaw": 1.0})

@@ -73,7 +73,7 @@ protocol = "base"
     topics = {m[0] for m in msgs}
     assert {"/raw/tag", "/raw/base", "/sensors/uwb", "/sensors/baro_tag", "/sensors/baro_base",
             "/localizer/estimate", "/safety/scale"} <= topics
-    assert info.config()["mode"] == "live" and "/truth/hand" not in topics
+    assert info.run_spec().mode == "live" and "/truth/hand" not in topics
     missed = json.loads(summ.read_text())["deadline_misses_by_loop"]  # real time: a busy machine can miss one
     est = [m[3] for m in msgs if m[0] == "/localizer/estimate"]
     assert len(est) + missed["localizer"] == 50  # 2.5 s at 20 Hz

@@ -3,17 +3,14 @@ clear errors when the child fails or the simulated schedule is broken."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 
 import pytest
 
-import scenarios
-from hrc_localizer.cell import load_cell
-from hrc_localizer.runtime.devices import SimulatedDevices
+from hrc_localizer.runtime import compose
 from hrc_localizer.runtime.localizer_process import InlineLocalizer, LocalizerError, LocalizerProcess
-from hrc_localizer.runtime.params import RuntimeParams
-from hrc_localizer.runtime.session import _device_dict, build_localizer, scenario_cell
-from hrc_localizer.scenario_bridge import to_cell_spec
+from hrc_localizer.runtime.session import RunOptions, scenario_inputs
 
 PERIOD, PHASE = 50_000_000, 5_000_000
 ZERO = ({"monitor": 0, "localizer": 0}, {"monitor": 0})
@@ -21,22 +18,19 @@ ZERO = ({"monitor": 0, "localizer": 0}, {"monitor": 0})
 
 @pytest.fixture(scope="module")
 def spec():
-    sim = scenarios.simulate("task2", 1, to_cell_spec(load_cell(scenarios.default_cell_path())), duration_s=1.0)
-    cell_text, cell = scenario_cell(None, dict(sim.calibrated_offsets_m), sim.calibration_sd_m, sim.range_sd_m)
-    devices = SimulatedDevices(sim.records, cell.anchor_ids)
-    config = {"method_arg": "wls", "estimator": "wls", "model": None,
-              "devices": [_device_dict(c) for c in devices.configs]}
-    return cell_text, config, RuntimeParams(), devices, cell
+    """(RunSpec, devices) of task2's first second with wls."""
+    inputs = scenario_inputs(RunOptions(scenario="task2", seed=1, method="wls", duration_s=1.0))
+    return inputs.spec, inputs.devices
 
 
 def _inline(spec):
-    _text, config, params, devices, cell = spec
-    return InlineLocalizer(copy.deepcopy(devices), lambda emit: build_localizer(cell, config, emit, params))
+    run_spec, devices = spec
+    return InlineLocalizer(copy.deepcopy(devices), lambda emit: compose.build_localizer(run_spec, emit))
 
 
 def _process(spec, schedule=None):
-    cell_text, config, params, devices, _cell = spec
-    return LocalizerProcess((cell_text, config, params, devices), schedule).wait_ready()
+    run_spec, devices = spec
+    return LocalizerProcess(run_spec, devices, schedule).wait_ready()
 
 
 def test_realtime_style_polling_returns_the_inline_ticks(spec):
@@ -73,11 +67,11 @@ def test_a_request_off_the_announced_schedule_is_an_error(spec):
 
 
 def test_a_failing_child_reports_its_traceback(spec):
-    cell_text, config, params, devices, _cell = spec
-    bad = dict(config, estimator="not-this-one")
-    proc = LocalizerProcess((cell_text, bad, params, devices))
+    run_spec, devices = spec
+    bad = dataclasses.replace(run_spec, estimator=dataclasses.replace(run_spec.estimator, method="not-this-one"))
+    proc = LocalizerProcess(bad, devices)
     try:
-        with pytest.raises(LocalizerError, match="differs from the recorded"):
+        with pytest.raises(LocalizerError, match="is not the one recorded"):
             proc.wait_ready()
     finally:
         proc.close()

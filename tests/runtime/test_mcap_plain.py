@@ -48,18 +48,18 @@ def test_contract_topics_fields_and_encodings(task2_run):
     assert schemas["/viz/scene"] == "foxglove.SceneUpdate" and schemas["/viz/tf"] == "foxglove.FrameTransform"
 
 
-def test_metadata_cell_build_config(task2_run):
+def test_metadata_cell_build_run_spec(task2_run):
     rec, _ = task2_run
     meta, _ = _read(rec)
-    assert {"cell", "build", "config"} <= set(meta)
+    assert {"cell", "build", "run_spec"} <= set(meta)
     cell = tomllib.loads(meta["cell"]["toml"])
     assert set(cell["anchors"]) == {"A", "B", "C", "D"}
     assert "base_position_m" in cell["robot"] and "base_rpy_deg" in cell["robot"]
     assert meta["build"]["version"]
     models = json.loads(meta["build"]["models"])
-    config = json.loads(meta["config"]["json"])
-    assert config["scenario"] == "task2" and config["seed"] == 1
-    if "+" in config["estimator"] or "lstm" in config["estimator"]:  # a learned model in use: its sha256 is logged
+    spec = json.loads(meta["run_spec"]["json"])
+    assert meta["run_spec"]["version"] == "1" and spec["scenario"] == "task2" and spec["seed"] == 1
+    if spec["estimator"]["model_path"]:  # a learned model in use: its sha256 is logged
         assert models and all(len(v) == 64 for v in models.values())
 
 

@@ -3,11 +3,12 @@ import functools
 import pytest
 
 import scenarios
+from hrc_localizer.scenario_bridge import paper_cell_spec
 
 
 @functools.lru_cache(maxsize=None)
 def _run(name: str, seed: int):
-    return scenarios.simulate(name, seed)
+    return scenarios.simulate(name, seed, paper_cell_spec())
 
 
 @pytest.fixture(scope="session")

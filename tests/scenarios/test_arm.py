@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from scenarios.arm import ArmKinematics
+from hrc_localizer.scenario_bridge import paper_cell_spec
 
 
 @pytest.mark.parametrize("name", ["arm1", "arm2", "arm3"])
@@ -35,10 +36,10 @@ def test_arm_tag_is_the_forward_kinematics_of_the_joints(run):
 
 def test_robot_base_pose_comes_from_the_cell():
     import scenarios
-    paper = scenarios.paper_cell()
+    paper = paper_cell_spec()
     moved = scenarios.CellSpec(anchors=paper.anchors, robot_base_position_m=(1.0, 0.0, 0.75),
                                robot_base_rpy_deg=(0.0, 0.0, 0.0))
-    a = scenarios.simulate("arm1", 1, duration_s=5.0).truth[1]
+    a = scenarios.simulate("arm1", 1, paper_cell_spec(), duration_s=5.0).truth[1]
     b = scenarios.simulate("arm1", 1, moved, duration_s=5.0).truth[1]
     assert np.linalg.norm(a.mean(0) - b.mean(0)) > 0.5
 

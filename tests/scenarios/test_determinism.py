@@ -1,6 +1,7 @@
 import numpy as np
 
 import scenarios
+from hrc_localizer.scenario_bridge import paper_cell_spec
 
 
 def _key(records):
@@ -15,21 +16,21 @@ def _key(records):
 
 
 def test_same_seed_gives_identical_records():
-    a = scenarios.simulate("task2", 7, duration_s=10.0)
-    b = scenarios.simulate("task2", 7, duration_s=10.0)
+    a = scenarios.simulate("task2", 7, paper_cell_spec(), duration_s=10.0)
+    b = scenarios.simulate("task2", 7, paper_cell_spec(), duration_s=10.0)
     assert _key(a.records) == _key(b.records)
     assert np.array_equal(a.truth[1], b.truth[1])
 
 
 def test_different_seed_gives_different_motion_and_noise():
-    a = scenarios.simulate("task2", 7, duration_s=10.0)
-    b = scenarios.simulate("task2", 8, duration_s=10.0)
+    a = scenarios.simulate("task2", 7, paper_cell_spec(), duration_s=10.0)
+    b = scenarios.simulate("task2", 8, paper_cell_spec(), duration_s=10.0)
     assert not np.allclose(a.truth[1], b.truth[1])
     assert _key(a.records) != _key(b.records)
 
 
 def test_records_are_time_ordered_and_complete():
-    r = scenarios.simulate("task1", 3, duration_s=10.0)
+    r = scenarios.simulate("task1", 3, paper_cell_spec(), duration_s=10.0)
     t = [x.t_ns for x in r.records]
     assert t == sorted(t)
     kinds = {type(x).__name__ for x in r.records}
@@ -38,8 +39,8 @@ def test_records_are_time_ordered_and_complete():
 
 
 def test_changing_an_imu_parameter_leaves_the_motion_alone():
-    a = scenarios.simulate("task3", 2, duration_s=5.0)
-    b = scenarios.simulate("task3", 2, duration_s=5.0, imu__acc_noise_g=0.05)
+    a = scenarios.simulate("task3", 2, paper_cell_spec(), duration_s=5.0)
+    b = scenarios.simulate("task3", 2, paper_cell_spec(), duration_s=5.0, imu__acc_noise_g=0.05)
     assert np.array_equal(a.truth[1], b.truth[1])
 
 
@@ -50,8 +51,8 @@ def test_list_names_the_required_scenarios():
 def test_unknown_scenario_and_override_are_refused():
     import pytest
     with pytest.raises(ValueError, match="unknown scenario"):
-        scenarios.simulate("task9", 0)
+        scenarios.simulate("task9", 0, paper_cell_spec())
     with pytest.raises(ValueError, match="unknown override"):
-        scenarios.simulate("task1", 0, uwb__no_such_key=1.0)
+        scenarios.simulate("task1", 0, paper_cell_spec(), uwb__no_such_key=1.0)
     with pytest.raises(ValueError, match="seed"):
-        scenarios.simulate("task1", -1)
+        scenarios.simulate("task1", -1, paper_cell_spec())

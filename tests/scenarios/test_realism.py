@@ -8,7 +8,7 @@ import scenarios
 @pytest.mark.parametrize("task", ["task1", "task2", "task3"])
 def test_wls_rmse_is_in_the_papers_range(run, task):
     from hrc_localizer.cell import load_cell
-    from hrc_localizer.estimators import make_estimator
+    from hrc_localizer.methods import make_estimator
     from hrc_localizer.evaluate import Track, metrics
     from hrc_localizer.pipeline import localize
 

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 import scenarios
+from hrc_localizer.scenario_bridge import paper_cell_spec
 
 DRILL = ("task1", "task2", "task3")
 
@@ -61,7 +62,7 @@ def test_a_small_custom_cell_keeps_everything_inside_its_room():
 
 
 def test_a_cell_without_base_barometer_gets_no_base_samples():
-    paper = scenarios.paper_cell()
+    paper = paper_cell_spec()
     cell = scenarios.CellSpec(anchors=paper.anchors, base_height_m=None)
     r = scenarios.simulate("task2", 1, cell, duration_s=5.0)
     assert {x.location for x in r.records if type(x).__name__ == "BaroSample"} == {"tag"}

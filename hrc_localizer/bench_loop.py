@@ -12,7 +12,7 @@ wall durations in ns of every whole tick:
                      three records handed to the recorder (the writer process formats their JSON)
     scene            one Foxglove scene + transforms publish (every 100 ms, in its own slot)
 
-`python -m hrc_localizer.runtime.bench [n]` prints median / p99 / max in microseconds.
+`python -m hrc_localizer.bench_loop [n]` prints median / p99 / max in microseconds.
 """
 from __future__ import annotations
 

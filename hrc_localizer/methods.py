@@ -1,0 +1,133 @@
+"""Every `--method` in one place: the classical estimators (`hrc_localizer.estimators`), the learned ones
+(`hrc_localizer.learned`, ONNX Runtime) and `recommended`, the default.
+
+An estimator is made in two steps so that a run can say what it will use before anything heavy loads:
+`resolve(method, cell, model)` picks the estimator and its model file (cheap: it reads and hashes the model's
+manifest and file, but does not start ONNX Runtime) into a frozen `EstimatorSpec`; `build(spec, cell)` makes
+the estimator and checks that it is the one the spec names. The runtime records the spec in a recording and
+replay rebuilds the same estimator from it.
+
+`recommended` is the robust EKF alone, or, when a Geo-LSTM trained for this cell is available (shipped in
+models/ or given with --model), the EKF and the network combined per tick (`estimators.fused`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from hrc_localizer.cell import Cell
+from hrc_localizer.errors import InputError
+from hrc_localizer.estimators import ESTIMATORS, Estimator
+
+RECOMMENDED = "recommended"
+LEARNED = ("lstm", "geo-lstm")
+# ONNX Runtime does not promise bit-exact results across builds (docs/facts.md): replay compares every number
+# downstream of a learned model within this tolerance (m, and relative); classical estimators exactly.
+LEARNED_TOLERANCE_M = 1e-5
+
+METHODS: dict[str, str] = {
+    RECOMMENDED: "(default) the robust EKF, fusing a Geo-LSTM trained for this cell when one is available",
+    **{name: description for name, (_factory, description) in ESTIMATORS.items()},
+    "lstm": "range-only LSTM via ONNX Runtime (--model or the shipped model for this cell)",
+    "geo-lstm": "Geo-LSTM (ranges + SGL prior) via ONNX Runtime (--model or the shipped model for this cell)",
+}
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """The estimator of a run, resolved.
+
+    requested: the method asked for (`recommended` when none was). method: the estimator's own name (what
+    every estimate carries, e.g. `robust-ekf+geo-lstm`). description: one line saying what was chosen and
+    why. model_path / model_sha256: the learned model file it loads and its sha256, None when it uses none.
+    """
+
+    requested: str
+    method: str
+    description: str
+    model_path: str | None = None
+    model_sha256: str | None = None
+
+    @property
+    def model_kind(self) -> str | None:
+        """The learned model's kind (`lstm`, `geo-lstm`), None without one."""
+        if self.model_path is None:
+            return None
+        return "geo-lstm" if self.requested == RECOMMENDED else self.requested
+
+    @property
+    def deterministic(self) -> bool:
+        """True when replay must reproduce the estimates bit for bit (no learned model inside)."""
+        return self.model_path is None
+
+    @property
+    def tolerance_m(self) -> float:
+        """What replay allows between recorded and replayed numbers downstream of the estimator."""
+        return 0.0 if self.deterministic else LEARNED_TOLERANCE_M
+
+
+def _verified_model(cell: Cell, kind: str, model: str | Path | None) -> tuple[str, str]:
+    """(absolute path, sha256) of `model` or of the shipped `kind` model for `cell`, verified."""
+    from hrc_localizer.learned.manifest import verified_manifest
+    from hrc_localizer.learned.runtime import resolve_model
+    path = Path(resolve_model(cell, kind, model)).resolve()
+    return str(path), verified_manifest(path, cell, kind).sha256
+
+
+def resolve(method: str | None, cell: Cell, model: str | Path | None = None) -> EstimatorSpec:
+    """The `EstimatorSpec` of `--method` (None: recommended) and `--model` for `cell`; `InputError` when the
+    method is unknown, a model is given to a method that uses none, or no model fits the cell."""
+    name = method or RECOMMENDED
+    if name not in METHODS:
+        raise InputError(f"unknown method '{name}' (choose from {', '.join(METHODS)})")
+    if name == RECOMMENDED:
+        from hrc_localizer.learned.manifest import find_model
+        found = model or find_model(cell, "geo-lstm")
+        if found is None:
+            return EstimatorSpec(name, "robust-ekf",
+                                 "robust-ekf (no learned model trained for this cell: running without one)")
+        path, sha = _verified_model(cell, "geo-lstm", found)
+        fused = "robust-ekf+geo-lstm"
+        return EstimatorSpec(name, fused, f"{fused} (Geo-LSTM model {path}, sha256 {sha[:12]})", path, sha)
+    if name in LEARNED:
+        path, sha = _verified_model(cell, name, model)
+        return EstimatorSpec(name, name, f"{name} (model {path}, sha256 {sha[:12]})", path, sha)
+    if model is not None:
+        raise InputError(f"--model is for learned methods ({', '.join(LEARNED)}, {RECOMMENDED}), not '{name}'")
+    return EstimatorSpec(name, name, name)
+
+
+def _learned(kind: str, cell: Cell, path: str):
+    from hrc_localizer.learned.runtime import GeoLstmEstimator, LstmEstimator
+    return (GeoLstmEstimator if kind == "geo-lstm" else LstmEstimator)(cell, model=path)
+
+
+def build(spec: EstimatorSpec, cell: Cell) -> Estimator:
+    """The estimator `spec` names; `InputError` when what loads is not what the spec recorded (another model
+    file, another estimator)."""
+    if spec.requested == RECOMMENDED and spec.model_path is not None:
+        from hrc_localizer.estimators.fused import EkfWithLearned
+        est = EkfWithLearned(ESTIMATORS["robust-ekf"][0](cell), _learned("geo-lstm", cell, spec.model_path))
+        sha = est.learned.sha256
+    elif spec.requested == RECOMMENDED:
+        est, sha = ESTIMATORS["robust-ekf"][0](cell), None
+    elif spec.requested in LEARNED:
+        est = _learned(spec.requested, cell, spec.model_path)
+        sha = est.sha256
+    else:
+        est, sha = ESTIMATORS[spec.requested][0](cell), None
+    if est.method != spec.method or sha != spec.model_sha256:
+        raise InputError(f"the estimator built ({est.method}, model sha256 {sha}) is not the one recorded "
+                         f"({spec.method}, model sha256 {spec.model_sha256})")
+    return est
+
+
+def make_estimator(method: str | None, cell: Cell, model: str | Path | None = None) -> Estimator:
+    """The estimator of `--method` (None: recommended) for `cell`."""
+    return build(resolve(method, cell, model), cell)
+
+
+def recommended_estimator(cell: Cell, model: str | Path | None = None) -> tuple[Estimator, str]:
+    """(the recommended estimator for `cell`, one line saying what it chose)."""
+    spec = resolve(RECOMMENDED, cell, model)
+    return build(spec, cell), spec.description

@@ -1,0 +1,147 @@
+"""The run spec: everything that decides what a run computes, frozen, versioned, written into every
+recording and read back by replay (and by the localizer process, which builds its stage from the very
+metadata the recording holds).
+
+    RunSpec
+      cell_toml        the cell file text the run used (calibrated offsets included)
+      estimator        `methods.EstimatorSpec`: method asked for, estimator, model file and sha256
+      devices          the devices' `DeviceConfig`s (port, protocol, anchor_map, ...)
+      monitor, ssm     robot_bridge's `MonitorParams` and ISO/TS 15066 `SsmParams`
+      program          the robot program (`programs.Program`: a waypoint cycle or the scenario's script)
+      runtime          `RuntimeParams` (rates, phases, staleness limits, recording)
+      scenario, seed, mode, duration_s, faults, command: what was asked for (provenance; replay does not
+                       need them to rebuild the pipeline)
+
+Metadata records (MCAP metadata: name -> {key: string}): `cell` {toml}, `run_spec` {version, json}. A
+recording whose spec version this code does not know is refused with a clear error, never guessed at.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from firmware_io.config import DeviceConfig
+from hrc_localizer.errors import InputError
+from hrc_localizer.methods import EstimatorSpec
+from hrc_localizer.runtime.params import RuntimeParams
+from hrc_localizer.runtime.programs import Program
+from robot_bridge.monitor import MonitorParams
+from robot_bridge.ssm import SsmParams
+
+RUN_SPEC_VERSION = 1
+SPEC_RECORD = "run_spec"
+CELL_RECORD = "cell"
+MODES = ("simulated", "realtime", "live")
+
+
+def canonical_json(obj: Any) -> str:
+    """Canonical JSON for metadata (sorted keys, no spaces)."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"))
+
+
+def _fields(cls, d: Mapping[str, Any], what: str) -> dict[str, Any]:
+    """`d` checked against the fields of dataclass `cls`: an unknown or missing key is an error."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    required = {f.name for f in dataclasses.fields(cls)
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+    unknown, missing = sorted(set(d) - names), sorted(required - set(d))
+    if unknown or missing:
+        raise InputError(f"run spec: {what} has unknown keys {unknown} / lacks {missing}")
+    return dict(d)
+
+
+def _device_dict(c: DeviceConfig) -> dict[str, Any]:
+    return {f.name: (dict(c.anchor_map) if f.name == "anchor_map" else getattr(c, f.name))
+            for f in dataclasses.fields(c)}
+
+
+def _program_dict(p: Program) -> dict[str, Any]:
+    return {"name": p.name, "kind": p.kind, "description": p.description,
+            "cycle_rad": None if p.cycle_rad is None else p.cycle_rad.tolist()}
+
+
+def _program(d: Mapping[str, Any]) -> Program:
+    d = _fields(Program, d, "program")
+    cyc = d["cycle_rad"]
+    return Program(d["name"], d["kind"], None if cyc is None else np.asarray(cyc, dtype=float), d.get("description", ""))
+
+
+@dataclass(frozen=True, eq=False)
+class RunSpec:
+    """What a run computes (see module doc). `mode` is one of `MODES`; `duration_s` the loop time asked for."""
+
+    cell_toml: str
+    estimator: EstimatorSpec
+    devices: tuple[DeviceConfig, ...]
+    program: Program
+    monitor: MonitorParams = MonitorParams()
+    ssm: SsmParams = SsmParams()
+    runtime: RuntimeParams = RuntimeParams()
+    scenario: str | None = None
+    seed: int | None = None
+    mode: str = "simulated"
+    duration_s: float = 0.0
+    faults: tuple[str, ...] = ()
+    command: tuple[str, ...] = ()
+    version: int = RUN_SPEC_VERSION
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"run spec: mode {self.mode!r} is not one of {MODES}")
+
+    @property
+    def apply_scale(self) -> bool:
+        """True when the monitor's scale drives the robot (a waypoint cycle); the arm scenarios' scripted
+        robot ignores it (the scale is still computed and recorded)."""
+        return self.program.kind == "cycle"
+
+    def cell(self):
+        """The `Cell` parsed from `cell_toml` (the text is the record: what replay has is what runs)."""
+        from hrc_localizer.cell import parse_cell
+        return parse_cell(self.cell_toml, source="<cell of the run>")
+
+    def to_json(self) -> str:
+        return canonical_json({
+            "version": self.version, "estimator": dataclasses.asdict(self.estimator),
+            "devices": [_device_dict(c) for c in self.devices], "program": _program_dict(self.program),
+            "monitor": dataclasses.asdict(self.monitor), "ssm": dataclasses.asdict(self.ssm),
+            "runtime": self.runtime.to_dict(), "scenario": self.scenario, "seed": self.seed, "mode": self.mode,
+            "duration_s": self.duration_s, "faults": list(self.faults), "command": list(self.command)})
+
+    def to_metadata(self) -> dict[str, dict[str, str]]:
+        """The spec's MCAP metadata records: `cell` and `run_spec`."""
+        return {CELL_RECORD: {"toml": self.cell_toml},
+                SPEC_RECORD: {"version": str(self.version), "json": self.to_json()}}
+
+    @classmethod
+    def from_metadata(cls, metadata: Mapping[str, Mapping[str, str]], source: str = "<recording>") -> "RunSpec":
+        """The spec of a recording's metadata records; `InputError` when they are absent, of an unknown
+        version, or malformed."""
+        rec = metadata.get(SPEC_RECORD)
+        cell = metadata.get(CELL_RECORD, {}).get("toml")
+        if rec is None or cell is None:
+            raise InputError(f"no '{SPEC_RECORD}' and '{CELL_RECORD}' metadata: not a recording of this runtime "
+                             "(or one made before run specs were recorded)", file=source)
+        if rec.get("version") != str(RUN_SPEC_VERSION):
+            raise InputError(f"run spec version {rec.get('version')!r}: this hrc-localizer replays version "
+                             f"{RUN_SPEC_VERSION} only", file=source)
+        try:
+            d = json.loads(rec["json"])
+            return cls(
+                cell_toml=cell,
+                estimator=EstimatorSpec(**_fields(EstimatorSpec, d["estimator"], "estimator")),
+                devices=tuple(DeviceConfig(**_fields(DeviceConfig, c, "device")) for c in d["devices"]),
+                program=_program(d["program"]),
+                monitor=MonitorParams(**_fields(MonitorParams, d["monitor"], "monitor")),
+                ssm=SsmParams(**_fields(SsmParams, d["ssm"], "ssm")),
+                runtime=RuntimeParams(**_fields(RuntimeParams, d["runtime"], "runtime")),
+                scenario=d["scenario"], seed=d["seed"], mode=d["mode"], duration_s=float(d["duration_s"]),
+                faults=tuple(d["faults"]), command=tuple(d["command"]), version=int(d["version"]))
+        except InputError as exc:
+            raise InputError(exc.problem, file=source) from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"malformed run spec ({type(exc).__name__}: {exc})", file=source) from None
