@@ -83,9 +83,6 @@ class SafetyMonitor:
         self._checked: HandObservation | None = None  # frozen record with read-only arrays: identity is enough
         self._check: tuple[str, float] = ("", math.nan)
 
-    def reset(self) -> None:
-        self._out, self._ok_since_ns = 0.0, None
-
     def tick(self, t_ns: int, hand: HandObservation | None, joint_state: JointState | None,
              nominal_dq_radps=None) -> tuple[ScaleDecision, SeparationResult]:
         """One 1 kHz safety tick at ``t_ns`` (int ns).

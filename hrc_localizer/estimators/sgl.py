@@ -95,7 +95,6 @@ class SglEstimator:
 
     def __init__(self, cell: Cell) -> None:
         self.corners = build_corners(cell)
-        self.interior = [a for a in cell.anchor_ids if a not in {c.anchor for c in self.corners}]
 
     def step(self, inputs: TickInputs) -> Estimate:
         h = inputs.height

@@ -108,10 +108,8 @@ class SimulatedDevices:
         caps.sort()
         seqs = {TAG_PORT: 0, BASE_PORT: 0}
         self._caps: list[CaptureRecord] = []
-        self.dropped_bytes = 0
         for t, _o, port, data in caps:
             if any(o.port == port and o.start_ns <= t < o.end_ns for o in outages):
-                self.dropped_bytes += len(data)
                 continue
             self._caps.append(CaptureRecord(t, port, seqs[port], data))
             seqs[port] += 1

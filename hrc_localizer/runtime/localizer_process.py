@@ -3,10 +3,9 @@
 The loop asks for localizer tick j at loop time `now` (`request`) in tick j's slot, right after that slot's
 monitor tick, and takes its result (`result`) at the start of a later monitor tick: from then on the
 monitor uses the new hand observation, and the tick's messages (raw bytes, sensors, truth, estimate,
-status, in pipeline order) go to the recording at that point of the file. In the in-loop design before
-this one the localizer also ran after the slot's monitor tick, and its estimate reached the monitor at
-the next millisecond: the process keeps exactly that (in simulated mode the recordings are identical),
-and the 20 Hz work (parsing, the estimator, ONNX Runtime) no longer holds up the 1 kHz thread.
+status, in pipeline order) go to the recording at that point of the file. In simulated mode the result is
+taken at the next millisecond, so a run is the same whether the localizer runs inline or in the process;
+in the process, the 20 Hz work (parsing, the estimator, ONNX Runtime) does not hold up the 1 kHz thread.
 
 * `InlineLocalizer`: the tick runs inside `request`, in the loop's thread (tests, and the reference).
 * `LocalizerProcess`: the tick runs in a child process (`python -m hrc_localizer.runtime.localizer_process`:
@@ -18,7 +17,7 @@ and the 20 Hz work (parsing, the estimator, ONNX Runtime) no longer holds up the
   ages, the monitor accounts for that).
 
 A failure in the child (an exception, or the process gone) raises `LocalizerError` in the loop, as an
-exception of the in-loop stage did.
+exception of the inline stage does.
 """
 from __future__ import annotations
 

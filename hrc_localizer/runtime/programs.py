@@ -89,7 +89,7 @@ def nominal_cycle_s(panda, cycle_rad: np.ndarray, period_ns: int = 1_000_000, li
 
 class ScriptedPanda:
     """A robot port whose arm follows a recorded joint trajectory (t_s (J,), q_rad (J, 7)): linear
-    interpolation of q, dq the segment slope, ddq 0. Commands are accepted and ignored (counted): the arm
+    interpolation of q, dq the segment slope, ddq 0. Commands are accepted and ignored: the arm
     scenarios' motion is the scenario's, not the monitor's. Time advances `cycle_ns` per command from `t0_ns`,
     as in robot_bridge's SimulatedPanda."""
 
@@ -98,7 +98,6 @@ class ScriptedPanda:
         self._q = np.asarray(q_rad, dtype=float)
         self._t_ns = int(t0_ns)
         self.cycle_ns = int(cycle_ns)
-        self.commands = 0
         self.faults: list[str] = []
 
     def read_state(self):
@@ -112,5 +111,4 @@ class ScriptedPanda:
         return JointState(self._t_ns, q, dq, np.zeros(7))
 
     def command(self, cmd) -> None:
-        self.commands += 1
         self._t_ns += self.cycle_ns

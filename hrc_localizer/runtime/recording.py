@@ -76,8 +76,6 @@ class Recorder:
         open(self.first, "wb").close()  # an unwritable path fails here, with the OSError, not in the writer
         self.flush_period_ns = int(flush_period_ns)
         self.sinks = sinks
-        self.messages = 0
-        self.flushes = 0
         self._last_flush_ns: int | None = None
         self._topics: dict[str, int] = {}
         self._buf = bytearray()
@@ -146,7 +144,6 @@ class Recorder:
             sink(topic, int(log_time_ns), payload)
         if len(buf) >= self.send_bytes:
             self._send()
-        self.messages += 1
 
     def tick(self, t_ns: int) -> bool:
         """At a tick boundary: flush if `flush_period_ns` of loop time passed (the writer rotates the part
@@ -163,7 +160,6 @@ class Recorder:
     def flush(self, t_ns: int = 0) -> None:
         self._frame(W.FLUSH, 0, int(t_ns), 0)
         self._send()
-        self.flushes += 1
 
     def close(self) -> None:
         """Finish the recording and wait for the writer; raises RecordingError when it failed."""

@@ -25,7 +25,6 @@ class SimRobotPort:
         self._last_q = np.array(q0_rad, dtype=float)
         self._last_dq, self._last_ddq = np.zeros(7), np.zeros(7)
         self._last_cmd_ns = clock.now_ns() - self.cycle_ns  # commands carry their cycle's time (cmd.t_ns)
-        self.interpolated_cycles = 0
 
     @property
     def faults(self) -> list[str]:
@@ -48,7 +47,6 @@ class SimRobotPort:
                 tau = i * self.cycle_ns * 1e-9
                 qi = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
                 self.inner.command(JointCommand(now - (n - i) * self.cycle_ns, qi, dq, ddq, cmd.mode))
-                self.interpolated_cycles += 1
         self.inner.command(cmd)
         self._last_q, self._last_dq, self._last_ddq = q, dq, ddq
         self._last_cmd_ns = now
