@@ -16,7 +16,10 @@ DESCRIPTION = HELP + """
 Simulated mode (default) runs as fast as the CPU allows on a manual clock; --realtime paces the same loop
 on the monotonic clock (1 kHz monitor, 20 Hz localizer, sleep-then-spin). --live reads the tag and base
 from the serial ports of the cell's [devices] tables, in real time, until --duration or Ctrl-C, with the
-simulated Panda doing its pick-and-place cycle (docs/runtime.md: plugging in a real robot). The summary (JSON) has the
+simulated Panda doing its pick-and-place cycle (docs/runtime.md: plugging in a real robot). --log drives the
+whole runtime from a CSV sensor log instead of the simulated devices (the log's first record at loop time 0,
+as fast as possible), against the simulated Panda doing the default cycle: with truth columns the summary
+counts violations against them, so anyone can attack the system with a log they wrote. The summary (JSON) has the
 INTERFACES.md keys: violations, min_separation_m, scaled_fraction, stopped_fraction, task_time_ratio,
 deadline_misses, tick_p99_us, and more. `replay RUN.mcap --check` re-runs the recording.
 """
@@ -30,6 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     what.add_argument("--scenario", help="task1|task2|task3 (drill tasks) or arm1|arm2|arm3")
     what.add_argument("--live", action="store_true",
                       help="the cell's [devices] on their serial ports, in real time (needs --cell)")
+    what.add_argument("--log", metavar="LOG.csv",
+                      help="drive the run from a CSV sensor log (needs --cell with a [robot] table)")
     p.add_argument("--seed", type=int, default=1, help="scenario seed (default 1)")
     p.add_argument("--method", help="estimator (default: the recommended one); e.g. wls, lskf, robust-ekf")
     p.add_argument("--model", help="learned model (.onnx) for learned methods")
@@ -53,11 +58,13 @@ def run(args) -> int:
     from hrc_localizer.runtime.params import RuntimeParams
     from hrc_localizer.runtime.session import RunOptions, run as run_session
 
-    if args.live:
+    if args.live or args.log:
+        which = "--live" if args.live else "--log"
         if not args.cell:
-            raise InputError("--live needs --cell CELL.toml with the [devices] of the tag and the base")
+            raise InputError(f"{which} needs --cell CELL.toml" + (" with the [devices] of the tag and the base"
+                                                                  if args.live else " with the cell's [robot] table"))
         if args.fault:
-            raise InputError("--fault silences simulated ports; it does not apply to --live")
+            raise InputError(f"--fault silences simulated ports; it does not apply to {which}")
     elif args.scenario not in scenarios.list_scenarios():
         raise InputError(f"unknown scenario {args.scenario!r} (known: {', '.join(scenarios.list_scenarios())})")
     if args.seed < 0:
@@ -79,10 +86,12 @@ def run(args) -> int:
     opts = RunOptions(scenario=args.scenario, seed=args.seed, method=args.method, duration_s=args.duration,
                       realtime=args.realtime, foxglove=args.foxglove, out=args.out, summary=args.summary,
                       cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params,
-                      live=args.live)
+                      live=args.live, log=args.log)
     if args.live:
         until = f"for {args.duration:g} s" if args.duration else "until Ctrl-C"
         note(f"run live on the devices of {args.cell} {until}")
+    elif args.log:
+        note(f"run on the log {args.log} in {args.cell}: simulated (as fast as possible)")
     else:
         mode = "realtime" if args.realtime else "simulated (as fast as possible)"
         note(f"run {args.scenario} seed {args.seed}: {mode}")

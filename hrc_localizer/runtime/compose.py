@@ -21,7 +21,7 @@ def build_estimator(spec: RunSpec, cell=None):
 def build_localizer(spec: RunSpec, emit: Emit) -> LocalizerStage:
     """Parsers, watchdog, front end and estimator of the spec's cell and devices."""
     cell = spec.cell()
-    return LocalizerStage(cell, build_estimator(spec, cell), spec.devices, spec.runtime, emit)
+    return LocalizerStage(cell, build_estimator(spec, cell), spec.devices, spec.runtime, emit, spec.record_streams)
 
 
 def build_panda(spec: RunSpec):

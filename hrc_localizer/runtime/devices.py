@@ -1,20 +1,24 @@
 """Device front ends of the loop: bytes in, `CaptureRecord`s out, parsed by firmware_io's `DeviceDecoder`.
 
-Both kinds answer `poll(now_ns) -> (captures, statuses)`: every chunk of bytes that arrived up to `now_ns`
-(in arrival order) and the sources' connection statuses. The loop logs each capture to `/raw/<port>` and
-parses it, so simulated and live runs share the parsing path and replay re-parses the same bytes.
+Every kind answers `poll(now_ns) -> (items, statuses)`: what arrived up to `now_ns` (in arrival order) and
+the sources' connection statuses. Items are chunks of bytes (`CaptureRecord`: the loop logs each to
+`/raw/<port>` and parses it, so simulated and live runs share the parsing path and replay re-parses the same
+bytes) or, for a log-driven run, parsed sensor records (logged on `/sensors/*` and fed to the front end).
 
 * `SimulatedDevices`: the scenario's records turned back into the bytes the tag and the base-barometer
   microcontrollers would send (`TagEncoder` / `BaseEncoder`: one tag frame per 20 Hz epoch carrying the
   epoch's ranges, tag barometer and IMU; one base frame per base-barometer sample). A frame arrives when
   its last sample was taken plus its transmission time at the port's baud rate. Truth samples (not bytes)
   come out of `poll_truth`. `outages` silence a port over time windows (fail-safe tests, `--fault`).
+* `LogDevices`: the records of a CSV sensor log (`run --log`), each arriving at its own time (the log's
+  time shifted so that its first record is at loop time 0); truth columns come out of `poll_truth`.
 * `LiveDevices`: the cell's `[devices]` on real serial ports through `firmware_io.sources.DeviceSet`
   (reader threads timestamp with the loop's clock; the loop thread parses).
 """
 from __future__ import annotations
 
 import bisect
+import dataclasses
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
@@ -134,6 +138,40 @@ class SimulatedDevices:
         k = bisect.bisect_right(self._truth_t, now_ns, lo=self._j)
         out = self._truth[self._j:k]
         self._j = k
+        return out
+
+    def start(self) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+
+class LogDevices:
+    """The records of a sensor log (`SensorLog.records`, time-ordered, truth included) delivered at their own
+    times, shifted by `origin_ns` (the log time that becomes loop time 0)."""
+
+    def __init__(self, records: Sequence[object], origin_ns: int) -> None:
+        shifted = [dataclasses.replace(r, t_ns=r.t_ns - origin_ns) for r in records]
+        self._records = [r for r in shifted if not isinstance(r, TruthSample)]
+        self._truth = [r for r in shifted if isinstance(r, TruthSample)]
+        self._t = [r.t_ns for r in self._records]
+        self._truth_t = [r.t_ns for r in self._truth]
+        self._i = self._j = 0
+
+    @property
+    def end_ns(self) -> int:
+        """Loop time of the last sensor record."""
+        return self._t[-1] if self._t else 0
+
+    def poll(self, now_ns: int) -> tuple[list[object], list[SensorStatus]]:
+        k = bisect.bisect_right(self._t, now_ns, lo=self._i)
+        out, self._i = self._records[self._i:k], k
+        return out, []
+
+    def poll_truth(self, now_ns: int) -> list[TruthSample]:
+        k = bisect.bisect_right(self._truth_t, now_ns, lo=self._j)
+        out, self._j = self._truth[self._j:k], k
         return out
 
     def start(self) -> None:

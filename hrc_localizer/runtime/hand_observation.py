@@ -8,9 +8,11 @@ Policy (status is an output: it drives the monitor's speed scale):
   below its rate (`rate_low`) -> `degraded` (the monitor caps the scale);
 * age: tick time minus the newest UWB range (the only absolute horizontal information); a hand never
   seen is `NEVER_SEEN_AGE_NS` old, far past any staleness budget, so the monitor stops the robot;
-* position: the estimate's; one without a finite position (a `lost` filter) keeps the last finite one,
-  or the centroid of the anchors before there was any: the monitor then answers `hand_lost` with scale
-  0, never "no human in the cell". The covariance is always the estimate's.
+* position: the estimate's. A `lost` estimate without a finite position keeps the last finite one, or
+  the centroid of the anchors before there was any (the monitor answers `hand_lost` with scale 0, never
+  "no human in the cell"). Any other estimate without a finite position is passed on as it is, so the
+  monitor's own check (`hand_position_invalid`, scale 0) fires: a filter that says `ok` about a NaN is
+  broken, and nothing here may make it look sound. The covariance is always the estimate's.
 """
 from __future__ import annotations
 
@@ -56,12 +58,10 @@ def hand_observation(t_ns: int, estimate, sensor_states: Mapping[str, str], newe
     of the newest UWB range, None before the first; last_finite_p_m: the previous update's carried position;
     fallback_p_m: the position to report before any finite one (the anchors' centroid)."""
     p = np.asarray(estimate.p_m, dtype=float)
+    status = hand_status(str(estimate.status), sensor_states)
     if np.isfinite(p).all():
         last_finite_p_m = p
-    elif last_finite_p_m is not None:
-        p = last_finite_p_m
-    else:
-        p = fallback_p_m
-    status = hand_status(str(estimate.status), sensor_states)
+    elif str(estimate.status) == "lost":
+        p = last_finite_p_m if last_finite_p_m is not None else fallback_p_m
     hand = HandObservation(t_ns, p, estimate.cov_m2, age_ns=hand_age_ns(t_ns, newest_range_ns), status=status)
     return HandUpdate(hand, last_finite_p_m)

@@ -26,6 +26,7 @@ import traceback
 from collections import deque
 from dataclasses import dataclass
 
+from firmware_io.capture import CaptureRecord
 from hrc_localizer.runtime import topics as T
 
 
@@ -80,11 +81,14 @@ class _Runner:
     def tick(self, j: int, now: int) -> LocalizerTick:
         w0 = time.perf_counter_ns()
         stage, devices = self.stage, self.devices
-        caps, statuses = devices.poll(now)
+        items, statuses = devices.poll(now)
         for st in statuses:
-            stage.source_status(st)
-        for cap in caps:
-            stage.capture(now, cap)
+            stage.source_status(now, st)
+        for item in items:  # device bytes, or the parsed records of a log-driven run
+            if isinstance(item, CaptureRecord):
+                stage.capture(now, item)
+            else:
+                stage.record(now, item)
         truth = []
         for s in devices.poll_truth(now):
             self._emit(T.TRUTH, now, s.t_ns, T.truth_msg(s))

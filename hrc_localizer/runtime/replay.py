@@ -162,11 +162,12 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
         m = json.loads(data)
         if topic.startswith(T.RAW_PREFIX):
             localizer.capture(log_time, T.raw_from_msg(m))
+        elif topic == T.SOURCE_STATUS:
+            localizer.source_status(log_time, T.source_status_from_msg(m))
         elif topic in T.SENSOR_TOPICS:
-            if has_raw:
-                compare(topic, m)
-            else:
+            if not has_raw:  # a recording of parsed records (run --log): they are its inputs
                 localizer.record(log_time, T.record_from_msg(topic, m))
+            compare(topic, m)
         elif topic == T.ESTIMATE:
             localizer.tick(log_time)
             res.ticks["localizer"] += 1

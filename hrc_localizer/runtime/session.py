@@ -7,6 +7,7 @@ Three processes: this one runs the 1 kHz loop (monitor, program, robot port); th
 and load while this one builds the rest.
 
 Simulated mode: `scenarios.simulate` -> `SimulatedDevices` (bytes) on a `ManualClock` + `SimulatedPacer`.
+Log-driven (`--log`): a CSV sensor log's records (`LogDevices`) instead of device bytes, on the same clock.
 Realtime mode (`--realtime`): the same, paced on the monotonic clock (sleep-then-spin), after
 `realtime_setup()` (the loop on a CPU of its own). Live mode (`--live`): the cell's `[devices]` on serial
 ports (`LiveDeviceSpec`, opened in the localizer process), in real time. A real robot replaces the
@@ -14,6 +15,7 @@ simulated port behind the same `RobotPort` protocol (robot_bridge.port); the loo
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import sys
@@ -46,6 +48,7 @@ class RunOptions:
     plot: bool = True
     params: RuntimeParams = field(default_factory=RuntimeParams)
     live: bool = False  # the cell's [devices] on serial ports, in real time, until duration_s or Ctrl-C
+    log: str | None = None  # a CSV sensor log driving the run instead of a scenario (needs `cell`)
 
     @property
     def mode(self) -> str:
@@ -99,21 +102,52 @@ def scenario_inputs(opts: RunOptions) -> RunInputs:
     return RunInputs(_spec(opts, cell, devices.configs, program, duration_ns), devices, duration_ns, sim.joints)
 
 
+def _cell_with_robot(opts: RunOptions, what: str):
+    """The --cell of a run that needs one, with its [robot] table (the robot's pose decides safety)."""
+    from hrc_localizer.cell import load_cell
+    from hrc_localizer.errors import InputError
+    if not opts.cell:
+        raise InputError(f"{what} needs --cell CELL.toml")
+    cell = load_cell(opts.cell)
+    if cell.robot is None:
+        raise InputError(f"the cell has no [robot] table: {what} needs the robot's base pose", file=opts.cell)
+    return cell
+
+
+def log_inputs(opts: RunOptions) -> RunInputs:
+    """A CSV sensor log (truth columns optional) as the run's input: its records arrive at their own times
+    (first record at loop time 0); the robot does the default program."""
+    from firmware_io.records import BaroSample, ImuSample, RangeFrame
+    from hrc_localizer.errors import InputError
+    from hrc_localizer.runtime.devices import LogDevices
+    from hrc_localizer.runtime.programs import program_for
+    from hrc_localizer.sensor_log import read_sensor_log
+
+    cell = _cell_with_robot(opts, "a log-driven run")
+    log = read_sensor_log(opts.log, cell)
+    if not log.records:
+        raise InputError("the log has no records", file=opts.log)
+    devices = LogDevices(log.records, origin_ns=log.records[0].t_ns)
+    span_ns = devices.end_ns + opts.params.localizer_period_ns
+    duration_ns = span_ns if opts.duration_s is None else min(span_ns, int(round(opts.duration_s * 1e9)))
+    present = {type(r) for r in log.records}
+    streams = tuple(s for s, there in (("uwb", RangeFrame in present), ("imu", ImuSample in present),
+                                       ("baro_tag", log.has_tag_baro), ("baro_base", log.has_base_baro)) if there)
+    spec = _spec(opts, cell, (), program_for("log"), duration_ns)
+    return RunInputs(dataclasses.replace(spec, scenario=f"log {Path(opts.log).name}", seed=None,
+                                         record_streams=streams), devices, duration_ns)
+
+
 def live_inputs(opts: RunOptions) -> RunInputs:
     """Live hardware: the cell's `[devices]` on their serial ports; the robot program is the default cycle."""
-    from hrc_localizer.cell import load_cell
     from hrc_localizer.errors import InputError
     from hrc_localizer.runtime.devices import LiveDeviceSpec
     from hrc_localizer.runtime.programs import program_for
 
-    if not opts.cell:
-        raise InputError("a live run needs --cell CELL.toml with the [devices] of the tag and the base")
-    cell = load_cell(opts.cell)
+    cell = _cell_with_robot(opts, "a live run")
     if not cell.devices:
         raise InputError("the cell has no [devices] tables: a live run reads its sensors from serial ports",
                          file=opts.cell)
-    if cell.robot is None:
-        raise InputError("the cell has no [robot] table: a live run needs the robot's base pose", file=opts.cell)
     duration_ns = LIVE_UNTIL_STOPPED_NS if opts.duration_s is None else int(round(opts.duration_s * 1e9))
     return RunInputs(_spec(opts, cell, cell.devices, program_for("live"), duration_ns),
                      LiveDeviceSpec(tuple(cell.devices)), duration_ns)
@@ -195,7 +229,7 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     from hrc_localizer.runtime.programs import nominal_cycle_s
     from hrc_localizer.runtime.summary import summarize
 
-    inputs = live_inputs(opts) if opts.live else scenario_inputs(opts)
+    inputs = live_inputs(opts) if opts.live else log_inputs(opts) if opts.log else scenario_inputs(opts)
     spec = inputs.spec
     recorder, live = _recorder(opts, spec, note)
     try:

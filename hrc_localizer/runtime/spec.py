@@ -5,7 +5,8 @@ metadata the recording holds).
     RunSpec
       cell_toml        the cell file text the run used (calibrated offsets included)
       estimator        `methods.EstimatorSpec`: method asked for, estimator, model file and sha256
-      devices          the devices' `DeviceConfig`s (port, protocol, anchor_map, ...)
+      devices          the devices' `DeviceConfig`s (port, protocol, anchor_map, ...); none for a run fed
+                       parsed records (`run --log`), whose `record_streams` say what the watchdog watches
       monitor, ssm     robot_bridge's `MonitorParams` and ISO/TS 15066 `SsmParams`
       program          the robot program (`programs.Program`: a waypoint cycle or the scenario's script)
       runtime          `RuntimeParams` (rates, phases, staleness limits, recording)
@@ -87,6 +88,7 @@ class RunSpec:
     duration_s: float = 0.0
     faults: tuple[str, ...] = ()
     command: tuple[str, ...] = ()
+    record_streams: tuple[str, ...] = ()
     version: int = RUN_SPEC_VERSION
 
     def __post_init__(self) -> None:
@@ -110,7 +112,8 @@ class RunSpec:
             "devices": [_device_dict(c) for c in self.devices], "program": _program_dict(self.program),
             "monitor": dataclasses.asdict(self.monitor), "ssm": dataclasses.asdict(self.ssm),
             "runtime": self.runtime.to_dict(), "scenario": self.scenario, "seed": self.seed, "mode": self.mode,
-            "duration_s": self.duration_s, "faults": list(self.faults), "command": list(self.command)})
+            "duration_s": self.duration_s, "faults": list(self.faults), "command": list(self.command),
+            "record_streams": list(self.record_streams)})
 
     def to_metadata(self) -> dict[str, dict[str, str]]:
         """The spec's MCAP metadata records: `cell` and `run_spec`."""
@@ -140,7 +143,8 @@ class RunSpec:
                 ssm=SsmParams(**_fields(SsmParams, d["ssm"], "ssm")),
                 runtime=RuntimeParams(**_fields(RuntimeParams, d["runtime"], "runtime")),
                 scenario=d["scenario"], seed=d["seed"], mode=d["mode"], duration_s=float(d["duration_s"]),
-                faults=tuple(d["faults"]), command=tuple(d["command"]), version=int(d["version"]))
+                faults=tuple(d["faults"]), command=tuple(d["command"]), record_streams=tuple(d["record_streams"]),
+                version=int(d["version"]))
         except InputError as exc:
             raise InputError(exc.problem, file=source) from None
         except (KeyError, TypeError, ValueError) as exc:

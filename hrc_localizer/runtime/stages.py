@@ -21,7 +21,7 @@ import numpy as np
 from firmware_io.capture import CaptureRecord
 from firmware_io.config import DeviceConfig
 from firmware_io.errors import ParseErrorEvent
-from firmware_io.records import RangeFrame, SensorStatus
+from firmware_io.records import SensorStatus
 from firmware_io.watchdog import Watchdog, WatchdogParams, sensor_key
 from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.hand_observation import hand_observation
@@ -39,11 +39,12 @@ def device_streams(cfg: DeviceConfig) -> tuple[str, ...]:
     return _STREAMS.get(cfg.protocol, ())
 
 
-def watchdog_for(configs: Sequence[DeviceConfig], params) -> Watchdog:
-    """One watchdog entry per stream the devices carry (staleness limits from RuntimeParams)."""
+def watchdog_for(configs: Sequence[DeviceConfig], params, extra_streams: Sequence[str] = ()) -> Watchdog:
+    """One watchdog entry per stream the devices carry, plus `extra_streams` (the streams of a log-driven
+    run, which has no devices); staleness limits from RuntimeParams."""
     stale = {"uwb": params.uwb_stale_ns, "imu": params.imu_stale_ns, "baro_tag": params.baro_stale_ns,
              "baro_base": params.baro_stale_ns}
-    streams = sorted({s for c in configs for s in device_streams(c)})
+    streams = sorted({s for c in configs for s in device_streams(c)} | set(extra_streams))
     trek = any(c.protocol == "trek1000" for c in configs)  # its range counter wraps at 256
     return Watchdog({s: WatchdogParams(stale_after_ns=stale[s], seq_modulus=256 if (s == "uwb" and trek) else 65536)
                      for s in streams})
@@ -52,7 +53,8 @@ def watchdog_for(configs: Sequence[DeviceConfig], params) -> Watchdog:
 class LocalizerStage:
     """Parsing, health and localisation. `hand` is the latest `HandObservation` (None before the first tick)."""
 
-    def __init__(self, cell, estimator, device_configs: Sequence[DeviceConfig], params, emit: Emit) -> None:
+    def __init__(self, cell, estimator, device_configs: Sequence[DeviceConfig], params, emit: Emit,
+                 record_streams: Sequence[str] = ()) -> None:
         from firmware_io.sources import DeviceDecoder
         from hrc_localizer.frontend import Frontend
 
@@ -61,7 +63,7 @@ class LocalizerStage:
         self.configs = {c.name: c for c in device_configs}
         self.decoder = DeviceDecoder(device_configs)
         self.frontend = Frontend(cell)
-        self.watchdog = watchdog_for(device_configs, params)
+        self.watchdog = watchdog_for(device_configs, params, record_streams)
         self.emit = emit
         self.hand = None
         self.estimate = None
@@ -90,12 +92,12 @@ class LocalizerStage:
         key = sensor_key(rec)
         if key in self.watchdog.params:
             self.watchdog.observe_record(rec, key)
-        if isinstance(rec, RangeFrame) and rec.ranges_m:
-            self._last_range_ns = rec.t_ns if self._last_range_ns is None else max(self._last_range_ns, rec.t_ns)
         self.frontend.feed(rec)
 
-    def source_status(self, st: SensorStatus) -> None:
-        """A source's connect/disconnect word about a device: applies to every stream the device carries."""
+    def source_status(self, t_ns: int, st: SensorStatus) -> None:
+        """A source's connect/disconnect word about a device consumed at loop time `t_ns` (an input: logged,
+        so replay reproduces a disconnect): applies to every stream the device carries."""
+        self.emit(T.SOURCE_STATUS, t_ns, st.t_ns, T.source_status_msg(st))
         cfg = self.configs.get(st.sensor)
         for stream in device_streams(cfg) if cfg else ():
             if stream in self.watchdog.params:
@@ -109,7 +111,13 @@ class LocalizerStage:
         self.statuses = statuses
         for st in statuses:
             self.frontend.feed(st)
-        est = self.estimator.step(self.frontend.tick(t_ns))
+        inputs = self.frontend.tick(t_ns)
+        # the hand's age runs from the newest range the front end accepted: a frame of impossible ranges
+        # (negative, longer than the cell allows, NaN) is no news of the hand
+        for obs in inputs.new_ranges:
+            if self._last_range_ns is None or obs.t_ns > self._last_range_ns:
+                self._last_range_ns = obs.t_ns
+        est = self.estimator.step(inputs)
         self.estimate = est
         self.hand, self._last_finite_p = hand_observation(t_ns, est, {s.sensor: s.state for s in statuses},
                                                           self._last_range_ns, self._last_finite_p,

@@ -16,7 +16,8 @@ Contract topics (fields in INTERFACES.md; extra fields are additions, never rena
     /truth/hand           t_ns, p_m [3]                             (simulation only)
 
 Runtime topics: `/runtime/status` (sensor health from the watchdog, hand status given to the monitor, parse
-errors, missed deadlines), `/raw/<port>` (every chunk of device bytes as read: t_ns, port, seq, data_b64).
+errors, missed deadlines), `/sensors/source_status` (a serial source's connect/disconnect word about a
+device, as consumed: an input of the pipeline, like the bytes), `/raw/<port>` (every chunk of device bytes as read: t_ns, port, seq, data_b64).
 Display topics (Foxglove): `/viz/scene` (`foxglove.SceneUpdate`), `/viz/tf` (`foxglove.FrameTransform`).
 """
 from __future__ import annotations
@@ -41,6 +42,7 @@ SEPARATION = "/safety/separation"
 SCALE = "/safety/scale"
 TRUTH = "/truth/hand"
 STATUS = "/runtime/status"
+SOURCE_STATUS = "/sensors/source_status"
 RAW_PREFIX = "/raw/"
 SCENE = "/viz/scene"
 TF = "/viz/tf"
@@ -224,6 +226,16 @@ def truth_msg(t) -> dict:
     return {"t_ns": t.t_ns, "p_m": nums(t.p_m)}
 
 
+def source_status_msg(st) -> dict:
+    return {"t_ns": st.t_ns, "sensor": st.sensor, "state": st.state, "detail": st.detail}
+
+
+def source_status_from_msg(msg: Mapping[str, Any]):
+    """The `firmware_io.records.SensorStatus` of a `/sensors/source_status` message."""
+    from firmware_io.records import SensorStatus
+    return SensorStatus(int(msg["t_ns"]), str(msg["sensor"]), str(msg["state"]), str(msg.get("detail", "")))
+
+
 def raw_msg(rec) -> dict:
     return {"t_ns": rec.t_ns, "port": rec.port, "seq": rec.seq, "data_b64": base64.b64encode(rec.data).decode()}
 
@@ -321,6 +333,9 @@ SCHEMAS: dict[str, tuple[str, dict]] = {
 SCHEMAS[BARO_BASE] = SCHEMAS[BARO_TAG]
 SCHEMAS[SCENE] = ("foxglove.SceneUpdate", SCENE_SCHEMA)
 SCHEMAS[TF] = ("foxglove.FrameTransform", TF_SCHEMA)
+SCHEMAS[SOURCE_STATUS] = ("hrc.SourceStatus", _obj("hrc.SourceStatus", {
+    "t_ns": _I, "sensor": _S, "state": _S, "detail": _S}, ("t_ns", "sensor", "state"),
+    "a serial source's word about a device (connected / disconnected), as the localizer consumed it"))
 RAW_SCHEMA = ("hrc.RawChunk", _obj("hrc.RawChunk", {"t_ns": _I, "port": _S, "seq": _I, "data_b64": _S},
                                    ("t_ns", "port", "seq", "data_b64"), "one read of device bytes, base64"))
 

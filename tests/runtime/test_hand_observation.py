@@ -75,7 +75,15 @@ def test_a_lost_estimate_without_position_keeps_the_last_finite_one():
 
 
 @pytest.mark.parametrize("bad", [(np.nan, 0.0, 1.0), (0.0, np.inf, 1.0)])
-def test_a_non_finite_position_is_replaced_by_the_last_finite_one(bad):
-    last = np.array([0.5, 0.5, 1.2])
-    up = hand_observation(T, _est(p=bad), {"uwb": "ok"}, T, last, CENTROID)
-    assert up.hand.p_m.tolist() == last.tolist() and up.last_finite_p_m is last
+@pytest.mark.parametrize("status", [Status.OK, Status.DEGRADED])
+def test_a_non_finite_position_not_called_lost_reaches_the_monitor_as_it_is(bad, status):
+    """A filter saying ok/degraded about a NaN is broken: the monitor must see the NaN (and stop), not the
+    last good position with a fresh age."""
+    from robot_bridge.monitor import SafetyMonitor
+    from robot_bridge.panda_model import load_panda
+    from robot_bridge.records import JointState
+    up = hand_observation(T, _est(status, bad), {"uwb": "ok"}, T, np.array([0.5, 0.5, 1.2]), CENTROID)
+    assert not np.isfinite(up.hand.p_m).all() and up.hand.status == str(status)
+    panda = load_panda()
+    dec, _sep = SafetyMonitor(panda).tick(T, up.hand, JointState(T, panda.q_ready, np.zeros(7), np.zeros(7)))
+    assert dec.scale == 0.0 and dec.reason == "hand_position_invalid"
