@@ -23,6 +23,9 @@ ANCHOR_ID = re.compile(r"^[A-Za-z0-9_-]+$")
 DEFAULT_RANGE_SD_M = 0.10  # LOS ranging sd before calibration (FACTS: 0.05-0.15 m)
 # A learned model matches a cell when every anchor is within this distance of the one it was trained for.
 ANCHOR_MATCH_TOLERANCE_M = 0.05
+# A robot base farther than this outside the cell ([room], or the anchors' extent) is a typo (a unit or a
+# frame), not a cell: the robot shares the anchors' room with the worker, whose hand the anchors must see.
+ROBOT_OUTSIDE_CELL_TOLERANCE_M = 5.0
 
 
 @dataclass(frozen=True)
@@ -178,6 +181,7 @@ def parse_cell(text: str, source: str = "<cell>") -> Cell:
     cell = Cell(name=name, anchors=anchors, barometer=barometer, robot=robot, room=room, devices=devices,
                 source=source)
     _check_geometry(cell, source)
+    _check_robot_inside(cell, source)
     return cell
 
 
@@ -190,6 +194,23 @@ def _check_geometry(cell: Cell, source: str) -> None:
     if singular[1] < 0.05 * max(singular[0], 1e-9) or horizontal[1] < 0.05 * max(horizontal[0], 1e-9):
         raise InputError("anchors are (nearly) collinear in the horizontal plane: they cannot localise a tag",
                          file=source, key="anchors")
+
+
+def _check_robot_inside(cell: Cell, source: str) -> None:
+    if cell.robot is None:
+        return
+    if cell.room is not None:
+        lo, hi = np.array(cell.room.min_m), np.array(cell.room.max_m)
+    else:
+        p = cell.positions_m()
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        lo[2], hi[2] = min(lo[2], 0.0), max(hi[2], 0.0)
+    base = np.array(cell.robot.base_position_m)
+    outside = float(np.max(np.maximum(lo - base, base - hi)))
+    if outside > ROBOT_OUTSIDE_CELL_TOLERANCE_M:
+        where = "the [room] box" if cell.room is not None else "the anchors' extent"
+        raise InputError(f"robot base {base.tolist()} is {outside:.2f} m outside {where}: check the units (m) and "
+                         "the frame", file=source, key="robot.base_position_m")
 
 
 class _Parser:

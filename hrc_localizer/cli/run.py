@@ -78,9 +78,10 @@ def run(args) -> int:
             raise InputError(f"--foxglove: {why}")
     try:
         params = RuntimeParams(max_bytes=args.max_bytes, scene_period_ns=0 if args.no_scene else RuntimeParams().scene_period_ns)
-        from hrc_localizer.runtime.devices import Outage
+        from hrc_localizer.runtime.devices import BASE_PORT, TAG_PORT, Outage
         for f in args.fault:
-            Outage.parse(f)
+            if Outage.parse(f).port not in (TAG_PORT, BASE_PORT):
+                raise ValueError(f"fault {f!r}: no simulated port {Outage.parse(f).port!r} (ports: {TAG_PORT}, {BASE_PORT})")
     except ValueError as exc:
         raise InputError(str(exc)) from None
     opts = RunOptions(scenario=args.scenario, seed=args.seed, method=args.method, duration_s=args.duration,

@@ -18,6 +18,7 @@ bytes) or, for a log-driven run, parsed sensor records (logged on `/sensors/*` a
 from __future__ import annotations
 
 import bisect
+import math
 import dataclasses
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -55,8 +56,8 @@ class Outage:
             start, end = float(a), float(b)
         except ValueError:
             raise ValueError(f"fault {text!r}: expected PORT:START_S-END_S, e.g. tag:5-7") from None
-        if not end > start >= 0:
-            raise ValueError(f"fault {text!r}: need 0 <= START < END")
+        if not (math.isfinite(end) and end > start >= 0):
+            raise ValueError(f"fault {text!r}: need 0 <= START < END, both finite (seconds)")
         return cls(port, int(round(start * 1e9)), int(round(end * 1e9)))
 
 
@@ -72,6 +73,10 @@ class SimulatedDevices:
         from firmware_io.parsers.tag_frame import BaseEncoder, TagEncoder
 
         self.configs = simulated_device_configs(anchor_ids)
+        ports = {c.name for c in self.configs}
+        for o in outages:
+            if o.port not in ports:
+                raise ValueError(f"fault on port {o.port!r}: the simulated ports are {', '.join(sorted(ports))}")
         amap = dict(self.configs[0].anchor_map)
         tag_enc, base_enc = TagEncoder(anchor_map=amap), BaseEncoder()
         epochs: dict[int, dict[str, object]] = {}

@@ -86,7 +86,7 @@ def scenario_inputs(opts: RunOptions) -> RunInputs:
     from hrc_localizer.scenario_bridge import to_cell_spec
 
     outages = tuple(Outage.parse(f) for f in opts.faults)
-    base_cell = load_cell(opts.cell or scenarios.default_cell_path())
+    base_cell = _cell_with_robot(opts, "a run") if opts.cell else load_cell(scenarios.default_cell_path())
     overrides = {} if opts.duration_s is None else {"duration_s": float(opts.duration_s)}
     sim = scenarios.simulate(opts.scenario, opts.seed, to_cell_spec(base_cell), **overrides)
     calibrated = base_cell.with_offsets({a: (off, sim.calibration_sd_m, sim.range_sd_m)

@@ -49,7 +49,9 @@ def cells(draw, name=printable_name):
         if baro in ("start", "both"):
             lines.append(f"start_height_m = {draw(st.floats(-5, 5))!r}")
     if draw(st.booleans()):
-        lines += ["[robot]", f"base_position_m = [{draw(coord)!r}, {draw(coord)!r}, 0.75]", "base_rpy_deg = [0.0, 0.0, -90.0]"]
+        # a robot inside the anchors' circle (a base far outside the cell is refused: test_bad_input)
+        rx, ry = cx + draw(st.floats(-0.5, 0.5)) * radius, cy + draw(st.floats(-0.5, 0.5)) * radius
+        lines += ["[robot]", f"base_position_m = [{rx!r}, {ry!r}, 0.75]", "base_rpy_deg = [0.0, 0.0, -90.0]"]
     if draw(st.booleans()):
         lines += ["[devices.uwb]", 'port = "/dev/ttyUSB0"', "baud = 921600", 'protocol = "nlink"']
     return "\n".join(lines) + "\n"
