@@ -3,7 +3,6 @@ Panda -- on the fixed-rate loop, everything recorded to MCAP (see docs/runtime.m
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from hrc_localizer.cli._common import note, positive
@@ -24,8 +23,6 @@ INTERFACES.md keys: violations, min_separation_m, scaled_fraction, stopped_fract
 deadline_misses, tick_p99_us, and more. `replay RUN.mcap --check` re-runs the recording.
 """
 
-SUMMARY_LINE_KEYS = ("violations", "min_separation_m", "scaled_fraction", "stopped_fraction", "task_time_ratio",
-                     "deadline_misses", "tick_p99_us", "estimate_rmse_m", "speedup_vs_realtime")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -57,6 +54,8 @@ def run(args) -> int:
     import scenarios
     from hrc_localizer.runtime.params import RuntimeParams
     from hrc_localizer.runtime.session import RunOptions, run as run_session
+    from hrc_localizer.runtime.health import health_warnings
+    from hrc_localizer.runtime.verdict import format_summary
 
     if args.live or args.log:
         which = "--live" if args.live else "--log"
@@ -97,15 +96,25 @@ def run(args) -> int:
         mode = "realtime" if args.realtime else "simulated (as fast as possible)"
         note(f"run {args.scenario} seed {args.seed}: {mode}")
 
+    since = [0]
+
     def progress(t_ns, trace):
-        note(f"  t = {t_ns / 1e9:5.1f} s  scale {trace.scale[-1]:.2f} ({trace.reason[-1]})")
+        """What the scale did since the previous line (the instantaneous value hides stops between lines)."""
+        window, since[0] = trace.scale[since[0]:], len(trace.scale)
+        n = max(len(window), 1)
+        stopped = sum(s <= 0.0 for s in window) / n
+        slowed = sum(0.0 < s < 1.0 for s in window) / n
+        note(f"  t = {t_ns / 1e9:6.1f} s  full speed {1 - stopped - slowed:6.1%}  slowed {slowed:6.1%}  "
+             f"stopped {stopped:6.1%}  now {trace.scale[-1]:.2f} ({trace.reason[-1]})")
+        for warning in health_warnings(trace.sensor_states):
+            note(f"  warning: {warning}")
 
     summary, parts = run_session(opts, note=note, progress=progress)
     plot = None
     if opts.plot:
         from hrc_localizer.runtime.incident import overview_plot
         plot = overview_plot(parts[0], Path(parts[0]).with_suffix(".png"))
-    print(json.dumps({k: summary.get(k) for k in SUMMARY_LINE_KEYS}, indent=1))
+    print(format_summary(summary))
     note(f"recording: {', '.join(str(p) for p in parts)}")
     if args.summary:
         note(f"summary:   {args.summary}")

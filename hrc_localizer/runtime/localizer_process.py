@@ -38,7 +38,8 @@ class LocalizerError(RuntimeError):
 class LocalizerTick:
     """What localizer tick j produced at loop time t_ns: the monitor's hand observation, the estimate,
     the messages to record (topic, log_time_ns, publish_time_ns, JSON bytes) in pipeline order, the truth
-    samples polled (t_ns, p_m) and the tick's duration (wall ns, where it ran)."""
+    samples polled (t_ns, p_m), the tick's duration (wall ns, where it ran) and the watchdog's state per
+    sensor stream."""
 
     j: int
     t_ns: int
@@ -47,6 +48,7 @@ class LocalizerTick:
     messages: list
     truth: list
     duration_ns: int
+    sensors: dict
 
 
 class _Runner:
@@ -95,7 +97,8 @@ class _Runner:
             truth.append((s.t_ns, s.p_m))
         stage.tick(now)
         messages, self._messages = self._messages, []
-        return LocalizerTick(j, now, stage.hand, stage.estimate, messages, truth, time.perf_counter_ns() - w0)
+        return LocalizerTick(j, now, stage.hand, stage.estimate, messages, truth, time.perf_counter_ns() - w0,
+                             {s.sensor: s.state for s in stage.statuses})
 
 
 def _with_loop_counts(res: LocalizerTick, misses: dict, late: dict) -> LocalizerTick:

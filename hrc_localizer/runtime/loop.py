@@ -48,6 +48,7 @@ class LoopTrace:
     est_status: list[str] = field(default_factory=list)
     truth_t_ns: list[int] = field(default_factory=list)
     truth_p: list[tuple] = field(default_factory=list)
+    sensor_states: list[dict] = field(default_factory=list)  # per localizer tick: stream -> watchdog state
     sep_d: list[float] = field(default_factory=list)
     sep_sp: list[float] = field(default_factory=list)
     localizer_tick_ns: list[int] = field(default_factory=list)
@@ -196,4 +197,5 @@ class CellLoop:
         tr.est_p.append(e.p_m)
         tr.est_cov.append(e.cov_m2)
         tr.est_status.append(res.hand.status)
+        tr.sensor_states.append(res.sensors)
         self.view.hand, self.view.estimate = res.hand, e
