@@ -45,14 +45,15 @@ class Stubs:
         class Loc:
             hand = SimpleNamespace(status="ok")
             estimate = SimpleNamespace(p_m=np.zeros(3), cov_m2=np.eye(3))
+            statuses = ()
 
-            def source_status(self, st):
+            def source_status(self, t, st):
                 pass
 
             def capture(self, t, cap):
                 pass
 
-            def tick(self, t, misses=None, late=None):
+            def tick(self, t):
                 stub.localizer_t.append(t)
 
         self.mon, self.loc = Mon(), Loc()
