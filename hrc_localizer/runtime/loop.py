@@ -51,6 +51,8 @@ class LoopTrace:
     sensor_states: list[dict] = field(default_factory=list)  # per localizer tick: stream -> watchdog state
     sep_d: list[float] = field(default_factory=list)
     sep_sp: list[float] = field(default_factory=list)
+    sep_zd: list[float] = field(default_factory=list)      # per monitor tick: Z_d the monitor used (m)
+    hand_index: list[int] = field(default_factory=list)    # per monitor tick: the estimate it judged (-1: none)
     localizer_tick_ns: list[int] = field(default_factory=list)
     monitor_tick_ns: list[int] = field(default_factory=list)
     scene_ns: list[int] = field(default_factory=list)
@@ -157,6 +159,8 @@ class CellLoop:
             tr.ddq.append(js.ddq_radps2)
             tr.sep_d.append(sep.distance_m)
             tr.sep_sp.append(sep.protective_distance_m)
+            tr.sep_zd.append(sep.z_d_m)
+            tr.hand_index.append(len(tr.est_t_ns) - 1)
 
             # --- 20 Hz localisation tick (runs beside the loop; the result is taken at a later tick) --------
             j = (deadline - phase) // L

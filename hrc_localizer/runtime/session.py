@@ -226,6 +226,7 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
         summarize_run: bool = True) -> tuple[dict, list[Path]]:
     """Run one scenario (or, with `opts.live`, the cell's devices) end to end. Returns (summary, recording
     parts). `progress(t_ns, trace)` is called every 10 s of loop time; `trace_out` receives the loop trace."""
+    from hrc_localizer.runtime.coverage import zd_coverage
     from hrc_localizer.runtime.health import health_warnings, sensor_health
     from hrc_localizer.runtime.programs import nominal_cycle_s
     from hrc_localizer.runtime.summary import summarize
@@ -252,6 +253,7 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     summary = summarize(trace, panda=parts.panda, monitor=parts.stage.monitor, program=parts.program,
                         nominal_cycle_s=nominal, scripted=not spec.apply_scale, meta=meta,
                         robot_faults=len(robot.faults))
+    summary.update(zd_coverage(trace))
     summary["sensor_health"] = sensor_health(trace.sensor_states)
     summary["warnings"] = health_warnings(trace.sensor_states)
     if opts.summary:
