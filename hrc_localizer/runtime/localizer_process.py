@@ -52,13 +52,14 @@ class LocalizerTick:
 
 
 class _Runner:
-    """One localizer tick: poll the devices, feed the stage, tick it; collects what the stage emits."""
+    """One localizer tick: poll the devices, feed the stage, tick it; collects what the stage emits
+    (nothing when `record` is False: a headless run keeps no messages)."""
 
-    def __init__(self, devices, make_stage) -> None:
+    def __init__(self, devices, make_stage, record: bool = True) -> None:
         self.devices = devices
         self._started = False
         self._messages: list = []
-        self.stage = make_stage(self._emit)
+        self.stage = make_stage(self._emit if record else _discard)
 
     def start(self, origin_ns: int) -> None:
         """The loop starts: devices not yet open (`LiveDeviceSpec`) open on its time base (loop time 0 =
@@ -101,6 +102,10 @@ class _Runner:
                              {s.sensor: s.state for s in stage.statuses})
 
 
+def _discard(topic: str, log_time_ns: int, publish_time_ns: int, msg) -> None:
+    pass
+
+
 def _with_loop_counts(res: LocalizerTick, misses: dict, late: dict) -> LocalizerTick:
     """The loop's deadline counts at the request go into the tick's /runtime/status (a dict: the recorder
     encodes it)."""
@@ -111,10 +116,11 @@ def _with_loop_counts(res: LocalizerTick, misses: dict, late: dict) -> Localizer
 
 
 class InlineLocalizer:
-    """The localizer in the loop's thread. `make_stage(emit)` builds the stage (a `LocalizerStage`)."""
+    """The localizer in the loop's thread. `make_stage(emit)` builds the stage (a `LocalizerStage`);
+    `record` False drops its messages (headless runs)."""
 
-    def __init__(self, devices, make_stage) -> None:
-        self._runner = _Runner(devices, make_stage)
+    def __init__(self, devices, make_stage, record: bool = True) -> None:
+        self._runner = _Runner(devices, make_stage, record)
         self._done: deque[LocalizerTick] = deque()
 
     @property

@@ -10,8 +10,8 @@ metadata the recording holds).
       monitor, ssm     robot_bridge's `MonitorParams` and ISO/TS 15066 `SsmParams`
       program          the robot program (`programs.Program`: a waypoint cycle or the scenario's script)
       runtime          `RuntimeParams` (rates, phases, staleness limits, recording)
-      scenario, seed, mode, duration_s, faults, command: what was asked for (provenance; replay does not
-                       need them to rebuild the pipeline)
+      scenario, seed, overrides_json, mode, duration_s, faults, command: what was asked for (provenance,
+                       enough to make the run again; replay does not need them to rebuild the pipeline)
 
 Metadata records (MCAP metadata: name -> {key: string}): `cell` {toml}, `run_spec` {version, json}. A
 recording whose spec version this code does not know is refused with a clear error, never guessed at.
@@ -87,6 +87,7 @@ class RunSpec:
     mode: str = "simulated"
     duration_s: float = 0.0
     faults: tuple[str, ...] = ()
+    overrides_json: str = "{}"
     command: tuple[str, ...] = ()
     record_streams: tuple[str, ...] = ()
     version: int = RUN_SPEC_VERSION
@@ -112,7 +113,7 @@ class RunSpec:
             "devices": [_device_dict(c) for c in self.devices], "program": _program_dict(self.program),
             "monitor": dataclasses.asdict(self.monitor), "ssm": dataclasses.asdict(self.ssm),
             "runtime": self.runtime.to_dict(), "scenario": self.scenario, "seed": self.seed, "mode": self.mode,
-            "duration_s": self.duration_s, "faults": list(self.faults), "command": list(self.command),
+            "duration_s": self.duration_s, "faults": list(self.faults), "overrides_json": self.overrides_json, "command": list(self.command),
             "record_streams": list(self.record_streams)})
 
     def to_metadata(self) -> dict[str, dict[str, str]]:
@@ -143,7 +144,7 @@ class RunSpec:
                 ssm=SsmParams(**_fields(SsmParams, d["ssm"], "ssm")),
                 runtime=RuntimeParams(**_fields(RuntimeParams, d["runtime"], "runtime")),
                 scenario=d["scenario"], seed=d["seed"], mode=d["mode"], duration_s=float(d["duration_s"]),
-                faults=tuple(d["faults"]), command=tuple(d["command"]), record_streams=tuple(d["record_streams"]),
+                faults=tuple(d["faults"]), overrides_json=d["overrides_json"], command=tuple(d["command"]), record_streams=tuple(d["record_streams"]),
                 version=int(d["version"]))
         except InputError as exc:
             raise InputError(exc.problem, file=source) from None

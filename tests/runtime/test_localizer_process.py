@@ -10,7 +10,7 @@ import pytest
 
 from hrc_localizer.runtime import compose
 from hrc_localizer.runtime.localizer_process import InlineLocalizer, LocalizerError, LocalizerProcess
-from hrc_localizer.runtime.session import RunOptions, scenario_inputs
+from hrc_localizer.runtime.inputs import RunOptions, scenario_inputs
 
 PERIOD, PHASE = 50_000_000, 5_000_000
 ZERO = ({"monitor": 0, "localizer": 0}, {"monitor": 0})
