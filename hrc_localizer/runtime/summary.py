@@ -7,6 +7,9 @@ Contract keys:
                       (Z_d = 0: v_h (T_r + T_s) + v_r T_r + S_s + C + Z_r). A robot at rest cannot violate SSM.
                       null for the arm scenarios (the tag rides on the robot: there is no human).
     min_separation_m  minimum true hand-sphere-to-capsule distance over the run (null for arm scenarios)
+    contacts          monitor ticks with the robot moving and the true hand sphere touching a capsule (<= 0 m)
+    min_margin_m      smallest true distance minus the true S_p (Z_d = 0) over ticks with the robot moving
+                      within 2.5 m of the hand: negative = a violation; null when the arm never moved there
     scaled_fraction   fraction of monitor ticks with 0 < scale < 1
     stopped_fraction  fraction of monitor ticks with scale == 0
     task_time_ratio   time to complete the robot's work with the human present / without: (end time of
@@ -50,20 +53,24 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) 
     stops = StopPlanner(panda)
     hand, inside = _interp_truth(t_ns, truth_t, truth_p)
     moving = np.abs(dq).max(axis=1) > MOVING_RADPS
-    d_min, n_viol, first = math.inf, 0, None
+    d_min, n_viol, first, margin, contacts = math.inf, 0, None, math.inf, 0
     worst = None
     for i in np.flatnonzero(inside):
         c = query.compute(q[i], hand[i])
         d = c.distance_m
         if d < d_min:
             d_min = d
-        if not moving[i] or d >= BOUND_M:
+        if not moving[i]:
+            continue
+        contacts += d <= 0.0
+        if d >= BOUND_M:
             continue
         stop = stops.simulate(q[i], dq[i], ddq[i])
         v_r = float(c.approach_row @ dq[i])
         s_s = max(0.0, float(c.approach_row @ stop.travel_rad)) if stop.ok else 0.0
         t_s = stop.duration_s if stop.ok else 0.5
         s_p = protective_distance_m(v_r, t_s, s_s, 0.0, ssm)
+        margin = min(margin, d - s_p)
         if d < s_p:
             n_viol += 1
             if first is None:
@@ -73,6 +80,7 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) 
     return {"violations": n_viol, "min_separation_m": None if not math.isfinite(d_min) else float(d_min),
             "first_violation_t_s": None if first is None else first / 1e9,
             "worst_violation": None if worst is None else {"t_s": worst[0] / 1e9, "shortfall_m": worst[1]},
+            "contacts": contacts, "min_margin_m": None if not math.isfinite(margin) else float(margin),
             "moving_fraction": float(moving.mean()) if len(moving) else 0.0}
 
 

@@ -1,0 +1,137 @@
+"""DIR/report.md and its plots: per scenario and method, violations with the 95 % Clopper-Pearson upper bound
+on the per-run violation probability, contacts, the minimum true separation and the margin to S_p, Z_d
+coverage, stop and slow fractions, stops, task time; the recommended estimator beside wls."""
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from hrc_localizer.campaign.stats import clopper_pearson_upper
+
+CONFIDENCE = 0.95
+
+
+def _mean(rows, key):
+    v = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.mean(v)) if v else None
+
+
+def _pooled_zd(rows) -> float | None:
+    n = sum(r.get("zd_ticks") or 0 for r in rows)
+    if not n:
+        return None
+    return sum((r.get("zd_outside_fraction") or 0.0) * (r.get("zd_ticks") or 0) for r in rows) / n
+
+
+def group_stats(rows: list[dict]) -> dict:
+    """The numbers of one (scenario, method) group."""
+    n = len(rows)
+    viol = sum(1 for r in rows if (r.get("violations") or 0) > 0)
+    contact = sum(1 for r in rows if (r.get("contacts") or 0) > 0)
+    sep = np.array([r["min_separation_m"] for r in rows if r.get("min_separation_m") is not None])
+    margin = np.array([r["min_margin_m"] for r in rows if r.get("min_margin_m") is not None])
+    return {
+        "runs": n, "runs_with_violation": viol, "violation_upper_95": clopper_pearson_upper(viol, n, CONFIDENCE),
+        "runs_with_contact": contact, "contact_upper_95": clopper_pearson_upper(contact, n, CONFIDENCE),
+        "min_separation_m": {"min": float(sep.min()) if len(sep) else None,
+                             "p5": float(np.percentile(sep, 5)) if len(sep) else None,
+                             "median": float(np.median(sep)) if len(sep) else None},
+        "min_margin_m": {"min": float(margin.min()) if len(margin) else None,
+                         "p5": float(np.percentile(margin, 5)) if len(margin) else None},
+        "zd_outside_fraction": _pooled_zd(rows),
+        "scaled_fraction": _mean(rows, "scaled_fraction"), "stopped_fraction": _mean(rows, "stopped_fraction"),
+        "stops": _mean(rows, "stops"), "nuisance_stops": _mean(rows, "nuisance_stops"),
+        "task_time_ratio": _mean(rows, "task_time_ratio"), "estimate_rmse_m": _mean(rows, "estimate_rmse_m"),
+        "robot_faults": sum(r.get("robot_faults") or 0 for r in rows),
+    }
+
+
+def grouped(rows: list[dict]) -> dict[tuple[str, str], list[dict]]:
+    out: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for r in rows:
+        out[(r["scenario"], r["requested"])].append(r)
+    return dict(sorted(out.items()))
+
+
+def _f(v, fmt="{:.3f}"):
+    return "-" if v is None else fmt.format(v)
+
+
+def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
+    """report.md (and plots when matplotlib is there); returns its path."""
+    d = Path(directory)
+    groups = {k: group_stats(v) for k, v in grouped(rows).items()}
+    lines = ["# Safety campaign", "",
+             f"{len(rows)} runs ({info.get('description', '')}). A **violation** is a monitor tick at which the "
+             "robot moves (max |dq| > 1e-3 rad/s) while the TRUE hand (simulator truth) is closer to the robot's "
+             "TRUE capsules than the protective separation S_p for the robot's actual state with no position "
+             "uncertainty; a **contact** is a moving tick with the true hand sphere touching a capsule. "
+             f"Bounds: one-sided {CONFIDENCE:.0%} Clopper-Pearson upper bound on the per-run probability.", "",
+             "| scenario | method | runs | runs with violation | P(violation) <= | contacts | min sep. min / p5 (m) "
+             "| margin to S_p min / p5 (m) | Z_d outside | slowed | stopped | stops | nuisance stops "
+             "| task time ratio | RMSE (m) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (scn, method), g in groups.items():
+        lines.append(
+            f"| {scn} | {method} | {g['runs']} | {g['runs_with_violation']} | {g['violation_upper_95']:.2e} "
+            f"| {g['runs_with_contact']} | {_f(g['min_separation_m']['min'])} / {_f(g['min_separation_m']['p5'])} "
+            f"| {_f(g['min_margin_m']['min'])} / {_f(g['min_margin_m']['p5'])} "
+            f"| {_f(g['zd_outside_fraction'], '{:.3%}')} | {_f(g['scaled_fraction'], '{:.1%}')} "
+            f"| {_f(g['stopped_fraction'], '{:.1%}')} | {_f(g['stops'], '{:.1f}')} | {_f(g['nuisance_stops'], '{:.1f}')} "
+            f"| {_f(g['task_time_ratio'], '{:.2f}')} | {_f(g['estimate_rmse_m'])} |")
+    lines += ["", _side_by_side(groups), "", "## How it ran", ""]
+    lines += [f"- {k}: {v}" for k, v in info.items()]
+    plots = _plots(d, rows)
+    if plots:
+        lines += ["", "## Distributions", ""] + [f"![{p.stem}]({p.name})" for p in plots]
+    path = d / "report.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _side_by_side(groups: dict) -> str:
+    """Recommended vs wls on the same worlds: better localisation should buy productivity."""
+    out = ["## Recommended vs wls (same worlds)", "",
+           "| scenario | task time ratio recommended / wls | stopped recommended / wls | P(violation) <= recommended / wls |",
+           "|---|---|---|---|"]
+    for scn in sorted({s for s, _m in groups}):
+        r, w = groups.get((scn, "recommended")), groups.get((scn, "wls"))
+        if r is None or w is None:
+            continue
+        out.append(f"| {scn} | {_f(r['task_time_ratio'], '{:.2f}')} / {_f(w['task_time_ratio'], '{:.2f}')} "
+                   f"| {_f(r['stopped_fraction'], '{:.1%}')} / {_f(w['stopped_fraction'], '{:.1%}')} "
+                   f"| {r['violation_upper_95']:.1e} / {w['violation_upper_95']:.1e} |")
+    return "\n".join(out) if len(out) > 4 else ""
+
+
+def _plots(d: Path, rows: list[dict]) -> list[Path]:
+    """CDFs of the minimum true separation and of the margin to S_p, per scenario and method."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    out = []
+    for key, title in (("min_separation_m", "minimum true hand-robot separation (m)"),
+                       ("min_margin_m", "smallest true margin to S_p (m; < 0 = violation)")):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for (scn, method), rs in grouped(rows).items():
+            v = np.sort([r[key] for r in rs if r.get(key) is not None])
+            if len(v):
+                ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=f"{scn} {method}")
+        if key == "min_margin_m":
+            ax.axvline(0.0, color="red", lw=1)
+        ax.set_xlabel(title)
+        ax.set_ylabel("fraction of runs")
+        ax.set_title(f"CDF over runs: {title}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        p = d / f"{key}_cdf.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        out.append(p)
+    return out

@@ -1,0 +1,119 @@
+"""`campaign`: a Monte-Carlo safety campaign of randomised headless runs on Dask (docs/campaign.md)."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from hrc_localizer.cli._common import note, positive
+from hrc_localizer.errors import InputError
+
+COMMAND = "campaign"
+HELP = "Monte-Carlo safety campaign: randomised runs on Dask, violation bounds, report, worst runs recorded"
+DESCRIPTION = HELP + """
+
+Each run draws its world (worker start and timing, approach speed and direction, NLOS bursts, dropouts,
+anchor failures, barometer drift) from the scenario's documented distributions, seeded per run: run i of a
+scenario meets the same world with every --method. Runs are headless (no recording, the localizer inline,
+otherwise the code of `run`) and execute on Dask: a LocalCluster of --workers processes here, or an
+existing cluster with --scheduler tcp://HOST:8786 (start one with `dask scheduler` and, on each machine with
+hrc-localizer installed, `dask worker tcp://HOST:8786 --nthreads 1`). Results are appended per run to
+DIR/runs.jsonl: running the same command again resumes. DIR/report.md gives, per scenario and method,
+violations with the 95 % Clopper-Pearson upper bound, separations and margins, Z_d coverage, stops and task
+time; the K runs with the smallest true margin are re-run with a full recording into DIR/worst/ (open them
+with `hrc-localizer replay`).
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--scenarios", required=True, help="comma-separated scenario names (see `simulate --list`)")
+    p.add_argument("--runs", type=int, required=True, help="runs per scenario (and per method)")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--method", action="append", default=None, metavar="M",
+                   help="estimator(s) to compare, repeatable (default: recommended and wls)")
+    p.add_argument("--duration", type=positive, help="seconds per run (default: the scenario's own)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per CPU)")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--worst", type=int, default=3, help="re-run this many worst runs with a recording (default 3)")
+    p.add_argument("--out", required=True, help="campaign directory (runs.jsonl, report.md, worst/)")
+
+
+def _progress(done: int, total: int, elapsed_s: float) -> None:
+    rate = done / elapsed_s if elapsed_s > 0 else 0.0
+    eta = (total - done) / rate if rate > 0 else float("nan")
+    end = "\n" if done == total else ""
+    print(f"\r  {done}/{total} runs  {rate:.2f} runs/s  ETA {eta:5.0f} s", end=end, file=sys.stderr, flush=True)
+
+
+def _validate(args) -> tuple[list[str], list[str]]:
+    import scenarios
+    from hrc_localizer.methods import METHODS
+    names = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    if not names:
+        raise InputError("--scenarios names no scenario")
+    unknown = [s for s in names if s not in scenarios.list_scenarios()]
+    if unknown:
+        raise InputError(f"unknown scenario(s) {', '.join(unknown)} (known: {', '.join(scenarios.list_scenarios())})")
+    methods = args.method or ["recommended", "wls"]
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise InputError(f"unknown method(s) {', '.join(bad)} (choose from {', '.join(METHODS)})")
+    if args.runs <= 0:
+        raise InputError(f"--runs must be positive, got {args.runs}")
+    if args.workers is not None and args.workers <= 0:
+        raise InputError(f"--workers must be positive, got {args.workers}")
+    if args.worst < 0:
+        raise InputError(f"--worst must be >= 0, got {args.worst}")
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise InputError("campaigns run on Dask: pip install 'hrc-localizer[campaign]'") from None
+    return names, list(dict.fromkeys(methods))
+
+
+def record_worst(rows: list[dict], k: int, directory: Path) -> list[Path]:
+    """Re-run the k runs with the smallest true margin to S_p (violations first) with a full recording."""
+    from hrc_localizer.runtime.inputs import RunOptions
+    from hrc_localizer.runtime.session import run as run_session
+    ranked = sorted((r for r in rows if r.get("min_margin_m") is not None), key=lambda r: r["min_margin_m"])[:k]
+    out = []
+    for r in ranked:
+        path = directory / (r["run_id"].replace("/", "-") + ".mcap")
+        method = None if r["requested"] == "recommended" else r["requested"]
+        run_session(RunOptions(scenario=r["scenario"], seed=r["run_seed"], method=method, overrides=r["overrides"],
+                               duration_s=r.get("duration_s"), out=str(path), summary=str(path.with_suffix(".json")),
+                               plot=False), note=lambda *_: None)
+        out.append(path)
+    return out
+
+
+def run(args) -> int:
+    from hrc_localizer.campaign.execute import run_tasks
+    from hrc_localizer.campaign.plan import plan
+    from hrc_localizer.campaign.report import write_report
+    from hrc_localizer.campaign.results import ResultStore
+
+    names, methods = _validate(args)
+    out = Path(args.out)
+    store = ResultStore(out)
+    tasks = plan(names, args.runs, args.seed, methods, args.duration)
+    where = args.scheduler or f"a local cluster of {args.workers or 'one worker per CPU'}"
+    note(f"campaign: {len(tasks)} runs ({args.runs} x {len(names)} scenarios x {len(methods)} methods) on {where}")
+    stats = run_tasks(tasks, store, workers=args.workers, scheduler=args.scheduler, progress=_progress)
+    wanted = {t.run_id for t in tasks}
+    rows = [r for r in store.finished() if r["run_id"] in wanted]
+    note(f"ran {stats['ran']} (resumed past {stats['skipped']}), {stats['failed']} failed, "
+         f"{stats['wall_s']:.0f} s")
+    worst = record_worst(rows, args.worst, out / "worst") if args.worst else []
+    sim_s = sum(r.get("duration_s") or 0.0 for r in rows)
+    info = {"description": f"scenarios {', '.join(names)}; methods {', '.join(methods)}; seed {args.seed}",
+            "runs finished": len(rows), "runs failed": len(store.failures()),
+            "wall time of this invocation (s)": round(stats["wall_s"], 1),
+            "simulated time (s)": round(sim_s, 1), "executor": where,
+            "worst runs recorded": ", ".join(str(p.relative_to(out)) for p in worst) or "none"}
+    report = write_report(out, rows, info)
+    note(f"report: {report}")
+    for r in store.failures()[:5]:
+        note(f"failed: {r['run_id']}: {r['error']}")
+    print(json.dumps({"runs": len(rows), "failed": len(store.failures()), "report": str(report)}))
+    return 0

@@ -1,0 +1,60 @@
+"""Campaigns: per-run results on a Dask LocalCluster of two worker processes are identical to the same runs
+made one by one; an interrupted campaign resumes; the bounds are the exact binomial ones."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hrc_localizer.campaign.plan import plan, run_seed
+from hrc_localizer.campaign.results import ResultStore
+from hrc_localizer.campaign.stats import clopper_pearson_upper
+
+pytest.importorskip("distributed")
+TIMING = ("wall_s",)
+
+
+def _deterministic(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k not in TIMING}
+
+
+@pytest.fixture(scope="module")
+def tasks():
+    return plan(["task2", "task1"], runs=2, campaign_seed=7, methods=["wls"], duration_s=2.0)
+
+
+def test_every_method_meets_the_same_world_and_seeds_differ_per_run():
+    t = plan(["task2"], runs=2, campaign_seed=7, methods=["recommended", "wls"])
+    assert [x.run_seed for x in t] == [t[0].run_seed] * 2 + [t[2].run_seed] * 2 and t[0].run_seed != t[2].run_seed
+    assert run_seed(7, "task2", 0) == run_seed(7, "task2", 0) != run_seed(8, "task2", 0)
+
+
+def test_a_campaign_on_two_dask_workers_equals_the_runs_one_by_one(tasks, tmp_path):
+    from hrc_localizer.campaign.execute import run_tasks
+    from hrc_localizer.campaign.worker import execute
+    store = ResultStore(tmp_path)
+    stats = run_tasks(tasks, store, workers=2)
+    assert stats["ran"] == len(tasks) and stats["failed"] == 0
+    on_dask = {r["run_id"]: _deterministic(r) for r in store.finished()}
+    one_by_one = {t.run_id: _deterministic(execute(t)) for t in tasks}
+    assert on_dask == one_by_one
+    # resuming runs nothing again
+    assert run_tasks(tasks, store, workers=2)["ran"] == 0
+
+
+def test_a_line_cut_by_an_interruption_is_dropped_and_the_rest_kept(tmp_path):
+    store = ResultStore(tmp_path)
+    store.append({"run_id": "a", "x": 1})
+    with store.path.open("a") as f:
+        f.write('{"run_id": "b", "x"')  # the process died here
+    store = ResultStore(tmp_path)
+    store.append({"run_id": "c", "x": 3})
+    assert [r["run_id"] for r in store.finished()] == ["a", "c"]
+    assert all(json.loads(line) for line in store.path.read_text().splitlines())
+
+
+def test_clopper_pearson_upper_bounds():
+    assert clopper_pearson_upper(0, 10_000) == pytest.approx(1 - 0.05 ** (1 / 10_000), rel=1e-9)
+    assert clopper_pearson_upper(0, 10_000) < 3e-4
+    assert clopper_pearson_upper(3, 10) == pytest.approx(0.6066, abs=1e-3)   # tables: 0.6065
+    assert clopper_pearson_upper(10, 10) == 1.0
