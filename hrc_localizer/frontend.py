@@ -6,7 +6,6 @@ the height fusion, and the raw referenced barometer heights and IMU samples that
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -46,14 +45,25 @@ class FrontendParams:
     height: HeightParams = field(default_factory=HeightParams)
 
 
+def max_plausible_range_m(cell: Cell, margin_m: float = FrontendParams.max_range_margin_m) -> float:
+    """The longest physically possible range in `cell` (m): the anchor-cloud diameter plus `margin_m` (a tag
+    can stand a little outside the anchors, not farther)."""
+    pos = cell.positions_m()
+    return float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1))) + margin_m
+
+
+def plausible_range(raw_m, max_range_m: float):
+    """True where a raw range (m, a float or an array) is physically possible: 0 < r < `max_range_m`.
+    NaN and infinities compare false, so they are impossible too."""
+    return (raw_m > 0.0) & (raw_m < max_range_m)
+
+
 class Frontend:
     def __init__(self, cell: Cell, params: FrontendParams = FrontendParams(), use_base_baro: bool = True) -> None:
         self.cell = cell
         self.p = params
         self._anchor = {a.id: a for a in cell.anchors}
-        pos = cell.positions_m()
-        diameter = float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1)))
-        self._max_range_m = diameter + params.max_range_margin_m
+        self._max_range_m = max_plausible_range_m(cell, params.max_range_margin_m)
         self.height = HeightFusion(cell.barometer.base_height_m, cell.barometer.start_height_m,
                                    params.height, use_base=use_base_baro)
         self._latest: dict[str, RangeObs] = {}
@@ -69,7 +79,7 @@ class Frontend:
                 anchor = self._anchor.get(anchor_id)
                 if anchor is None:
                     continue
-                if not (0.0 < raw < self._max_range_m) or not math.isfinite(raw):
+                if not plausible_range(raw, self._max_range_m):
                     self._rejected += 1
                     continue
                 obs = RangeObs(r.t_ns, anchor_id, raw - anchor.range_offset_m, anchor.range_sd_m)

@@ -39,3 +39,14 @@ def positive(value: str) -> float:
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"{value!r} must be a positive number")
     return v
+
+
+def output_path(value: str, what: str = "output file") -> Path:
+    """`value` as a path a file can be written to, checked before any work starts: its directory exists and
+    it is not itself a directory (InputError otherwise)."""
+    path = Path(value)
+    if path.is_dir():
+        raise InputError(f"is a directory, not a {what}", file=path)
+    if not path.parent.is_dir():
+        raise InputError(f"cannot write the {what}: directory {path.parent} does not exist", file=path)
+    return path

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from firmware_io.records import TruthSample
-from hrc_localizer.calibrate import calibrate
+from hrc_localizer.calibrate import calibrate, calibrated_cell
 from hrc_localizer.cell import load_cell
 from hrc_localizer.cli._common import note
 from hrc_localizer.estimators import ESTIMATORS
@@ -58,7 +58,7 @@ def run(args) -> int:
         log = read_sensor_log(log_path, cell)
         if len(log.truth()[0]) and not any(a.range_offset_sd_m is not None for a in cell.anchors):
             cals = calibrate(log, cell)
-            cell = cell.with_offsets({c.anchor_id: (c.offset_m, c.offset_sd_m, c.range_sd_m) for c in cals})
+            cell = calibrated_cell(cell, cals)
         truth_t, truth_p = log.truth()
         records = [r for r in log.records if not isinstance(r, TruthSample)]
         print(f"\n{name}: {len(records)} sensor records, anchors {', '.join(log.anchor_ids)}")
