@@ -1,7 +1,8 @@
 """The CSV sensor log (INTERFACES.md section 2) <-> a time-ordered stream of firmware_io records.
 
 Reading validates every row and raises `InputError` naming the file, the line and the column. Range
-columns of anchors that are not in the cell are ignored and listed in `SensorLog.ignored_columns`.
+columns of anchors that are not in the cell are ignored and listed in `SensorLog.ignored_columns`. A UTF-8
+byte-order mark (spreadsheet exports write one) is skipped.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ QUAT = ("quat_w", "quat_x", "quat_y", "quat_z")
 TRUTH = ("true_x_m", "true_y_m", "true_z_m")
 FIXED_COLUMNS = {"t_s", "p_tag_pa", "p_base_pa", "temp_tag_c", "temp_base_c", *ACC, *GYRO, *QUAT, *TRUTH}
 GROUPS = {"acc": ACC, "gyro": GYRO, "quat": QUAT, "true": TRUTH}
+MAX_ABS_TIME_S = 9.2e9  # times are int64 nanoseconds: +-9.22e9 s (292 years) is all they can hold
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,7 +50,10 @@ class SensorLog:
         return [r for r in self.records if not isinstance(r, TruthSample)]
 
 
-def _to_ns(t_s: float) -> int:
+def seconds_to_ns(t_s: float) -> int:
+    """A time in seconds as int nanoseconds; ValueError beyond +-`MAX_ABS_TIME_S`."""
+    if not abs(t_s) <= MAX_ABS_TIME_S:
+        raise ValueError(f"time {t_s!r} s is beyond +-{MAX_ABS_TIME_S:.3g} s (int64 nanoseconds)")
     return int(round(t_s * 1e9))
 
 
@@ -57,9 +62,11 @@ def read_sensor_log(path: str | Path, cell: Cell | None = None, require_ranges: 
     and a log without ranges for the cell's anchors is rejected."""
     path = Path(path)
     try:
-        f = path.open(newline="", encoding="utf-8")
+        f = path.open(newline="", encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError("no such sensor log", file=path) from None
+    except IsADirectoryError:
+        raise InputError("is a directory, not a sensor log", file=path) from None
     with f:
         try:
             return _parse(path, f, cell, require_ranges)
@@ -139,7 +146,10 @@ def _parse(path: Path, f, cell: Cell | None, require_ranges: bool) -> SensorLog:
         if t_s < last_t:
             raise InputError(f"time goes backwards ({t_s} after {last_t})", file=path, line=line_no, column="t_s")
         last_t = t_s
-        t_ns = _to_ns(t_s)
+        try:
+            t_ns = seconds_to_ns(t_s)
+        except ValueError as exc:
+            raise InputError(str(exc), file=path, line=line_no, column="t_s") from None
 
         ranges, rssi = {}, {}
         for a, ri, si in range_cols:

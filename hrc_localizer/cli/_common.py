@@ -15,15 +15,43 @@ def note(message: str) -> None:
     print(message, file=sys.stderr)
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def is_mcap(path: str | Path) -> bool:
+    """True when the file starts with the MCAP magic; InputError when it is named .mcap but does not."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            magic = f.read(len(MCAP_MAGIC))
+    except (FileNotFoundError, IsADirectoryError):
+        return False  # the reader that follows names the problem
+    if magic == MCAP_MAGIC:
+        return True
+    if path.suffix.lower() == ".mcap":
+        raise InputError("not an MCAP recording (the file does not start with the MCAP magic bytes)", file=path)
+    return False
+
+
+def read_recording(path: Path, cell: Cell) -> SensorLog:
+    """An MCAP recording as a sensor log, every chunk CRC-checked; what could not be read is said on stderr."""
+    try:
+        from hrc_localizer.runtime.recording import RecordingInfo, read_recording_as_log, recording_loss
+    except ImportError:
+        raise InputError("reading MCAP recordings needs the runtime (not installed in this build)", file=path) from None
+    info = RecordingInfo()
+    log = read_recording_as_log(path, cell, info=info, validate_crcs=True)
+    loss = recording_loss(info)
+    if loss:
+        note(f"warning: {path}: {loss}")
+    return log
+
+
 def load_inputs(log_path: str, cell_path: str) -> tuple[Cell, SensorLog]:
     cell = load_cell(cell_path)
     path = Path(log_path)
-    if path.suffix.lower() == ".mcap":
-        try:
-            from hrc_localizer.runtime.recording import read_recording_as_log
-        except ImportError:
-            raise InputError("reading MCAP recordings needs the runtime (not installed in this build)", file=path) from None
-        return cell, read_recording_as_log(path, cell)
+    if is_mcap(path):
+        return cell, read_recording(path, cell)
     log = read_sensor_log(path, cell)
     if log.ignored_columns:
         note(f"note: {path}: ignoring columns of anchors not in {cell_path}: {', '.join(log.ignored_columns)}")
@@ -38,6 +66,27 @@ def positive(value: str) -> float:
         raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"{value!r} must be a positive number")
+    return v
+
+
+def within(lo: float, hi: float):
+    """argparse type: a number in [lo, hi]."""
+    def parse(value: str) -> float:
+        v = positive(value)
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{value!r} must be between {lo:g} and {hi:g}")
+        return v
+    return parse
+
+
+def positive_int(value: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        v = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{value!r} must be at least 1")
     return v
 
 

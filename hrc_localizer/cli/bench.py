@@ -4,11 +4,10 @@ from __future__ import annotations
 import importlib
 import json
 import platform
-from pathlib import Path
 
 import numpy as np
 
-from hrc_localizer.cli._common import note
+from hrc_localizer.cli._common import note, output_path, positive_int
 
 COMMAND = "bench"
 HELP = "time every stage of the 20 Hz localisation tick and the 1 kHz safety tick (median, p99, max in us)"
@@ -37,7 +36,7 @@ RATIOS = [("wls", "sgl", "SGL speed-up over WLS (target >= 3x)"),
 
 def add_arguments(p) -> None:
     p.add_argument("--json", metavar="OUT.json", help="write {machine, stages: {stage: {median_us, p99_us, max_us, n}}}")
-    p.add_argument("-n", type=int, default=2000, help="calls per stage for the per-call benchmarks (default 2000)")
+    p.add_argument("-n", type=positive_int, default=2000, help="calls per stage for the per-call benchmarks (default 2000)")
 
 
 def summarise(durations_ns) -> dict:
@@ -48,6 +47,7 @@ def summarise(durations_ns) -> dict:
 
 
 def run(args) -> int:
+    json_out = output_path(args.json, "JSON file") if args.json else None
     stages: dict[str, dict] = {}
     notes = []
     for i, (module_name, fn_name, label) in enumerate(SOURCES, start=1):
@@ -85,7 +85,7 @@ def run(args) -> int:
         notes.append(f"parse throughput: skipped ({exc})")
     for n in notes:
         print(n)
-    if args.json:
-        Path(args.json).write_text(json.dumps({"machine": machine, "stages": stages, "notes": notes, **extra}, indent=1))
-        note(f"wrote {args.json}")
+    if json_out:
+        json_out.write_text(json.dumps({"machine": machine, "stages": stages, "notes": notes, **extra}, indent=1))
+        note(f"wrote {json_out}")
     return 0

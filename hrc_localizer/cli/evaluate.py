@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hrc_localizer.cli._common import is_mcap, note
 from hrc_localizer.errors import InputError
 from hrc_localizer.estimate_csv import read_estimates
 from hrc_localizer.evaluate import metrics
@@ -31,23 +32,37 @@ def add_arguments(p) -> None:
 
 
 def _truth(path: str):
-    if Path(path).suffix.lower() == ".mcap":
-        from hrc_localizer.runtime.recording import read_messages
+    if is_mcap(path):
+        from hrc_localizer.runtime.recording import RecordingInfo, read_messages, recording_loss
+        info = RecordingInfo()
         try:
-            _, msgs = read_messages(path, {"/truth/hand"})
-        except Exception as exc:  # noqa: BLE001 - not an MCAP file, or unreadable
+            _, msgs = read_messages(path, {"/truth/hand"}, validate_crcs=True, info=info)
+        except Exception as exc:  # noqa: BLE001 - an unreadable recording
             raise InputError(f"cannot read MCAP recording ({type(exc).__name__}: {exc})", file=path) from None
+        loss = recording_loss(info)
+        if loss:
+            note(f"warning: {path}: {loss}")
         rows = [(int(m["t_ns"]), m["p_m"]) for _, _, _, m in msgs]
         rows.sort(key=lambda r: r[0])
         return (np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows], dtype=float).reshape(-1, 3))
     return read_sensor_log(path, None, require_ranges=False).truth()
 
 
+def _span(t_ns: np.ndarray) -> str:
+    return f"{t_ns.min() * 1e-9:.2f}-{t_ns.max() * 1e-9:.2f} s"
+
+
 def run(args) -> int:
+    if is_mcap(args.estimates):
+        raise InputError("is an MCAP recording, not an estimate CSV: run `hrc-localizer locate` on it first "
+                         "(--out est.csv) and evaluate that", file=args.estimates)
     track = read_estimates(args.estimates)
     truth_t, truth_p = _truth(args.truth)
     if len(truth_t) == 0:
         raise InputError("no ground truth (true_x_m, true_y_m, true_z_m) in this log", file=args.truth)
+    if track.t_ns.max() < truth_t.min() or track.t_ns.min() > truth_t.max():
+        raise InputError(f"the estimates ({_span(track.t_ns)}) and the truth in {args.truth} ({_span(truth_t)}) "
+                         f"do not overlap in time: were they recorded together?", file=args.estimates)
     m = metrics(track, truth_t, truth_p)
     if "error" in m:
         raise InputError(m["error"] + " (do the estimate and truth times overlap?)", file=args.estimates)

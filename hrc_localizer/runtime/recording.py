@@ -184,13 +184,15 @@ class Recorder:
 
 @dataclass
 class RecordingInfo:
-    """What a linear read found: metadata (of the first part), parts read, and whether it ended early."""
+    """What a linear read found: metadata (of the first part), parts read, whether it ended early, and the
+    log time of the last message it read (ns)."""
 
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     parts: list[Path] = field(default_factory=list)
     truncated: bool = False
     truncation_detail: str = ""
     messages: int = 0
+    last_log_time_ns: int | None = None
 
     def cell_toml(self) -> str:
         try:
@@ -205,9 +207,10 @@ class RecordingInfo:
 
 
 def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = None,
-                   topics: set[str] | None = None) -> Iterator[tuple[str, int, int, bytes]]:
+                   topics: set[str] | None = None, validate_crcs: bool = False) -> Iterator[tuple[str, int, int, bytes]]:
     """(topic, log_time_ns, publish_time_ns, data) of every message, in file order, across parts.
-    `info` (optional) is filled with metadata, parts and truncation. Stops quietly at a truncated tail."""
+    `info` (optional) is filled with metadata, parts and truncation. Stops quietly at a truncated tail
+    (with `validate_crcs`, also at the first chunk whose CRC fails; `recording_loss` says what was lost)."""
     from mcap.records import Channel, Message, Metadata
     from mcap.stream_reader import StreamReader
 
@@ -216,7 +219,7 @@ def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = No
         info.parts.append(part)
         channels: dict[int, str] = {}
         with open(part, "rb") as f:
-            reader = StreamReader(f, validate_crcs=False)
+            reader = StreamReader(f, validate_crcs=validate_crcs)
             it = reader.records
             while True:
                 try:
@@ -228,6 +231,7 @@ def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = No
                     info.truncation_detail = f"{part.name}: {type(exc).__name__}: {exc}"[:200]
                     break
                 if isinstance(rec, Message):
+                    info.last_log_time_ns = rec.log_time
                     topic = channels.get(rec.channel_id)
                     if topic is not None and (topics is None or topic in topics):
                         info.messages += 1
@@ -240,24 +244,43 @@ def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = No
             return
 
 
-def read_messages(path: str | os.PathLike[str], topics: set[str] | None = None
-                  ) -> tuple[RecordingInfo, list[tuple[str, int, int, dict]]]:
+def read_messages(path: str | os.PathLike[str], topics: set[str] | None = None, validate_crcs: bool = False,
+                  info: RecordingInfo | None = None) -> tuple[RecordingInfo, list[tuple[str, int, int, dict]]]:
     """All (topic, log_time, publish_time, decoded JSON) messages in file order plus the `RecordingInfo`."""
-    info = RecordingInfo()
-    out = [(tp, lt, pt, json.loads(d)) for tp, lt, pt, d in iter_recording(path, info, topics)]
+    info = info if info is not None else RecordingInfo()
+    out = [(tp, lt, pt, json.loads(d)) for tp, lt, pt, d in iter_recording(path, info, topics, validate_crcs)]
     return info, out
 
 
-def read_recording_as_log(path: str | os.PathLike[str], cell):
+def recording_loss(info: RecordingInfo) -> str | None:
+    """One line on what a read that filled `info` did not reach (None: it read everything): how far it got,
+    how long the recording is when its summary says so (a truncated file has none), and why it stopped."""
+    if not info.truncated:
+        return None
+    from mcap.reader import make_reader
+    read_s = 0.0 if info.last_log_time_ns is None else info.last_log_time_ns * 1e-9
+    total = ""
+    try:
+        with open(info.parts[-1], "rb") as f:
+            end_s = make_reader(f).get_summary().statistics.message_end_time * 1e-9
+        total = f" of {end_s:.3f} s in {info.parts[-1].name}"
+    except Exception:  # noqa: BLE001 - no readable summary (a truncated file has none): length unknown
+        pass
+    return f"read up to log time {read_s:.3f} s{total}; the rest is lost ({info.truncation_detail.rstrip(': ')})"
+
+
+def read_recording_as_log(path: str | os.PathLike[str], cell, info: RecordingInfo | None = None,
+                          validate_crcs: bool = False):
     """A recording as a `SensorLog` for `locate`/`evaluate`: the parsed sensor records exactly as the
-    runtime consumed them (`/sensors/*`, receive times) and `/truth/hand` when present."""
+    runtime consumed them (`/sensors/*`, receive times) and `/truth/hand` when present. `info`, when given,
+    is filled (truncation: `recording_loss`)."""
     from firmware_io.records import BaroSample, ImuSample, RangeFrame, TruthSample
     from hrc_localizer.errors import InputError
     from hrc_localizer.sensor_log import SensorLog
 
     wanted = set(T.SENSOR_TOPICS) | {T.TRUTH}
     try:
-        info, msgs = read_messages(path, wanted)
+        info, msgs = read_messages(path, wanted, validate_crcs, info)
     except (OSError, ValueError) as exc:
         raise InputError(f"cannot read MCAP recording: {exc}", file=path) from None
     except Exception as exc:  # noqa: BLE001 - a file that is not MCAP at all
