@@ -12,13 +12,13 @@ first checked for motion from the sensors themselves, never from truth:
   least `MIN_RANGES_PER_CHUNK` ranges); its drift is the largest distance of a chunk median from the
   window's median. Moving the tag changes the ranges to most anchors, a multipath change usually to one,
   so the test is the median drift over the anchors: above `MOTION_RANGE_M` the tag moved (or most anchors
-  lost their line of sight). Measured: still windows 0.03-0.06 m (UTIL log; single anchors up to 0.23 m),
-  simulated holds 0.045 m median, 0.064 m at p90; windows that include a 3 s carry 0.12 m at least, 0.75 m
-  median;
+  lost their line of sight). Measured: real still windows 0.005-0.037 m (single UTIL anchors up to 0.23 m
+  while the motion capture moved < 2 cm), simulated holds 0.045 m median, 0.064 m at p90; windows that
+  include a 3 s carry 0.12 m at least, 0.75 m median;
 * IMU, when the log has one: the gravity-removed acceleration (through the attitude quaternion when
   present, `height.VerticalSpeed.dynamic_accel`) in 1 s blocks; an RMS above `STILL_ACC_RMS_MPS2` means
   the tag was carried (a 0.5 m move in 1 s peaks at 2.9 m/s^2; resting tags read 0.02 m/s^2 on the UTIL
-  drone, 0.4-0.6 m/s^2 of noise on the simulated IMU). Turning the tag in place is not motion here.
+  drone, 0.4-0.85 m/s^2 of noise on the simulated IMU). Turning the tag in place is not motion here.
 
 Then, per anchor, residual = range - |point - anchor| in every window: the window offset is the robust
 location of its residuals, the anchor's offset the median of its window offsets (the mean of two). Each
