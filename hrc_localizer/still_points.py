@@ -50,7 +50,7 @@ from firmware_io.records import ImuSample
 from hrc_localizer.calibrate import (AnchorCalibration, AnchorRanges, check_anchor, plausible_anchor_ranges,
                                      robust_location)
 from hrc_localizer.cell import Cell
-from hrc_localizer.errors import InputError
+from hrc_localizer.errors import InputError, read_text_file
 from hrc_localizer.height import HeightParams, VerticalSpeed
 from hrc_localizer.sensor_log import SensorLog
 
@@ -107,14 +107,7 @@ class WindowReport:
 def read_points(path: str | Path) -> tuple[StillPoint, ...]:
     """Parse and validate a points file; every problem is an `InputError` naming the file and the line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError("no such points file", file=path) from None
-    except UnicodeDecodeError:
-        raise InputError("not a UTF-8 text file", file=path) from None
-    except IsADirectoryError:
-        raise InputError("is a directory, not a points file", file=path) from None
+    text = read_text_file(path, "points file")
     rows = [(i, line) for i, line in enumerate(text.splitlines(), start=1)
             if line.strip() and not line.lstrip().startswith("#")]
     if not rows:

@@ -31,6 +31,16 @@ def port_on(arm, interface="position", **kw) -> FrankaPort:
     return FrankaPort(IP, arm.clock, interface, library=fake, **kw).connect()
 
 
+def hold_still(port, cycles: int) -> list[int]:
+    """Answer `cycles` packets with the measured pose; the states' time stamps."""
+    stamps = []
+    for _ in range(cycles):
+        js = port.read_state()
+        stamps.append(js.t_ns)
+        port.command(JointCommand(js.t_ns, js.q_rad, np.zeros(7), np.zeros(7)))
+    return stamps
+
+
 def sine_command(t_ns, q0, interface):
     """Joint 4 swings 0.2 (1 - cos(2 pi t)) rad: starts at rest, within the Panda's velocity and
     acceleration limits (1.26 rad/s, 7.9 rad/s^2)."""
@@ -61,12 +71,7 @@ def test_unreachable_robot_is_a_one_line_error(arm):
 
 def test_states_are_stamped_on_the_injected_clock_not_the_monotonic_one(arm, monkeypatch):
     monkeypatch.setattr(time, "monotonic_ns", lambda: pytest.fail("FrankaPort read the monotonic clock"))
-    port = port_on(arm)
-    stamps = []
-    for _ in range(5):
-        js = port.read_state()
-        stamps.append(js.t_ns)
-        port.command(JointCommand(js.t_ns, js.q_rad, np.zeros(7), np.zeros(7)))
+    stamps = hold_still(port_on(arm), 5)
     assert stamps == [1 * MS, 2 * MS, 3 * MS, 4 * MS, 5 * MS]  # loop time from 0, one robot packet apart
 
 
@@ -95,9 +100,7 @@ def test_a_reflex_mid_run_is_a_robot_fault_with_the_librarys_message(arm):
     arm.inject(40, "reflex")
     port = port_on(arm)
     with pytest.raises(RobotFault, match=r'the Panda stopped the motion: ControlException: .*reflex.*"cartesian_reflex"') as exc:
-        for _ in range(100):
-            js = port.read_state()
-            port.command(JointCommand(js.t_ns, js.q_rad, np.zeros(7), np.zeros(7)))
+        hold_still(port, 100)
     assert arm.cycle == 40 and "libfranka" in exc.value.message
 
 
@@ -105,9 +108,7 @@ def test_a_communication_error_mid_run_is_a_robot_fault(arm):
     arm.inject(250, "network")
     port = port_on(arm)
     with pytest.raises(RobotFault, match="communication with the Panda failed: NetworkException: libfranka: UDP receive: Timeout"):
-        for _ in range(1000):
-            js = port.read_state()
-            port.command(JointCommand(js.t_ns, js.q_rad, np.zeros(7), np.zeros(7)))
+        hold_still(port, 1000)
     assert arm.cycle == 250
     port.close()  # stop() fails on a dead link: kept, not raised over the fault
     assert port.stop_error is not None and "NetworkException" in port.stop_error and not port.connected
@@ -117,9 +118,7 @@ def test_an_error_flag_in_the_state_is_a_robot_fault_even_without_an_exception(a
     arm.inject(3, "state_error")
     port = port_on(arm)
     with pytest.raises(RobotFault, match="the Panda reports errors: power_limit_violation") as exc:
-        for _ in range(5):
-            js = port.read_state()
-            port.command(JointCommand(js.t_ns, js.q_rad, np.zeros(7), np.zeros(7)))
+        hold_still(port, 5)
     assert exc.value.errors == ("power_limit_violation",)
 
 
@@ -142,18 +141,13 @@ def test_read_and_command_alternate(arm):
 def test_missed_packets_are_counted_from_the_robots_duration(arm):
     arm.late[3] = 2  # the loop answered the third packet 2 cycles late
     port = port_on(arm)
-    stamps = []
-    for _ in range(4):
-        js = port.read_state()
-        stamps.append(js.t_ns)
-        port.command(JointCommand(js.t_ns, js.q_rad, np.zeros(7), np.zeros(7)))
+    stamps = hold_still(port, 4)
     assert port.missed_packets == 2 and stamps == [1 * MS, 2 * MS, 5 * MS, 6 * MS]
 
 
 def test_close_stops_the_robot_and_is_idempotent(arm):
     with port_on(arm, "velocity") as port:
-        js = port.read_state()
-        port.command(JointCommand(js.t_ns, js.q_rad, np.zeros(7), np.zeros(7)))
+        hold_still(port, 1)
     assert arm.stop_calls == 1 and arm.mode == fake.RobotMode.Idle and not port.connected
     port.close()
     assert arm.stop_calls == 1 and port.stop_error is None
