@@ -19,7 +19,7 @@ import numpy as np
 from hrc_localizer.calibrate import AnchorCalibration, calibrate, calibrated_cell
 from hrc_localizer.cell import Cell
 from hrc_localizer.errors import InputError
-from hrc_localizer.estimators import make_estimator
+from hrc_localizer.methods import make_estimator
 from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.pipeline import localize
 from hrc_localizer.sensor_log import SensorLog
