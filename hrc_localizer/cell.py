@@ -5,6 +5,7 @@ names the file and the key. `Cell.to_toml()` writes it back (used by `calibrate`
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -139,8 +140,14 @@ class Cell:
                 lines.append(f"location = {_toml_str(d.location)}")
             if d.anchor_map:
                 lines.append("anchor_map = { " + ", ".join(f"{_toml_str(k)} = {_toml_str(v)}" for k, v in d.anchor_map.items()) + " }")
+            for key in ("read_timeout_s", "reconnect_s", "read_size"):
+                if getattr(d, key) != _DEVICE_DEFAULTS[key]:
+                    lines.append(f"{key} = {getattr(d, key)!r}")
             lines.append("")
         return "\n".join(lines)
+
+
+_DEVICE_DEFAULTS = {f.name: f.default for f in dataclasses.fields(DeviceConfig)}
 
 
 def _toml_str(s: str) -> str:
@@ -182,6 +189,7 @@ def parse_cell(text: str, source: str = "<cell>") -> Cell:
                 source=source)
     _check_geometry(cell, source)
     _check_robot_inside(cell, source)
+    _check_anchor_maps(cell, source)
     return cell
 
 
@@ -194,6 +202,15 @@ def _check_geometry(cell: Cell, source: str) -> None:
     if singular[1] < 0.05 * max(singular[0], 1e-9) or horizontal[1] < 0.05 * max(horizontal[0], 1e-9):
         raise InputError("anchors are (nearly) collinear in the horizontal plane: they cannot localise a tag",
                          file=source, key="anchors")
+
+
+def _check_anchor_maps(cell: Cell, source: str) -> None:
+    """An anchor_map naming an anchor the cell does not have would drop that anchor's ranges silently."""
+    for d in cell.devices:
+        unknown = sorted(set(d.anchor_map.values()) - set(cell.anchor_ids))
+        if unknown:
+            raise InputError(f"maps to anchor(s) {', '.join(unknown)} that the cell does not have "
+                             f"(anchors: {', '.join(cell.anchor_ids)})", file=source, key=f"devices.{d.name}.anchor_map")
 
 
 def _check_robot_inside(cell: Cell, source: str) -> None:
@@ -317,6 +334,6 @@ class _Parser:
         for name, entry in table.items():
             try:
                 out.append(DeviceConfig.from_table(name, self.table(entry, f"devices.{name}")))
-            except (ConfigError, TypeError) as exc:
+            except (ConfigError, TypeError, ValueError) as exc:
                 raise self.fail(f"devices.{name}", str(exc)) from None
         return tuple(out)

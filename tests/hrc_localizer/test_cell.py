@@ -49,3 +49,19 @@ def test_a_robot_on_its_table_in_the_cell_is_accepted_and_defaults_come_from_rob
     from robot_bridge.panda_model import DEFAULT_BASE_RPY_DEG
     cell = parse_cell(S.PAPER_CELL_TOML + "[robot]\nbase_position_m = [0.7, 0.6, 0.75]\n")
     assert cell.robot.base_position_m == (0.7, 0.6, 0.75) and cell.robot.base_rpy_deg == DEFAULT_BASE_RPY_DEG
+
+
+DEVICE = '[devices.tag]\nport = "/dev/ttyUSB0"\nbaud = 921600\nprotocol = "tag"\n'
+
+
+def test_an_anchor_map_naming_an_unknown_anchor_is_refused():
+    with pytest.raises(InputError, match=r"key 'devices.tag.anchor_map'.*anchor\(s\) E that the cell does not have"):
+        parse_cell(S.PAPER_CELL_TOML + DEVICE + 'anchor_map = { "0" = "A", "1" = "E" }\n')
+    with pytest.raises(InputError, match=r"key 'devices.tag'"):
+        parse_cell(S.PAPER_CELL_TOML + DEVICE + 'anchor_map = "abc"\n')
+
+
+def test_device_timing_keys_survive_writing_the_cell_back():
+    cell = parse_cell(S.PAPER_CELL_TOML + DEVICE + "read_timeout_s = 0.2\nreconnect_s = 1.5\nread_size = 512\n")
+    again = parse_cell(cell.to_toml()).devices[0]
+    assert (again.read_timeout_s, again.reconnect_s, again.read_size) == (0.2, 1.5, 512)
