@@ -33,13 +33,16 @@ import math
 import struct
 from dataclasses import dataclass
 
-from firmware_io.errors import BAD_CHECKSUM, ParseError, ParseErrorEvent
-from firmware_io.parsers.base import ParserStats, skipped
+from firmware_io.errors import ParseError, ParseErrorEvent
+from firmware_io.parsers.base import ParserStats
+from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
 from firmware_io.records import ImuSample
 
 PROTOCOL = "jy901"
 HEADER = 0x55
 FRAME_LEN = 11
+PAYLOAD_AT = 2    # offset of the 8 payload bytes, after header and type
+CHECKSUM_AT = 10  # offset of the checksum byte: the sum covers the bytes before it
 
 TIME, ACC, GYRO, ANGLE, MAG, PRESSURE, QUAT = 0x50, 0x51, 0x52, 0x53, 0x54, 0x56, 0x59
 # Every type the WitMotion protocol defines (0x55 port status, 0x57 GPS, 0x58 ground speed, 0x5A GPS
@@ -107,59 +110,32 @@ def checksum(frame10: bytes | bytearray | memoryview) -> int:
     return sum(frame10) & 0xFF
 
 
-class Jy901Parser:
+def _frame_length(buf: bytearray, i: int, n: int) -> int:
+    # the type byte is judged only once the whole fixed-size frame is buffered
+    if n - i < FRAME_LEN:
+        return NEED_MORE
+    return FRAME_LEN if buf[i + 1] in KNOWN_TYPES else NOT_A_FRAME
+
+
+def _checksum_error(buf: bytearray, i: int, length: int) -> str | None:
+    if checksum(buf[i:i + CHECKSUM_AT]) == buf[i + CHECKSUM_AT]:
+        return None
+    return f"type 0x{buf[i + 1]:02x}"
+
+
+FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum_error=_checksum_error)
+
+
+class Jy901Parser(FrameScanner):
     """Incremental JY901 frame parser. `feed(data, t_ns)` returns `Jy901Frame`s and `ParseErrorEvent`s.
 
     At most 10 bytes (an incomplete frame) are held between calls."""
 
     protocol = PROTOCOL
+    framing = FRAMING
 
-    def __init__(self) -> None:
-        self._buf = bytearray()
-        self.stats = ParserStats()
-
-    def feed(self, data: bytes, t_ns: int) -> list[Jy901Frame | ParseErrorEvent]:
-        buf = self._buf
-        buf += data
-        out: list[Jy901Frame | ParseErrorEvent] = []
-        n = len(buf)
-        i = 0
-        skip = 0
-        stats = self.stats
-        while True:
-            j = buf.find(HEADER, i)
-            if j < 0:
-                skip += n - i
-                i = n
-                break
-            skip += j - i
-            i = j
-            if n - i < FRAME_LEN:
-                break
-            typ = buf[i + 1]
-            if typ not in KNOWN_TYPES:
-                skip += 1
-                i += 1
-                continue
-            if sum(buf[i:i + 10]) & 0xFF != buf[i + 10]:
-                ev = ParseErrorEvent(t_ns, PROTOCOL, BAD_CHECKSUM, 0, f"type 0x{typ:02x}")
-                stats.bad_checksum += 1
-                out.append(ev)
-                skip += 1
-                i += 1
-                continue
-            if skip:
-                stats.skipped_bytes += skip
-                out.append(skipped(PROTOCOL, t_ns, skip))
-                skip = 0
-            out.append(Jy901Frame(t_ns, typ, bytes(buf[i + 2:i + 10])))
-            stats.frames += 1
-            i += FRAME_LEN
-        del buf[:i]
-        if skip:
-            stats.skipped_bytes += skip
-            out.append(skipped(PROTOCOL, t_ns, skip))
-        return out
+    def decode(self, buf: bytearray, i: int, length: int, t_ns: int) -> list[object]:
+        return [Jy901Frame(t_ns, buf[i + 1], bytes(buf[i + PAYLOAD_AT:i + CHECKSUM_AT]))]
 
 
 def decode_frame(frame: bytes, t_ns: int = 0) -> Jy901Frame:
@@ -170,9 +146,10 @@ def decode_frame(frame: bytes, t_ns: int = 0) -> Jy901Frame:
         raise ParseError(f"jy901: header 0x{frame[0]:02x}, expected 0x55")
     if frame[1] not in KNOWN_TYPES:
         raise ParseError(f"jy901: unknown frame type 0x{frame[1]:02x}")
-    if checksum(frame[:10]) != frame[10]:
-        raise ParseError(f"jy901: checksum 0x{frame[10]:02x}, computed 0x{checksum(frame[:10]):02x}")
-    return Jy901Frame(t_ns, frame[1], bytes(frame[2:10]))
+    expected = checksum(frame[:CHECKSUM_AT])
+    if expected != frame[CHECKSUM_AT]:
+        raise ParseError(f"jy901: checksum 0x{frame[CHECKSUM_AT]:02x}, computed 0x{expected:02x}")
+    return Jy901Frame(t_ns, frame[1], bytes(frame[PAYLOAD_AT:CHECKSUM_AT]))
 
 
 # ---------------------------------------------------------------------------------------------- assembly

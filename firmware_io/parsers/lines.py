@@ -7,16 +7,8 @@ returns records, or raises `Reject(kind, why)` to discard the line (counted, par
 """
 from __future__ import annotations
 
-from firmware_io.errors import BAD_CHECKSUM, BAD_FRAME, SKIPPED, ParseErrorEvent
-from firmware_io.parsers.base import ParserStats
-
-
-class Reject(Exception):
-    """Raised by `parse_line` to discard a line: `kind` is an errors.* constant."""
-
-    def __init__(self, kind: str, why: str) -> None:
-        super().__init__(why)
-        self.kind = kind
+from firmware_io.errors import SKIPPED, ParseErrorEvent
+from firmware_io.parsers.base import ParserStats, Reject
 
 
 class LineParser:
@@ -80,10 +72,7 @@ class LineParser:
             records = self.parse_line(line, t_ns)
         except Reject as r:
             # a rejected line's bytes are skipped bytes; the reason is counted on top
-            if r.kind == BAD_CHECKSUM:
-                self.stats.bad_checksum += 1
-            elif r.kind == BAD_FRAME:
-                self.stats.bad_frame += 1
+            self.stats.count_rejection(r.kind)
             self.stats.skipped_bytes += n
             out.append(ParseErrorEvent(t_ns, self.protocol, r.kind, n, str(r)))
             return

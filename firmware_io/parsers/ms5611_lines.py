@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 from firmware_io.errors import BAD_CHECKSUM, BAD_FRAME, BAD_PROM, NO_PROM
 from firmware_io.parsers import ms5611
-from firmware_io.parsers.lines import LineParser, Reject
+from firmware_io.parsers.base import Reject
+from firmware_io.parsers.lines import LineParser
 from firmware_io.records import BaroSample
 
 PROTOCOL = "ms5611"

@@ -10,32 +10,47 @@ preceding bytes); multi-byte fields are little-endian, distances are signed 24-b
   offset 2 and `valid_node_count` at offset 118, then per node 13 bytes `role, id, dis(int24 mm),
   fp_rssi, rx_rssi (u8, value / -2 = dBm; rx_rssi is kept), system_time(u32), reserved(2)`, then the checksum.
 
-Offsets used (bytes): Tag_Frame0: id 2, role 3, dis_arr 22..45, local_time 108, system_time 112,
-voltage 120; Node_Frame2: role 4, id 5, system_time 6, local_time 102, voltage 116, count 118.
-
-Resynchronisation: a candidate header whose length is impossible or whose checksum fails costs one byte;
-the search restarts right after it, over the bytes already buffered, so no good frame is lost to a
-false header. `RangeFrame.seq` is None (NLink frames carry times, not sequence numbers).
+The byte offsets used are the `*_AT` constants below. Resynchronisation is `binary.FrameScanner`'s: a
+candidate header whose length is impossible, whose checksum fails or whose node count does not match its
+length costs one byte. `RangeFrame.seq` is None (NLink frames carry times, not sequence numbers).
 """
 from __future__ import annotations
 
 import struct
 from typing import Mapping
 
-from firmware_io.errors import BAD_CHECKSUM, BAD_FRAME, ParseError, ParseErrorEvent
+from firmware_io.errors import BAD_FRAME, ParseError
 from firmware_io.parsers import anchors
-from firmware_io.parsers.base import ParserStats, skipped
+from firmware_io.parsers.base import Reject
+from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
 from firmware_io.records import RangeFrame
 
 PROTOCOL = "nlink"
 HEADER = 0x55
 TAG_FRAME0 = 0x01
 NODE_FRAME2 = 0x04
+MARK_AT = 1  # the function mark follows the header byte
+ROLE_ANCHOR, ROLE_TAG = 1, 2
+MM_PER_M = 1000.0
+MV_PER_V = 1000.0
+RSSI_PER_DBM = -2.0  # an RSSI byte is the level in dBm times -2
+
+# Tag_Frame0: fixed length; byte offsets of the fields used
 TAG_FRAME0_LEN = 128
+TAG0_ANCHORS = 8  # dis_arr: int24 mm to anchors 0..7
+TAG0_ID_AT, TAG0_ROLE_AT, TAG0_DIS_AT = 2, 3, 22
+TAG0_LOCAL_TIME_AT, TAG0_SYSTEM_TIME_AT, TAG0_VOLTAGE_AT = 108, 112, 120
+
+# Node_Frame2: NODE2_FIXED header bytes, NODE2_NODE bytes per node, one checksum byte
 NODE2_FIXED = 119
 NODE2_NODE = 13
 NODE2_MAX_NODES = 255
-NODE2_MAX_LEN = NODE2_FIXED + NODE2_NODE * NODE2_MAX_NODES + 1
+NODE2_MIN_LEN = NODE2_FIXED + 1
+NODE2_MAX_LEN = NODE2_MIN_LEN + NODE2_NODE * NODE2_MAX_NODES
+NODE2_LENGTH_AT, NODE2_ROLE_AT, NODE2_ID_AT, NODE2_SYSTEM_TIME_AT = 2, 4, 5, 6
+NODE2_LOCAL_TIME_AT, NODE2_VOLTAGE_AT, NODE2_COUNT_AT = 102, 116, 118
+# offsets inside one node: role, id, dis (int24 mm), fp_rssi, rx_rssi, system_time (u32), 2 reserved
+NODE_ROLE_AT, NODE_ID_AT, NODE_DIS_AT, NODE_FP_RSSI_AT, NODE_RX_RSSI_AT, NODE_SYSTEM_TIME_AT = 0, 1, 2, 5, 6, 7
 
 
 def _i24(b: bytes | bytearray, i: int) -> int:
@@ -52,134 +67,68 @@ def _sum8(b: bytes | bytearray | memoryview) -> int:
     return sum(b) & 0xFF
 
 
-def _candidate_length(buf: bytearray, k: int) -> int:
-    """Frame length announced by a header at k (0 if the header or length is impossible or unknown yet)."""
-    mark = buf[k + 1]
+def _node2_length_ok(length: int) -> bool:
+    """A Node_Frame2 length field is possible: fixed part, whole 13-byte nodes, checksum byte."""
+    return NODE2_MIN_LEN <= length <= NODE2_MAX_LEN and (length - NODE2_MIN_LEN) % NODE2_NODE == 0
+
+
+def _frame_length(buf: bytearray, i: int, n: int) -> int:
+    if n - i < MARK_AT + 1:
+        return NEED_MORE
+    mark = buf[i + MARK_AT]
     if mark == TAG_FRAME0:
         return TAG_FRAME0_LEN
-    if mark == NODE_FRAME2 and len(buf) - k >= 4:
-        length = buf[k + 2] | buf[k + 3] << 8
-        if NODE2_FIXED + 1 <= length <= NODE2_MAX_LEN and (length - NODE2_FIXED - 1) % NODE2_NODE == 0:
-            return length
-    return 0
+    if mark != NODE_FRAME2:
+        return NOT_A_FRAME
+    if n - i < NODE2_LENGTH_AT + 2:
+        return NEED_MORE
+    length = buf[i + NODE2_LENGTH_AT] | buf[i + NODE2_LENGTH_AT + 1] << 8
+    return length if _node2_length_ok(length) else NOT_A_FRAME
 
 
-class NlinkParser:
+def _checksum_error(buf: bytearray, i: int, length: int) -> str | None:
+    if _sum8(memoryview(buf)[i:i + length - 1]) == buf[i + length - 1]:
+        return None
+    return f"mark 0x{buf[i + MARK_AT]:02x} length {length}"
+
+
+FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum_error=_checksum_error)
+
+
+class NlinkParser(FrameScanner):
     """Incremental NLink parser for Tag_Frame0 and Node_Frame2; `RangeFrame`s out.
 
     `anchor_map` maps the device's anchor ids ("0".."255") to cell anchor names."""
 
     protocol = PROTOCOL
+    framing = FRAMING
 
     def __init__(self, anchor_map: Mapping[str, str] | None = None, source: str = "uwb") -> None:
-        self._buf = bytearray()
-        self.stats = ParserStats()
+        super().__init__()
         self.anchor_map = dict(anchor_map or {})
         self.source = source
 
-    def feed(self, data: bytes, t_ns: int) -> list[object]:
-        buf = self._buf
-        buf += data
-        out: list[object] = []
-        n = len(buf)
-        i = 0
-        skip = 0
-        stats = self.stats
-        while True:
-            j = buf.find(HEADER, i)
-            if j < 0:
-                skip += n - i
-                i = n
-                break
-            skip += j - i
-            i = j
-            if n - i < 2:
-                break
-            mark = buf[i + 1]
-            if mark == TAG_FRAME0:
-                length = TAG_FRAME0_LEN
-            elif mark == NODE_FRAME2:
-                if n - i < 4:
-                    break
-                length = buf[i + 2] | buf[i + 3] << 8
-                if length < NODE2_FIXED + 1 or length > NODE2_MAX_LEN or (length - NODE2_FIXED - 1) % NODE2_NODE:
-                    skip += 1
-                    i += 1
-                    continue
-            else:
-                skip += 1
-                i += 1
-                continue
-            if n - i < length:
-                # A false header can announce a long frame and stall a real one behind it until that
-                # many bytes arrive. If a complete, checksum-valid frame starts later in the buffer,
-                # the candidate here cannot be real (frames do not overlap): skip to that one.
-                k = self._next_complete(i + 1)
-                if k < 0:
-                    break
-                skip += k - i
-                i = k
-                continue
-            frame = buf[i:i + length]
-            if _sum8(memoryview(frame)[:-1]) != frame[-1]:
-                stats.bad_checksum += 1
-                out.append(ParseErrorEvent(t_ns, PROTOCOL, BAD_CHECKSUM, 0, f"mark 0x{mark:02x} length {length}"))
-                skip += 1
-                i += 1
-                continue
-            rec = self._decode(frame, mark, t_ns)
-            if rec is None:
-                stats.bad_frame += 1
-                out.append(ParseErrorEvent(t_ns, PROTOCOL, BAD_FRAME, 0, "node count does not match length"))
-                skip += 1
-                i += 1
-                continue
-            if skip:
-                stats.skipped_bytes += skip
-                out.append(skipped(PROTOCOL, t_ns, skip))
-                skip = 0
-            out.append(rec)
-            stats.frames += 1
-            i += length
-        del buf[:i]
-        if skip:
-            stats.skipped_bytes += skip
-            out.append(skipped(PROTOCOL, t_ns, skip))
-        return out
-
-    def _next_complete(self, start: int) -> int:
-        """Offset of the first header at or after `start` that begins a complete checksum-valid frame
-        within the buffer, or -1."""
-        buf = self._buf
-        n = len(buf)
-        k = buf.find(HEADER, start)
-        while 0 <= k and n - k >= 2:
-            length = _candidate_length(buf, k)
-            if length and n - k >= length and _sum8(memoryview(buf)[k:k + length - 1]) == buf[k + length - 1]:
-                return k
-            k = buf.find(HEADER, k + 1)
-        return -1
-
-    def _decode(self, f: bytearray, mark: int, t_ns: int) -> RangeFrame | None:
+    def decode(self, buf: bytearray, i: int, length: int, t_ns: int) -> list[object]:
         amap = self.anchor_map
         ranges: dict[str, float] = {}
-        rssi: dict[str, float] = {}
-        if mark == TAG_FRAME0:
-            for k in range(8):
-                mm = _i24(f, 22 + 3 * k)
+        if buf[i + MARK_AT] == TAG_FRAME0:
+            for k in range(TAG0_ANCHORS):
+                mm = _i24(buf, i + TAG0_DIS_AT + 3 * k)
                 if mm != 0:
-                    ranges[anchors.name(str(k), amap)] = mm / 1000.0
-            return RangeFrame(t_ns=t_ns, ranges_m=ranges, source=self.source)
-        count = f[118]
-        if NODE2_FIXED + NODE2_NODE * count + 1 != len(f):
-            return None
+                    ranges[anchors.name(str(k), amap)] = mm / MM_PER_M
+            return [RangeFrame(t_ns=t_ns, ranges_m=ranges, source=self.source)]
+        count = buf[i + NODE2_COUNT_AT]
+        if NODE2_MIN_LEN + NODE2_NODE * count != length:
+            raise Reject(BAD_FRAME, "node count does not match length")
+        rssi: dict[str, float] = {}
         for k in range(count):
-            o = NODE2_FIXED + NODE2_NODE * k
-            name = anchors.name(str(f[o + 1]), amap)
-            ranges[name] = _i24(f, o + 2) / 1000.0
-            if f[o + 6]:  # rx_rssi; 0 would be 0 dBm, which no UWB receiver reports: taken as absent
-                rssi[name] = f[o + 6] / -2.0
-        return RangeFrame(t_ns=t_ns, ranges_m=ranges, rssi_dbm=rssi, source=self.source)
+            o = i + NODE2_FIXED + NODE2_NODE * k
+            name = anchors.name(str(buf[o + NODE_ID_AT]), amap)
+            ranges[name] = _i24(buf, o + NODE_DIS_AT) / MM_PER_M
+            rx_rssi = buf[o + NODE_RX_RSSI_AT]
+            if rx_rssi:  # 0 would be 0 dBm, which no UWB receiver reports: taken as absent
+                rssi[name] = rx_rssi / RSSI_PER_DBM
+        return [RangeFrame(t_ns=t_ns, ranges_m=ranges, rssi_dbm=rssi, source=self.source)]
 
 
 def decode_frame(frame: bytes, t_ns: int = 0, anchor_map: Mapping[str, str] | None = None) -> RangeFrame:
@@ -205,7 +154,7 @@ def _ids_mm(frame: RangeFrame, anchor_map: Mapping[str, str] | None) -> list[tup
             raise ParseError(f"nlink: anchor {anchor!r} has no numeric device id (give anchor_map)") from None
         if not 0 <= i <= 255:
             raise ParseError(f"nlink: anchor id {i} outside 0..255")
-        out.append((i, int(round(r * 1000.0)), frame.rssi_dbm.get(anchor)))
+        out.append((i, int(round(r * MM_PER_M)), frame.rssi_dbm.get(anchor)))
     return out
 
 
@@ -215,19 +164,23 @@ def encode_node_frame2(frame: RangeFrame, *, node_id: int = 0, system_time_ms: i
     """The Node_Frame2 a LinkTrack tag sends for `frame` (ranges rounded to mm, RSSI to 0.5 dB;
     a missing RSSI is sent as 0 dBm). Position, velocity and IMU fields are zero."""
     nodes = _ids_mm(frame, anchor_map)
-    length = NODE2_FIXED + NODE2_NODE * len(nodes) + 1
-    head = bytearray(NODE2_FIXED)
-    head[0], head[1] = HEADER, NODE_FRAME2
-    struct.pack_into("<H", head, 2, length)
-    head[4], head[5] = 2, node_id & 0xFF  # role 2 = tag
-    struct.pack_into("<I", head, 6, system_time_ms & 0xFFFFFFFF)
-    struct.pack_into("<I", head, 102, local_time_ms & 0xFFFFFFFF)
-    struct.pack_into("<H", head, 116, int(round(voltage_v * 1000.0)) & 0xFFFF)
-    head[118] = len(nodes)
-    body = bytearray(head)
+    length = NODE2_MIN_LEN + NODE2_NODE * len(nodes)
+    body = bytearray(NODE2_FIXED)
+    body[0], body[MARK_AT] = HEADER, NODE_FRAME2
+    struct.pack_into("<H", body, NODE2_LENGTH_AT, length)
+    body[NODE2_ROLE_AT], body[NODE2_ID_AT] = ROLE_TAG, node_id & 0xFF
+    struct.pack_into("<I", body, NODE2_SYSTEM_TIME_AT, system_time_ms & 0xFFFFFFFF)
+    struct.pack_into("<I", body, NODE2_LOCAL_TIME_AT, local_time_ms & 0xFFFFFFFF)
+    struct.pack_into("<H", body, NODE2_VOLTAGE_AT, int(round(voltage_v * MV_PER_V)) & 0xFFFF)
+    body[NODE2_COUNT_AT] = len(nodes)
     for i, mm, rssi in nodes:
-        r = 0 if rssi is None else max(0, min(255, int(round(-2.0 * rssi))))
-        body += bytes((1, i)) + _p24(mm) + bytes((r, r)) + struct.pack("<I", system_time_ms & 0xFFFFFFFF) + b"\x00\x00"
+        node = bytearray(NODE2_NODE)
+        node[NODE_ROLE_AT], node[NODE_ID_AT] = ROLE_ANCHOR, i
+        node[NODE_DIS_AT:NODE_DIS_AT + 3] = _p24(mm)
+        r = 0 if rssi is None else max(0, min(255, int(round(RSSI_PER_DBM * rssi))))
+        node[NODE_FP_RSSI_AT] = node[NODE_RX_RSSI_AT] = r
+        struct.pack_into("<I", node, NODE_SYSTEM_TIME_AT, system_time_ms & 0xFFFFFFFF)
+        body += node
     return bytes(body) + bytes((_sum8(body),))
 
 
@@ -236,12 +189,12 @@ def encode_tag_frame0(frame: RangeFrame, *, node_id: int = 0, system_time_ms: in
     """The Tag_Frame0 for `frame`: anchors 0..7 only; a range of exactly 0 mm cannot be sent (it means
     'not ranged' on the wire)."""
     body = bytearray(TAG_FRAME0_LEN - 1)
-    body[0], body[1], body[2], body[3] = HEADER, TAG_FRAME0, node_id & 0xFF, 2
+    body[0], body[MARK_AT], body[TAG0_ID_AT], body[TAG0_ROLE_AT] = HEADER, TAG_FRAME0, node_id & 0xFF, ROLE_TAG
     for i, mm, _ in _ids_mm(frame, anchor_map):
-        if i > 7:
-            raise ParseError(f"nlink: Tag_Frame0 carries anchors 0..7, not {i}")
-        body[22 + 3 * i:25 + 3 * i] = _p24(mm)
-    struct.pack_into("<I", body, 108, local_time_ms & 0xFFFFFFFF)
-    struct.pack_into("<I", body, 112, system_time_ms & 0xFFFFFFFF)
-    struct.pack_into("<H", body, 120, int(round(voltage_v * 1000.0)) & 0xFFFF)
+        if i >= TAG0_ANCHORS:
+            raise ParseError(f"nlink: Tag_Frame0 carries anchors 0..{TAG0_ANCHORS - 1}, not {i}")
+        body[TAG0_DIS_AT + 3 * i:TAG0_DIS_AT + 3 * i + 3] = _p24(mm)
+    struct.pack_into("<I", body, TAG0_LOCAL_TIME_AT, local_time_ms & 0xFFFFFFFF)
+    struct.pack_into("<I", body, TAG0_SYSTEM_TIME_AT, system_time_ms & 0xFFFFFFFF)
+    struct.pack_into("<H", body, TAG0_VOLTAGE_AT, int(round(voltage_v * MV_PER_V)) & 0xFFFF)
     return bytes(body) + bytes((_sum8(body),))

@@ -40,30 +40,41 @@ import struct
 from dataclasses import dataclass
 from typing import Mapping
 
-from firmware_io.errors import BAD_CHECKSUM, BAD_FRAME, BAD_PROM, NO_PROM, ParseError, ParseErrorEvent
+from firmware_io.errors import BAD_FRAME, BAD_PROM, NO_PROM, ParseError, ParseErrorEvent
 from firmware_io.parsers import anchors, jy901, ms5611
-from firmware_io.parsers.base import ParserStats, skipped
+from firmware_io.parsers.base import Reject
+from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
 from firmware_io.parsers.ms5611_lines import Ms5611Prom
 from firmware_io.records import BaroSample, ImuSample, RangeFrame
 
 SYNC = 0xA5
 KIND_TAG = 0x5A
 KIND_BASE = 0x5B
+KIND_AT = 1  # byte offsets in the header
+LEN_AT = 2   # the CRC covers the frame from here to the CRC
 HEADER_LEN = 9
 CRC_LEN = 2
 MAX_PAYLOAD = 255
+SEQ_MODULUS = 1 << 16   # the frame counter wraps here
+CRC16_INIT = 0xFFFF
 
 BLOCK_UWB = 0x01
 BLOCK_MS5611_RAW = 0x02
 BLOCK_MS5611_PROM = 0x03
 BLOCK_JY901 = 0x04
+UWB_ENTRY_LEN = 6       # anchor id (1), range mm (int32), rssi (1)
+MS5611_RAW_LEN = 6      # D1, D2 (uint24 each)
+MS5611_PROM_LEN = 16    # 8 x uint16
+MM_PER_M = 1000.0
+RSSI_PER_DBM = -2.0     # an RSSI byte is the level in dBm times -2; 0 = unknown
 
-_HEAD = struct.Struct("<BBBHI")
+_HEAD = struct.Struct("<BBBHI")  # sync, kind, len, seq, t_us
+_PROM = struct.Struct("<8H")
 
 
 def crc16(data: bytes | bytearray | memoryview) -> int:
     """CRC-16/CCITT-FALSE (check value of b"123456789" is 0x29B1). binascii.crc_hqx is this CRC in C."""
-    return binascii.crc_hqx(data, 0xFFFF)
+    return binascii.crc_hqx(data, CRC16_INIT)
 
 
 @dataclass(frozen=True)
@@ -81,23 +92,39 @@ class TagFrameHeader:
                 "device_t_us": self.device_t_us, "payload_len": self.payload_len}
 
 
-class _Reject(Exception):
-    pass
+def _framing(kind: int) -> Framing:
+    """The envelope of frames of one kind (tag or base): sync, kind, len, ..., CRC-16."""
+
+    def frame_length(buf: bytearray, i: int, n: int) -> int:
+        if n - i < LEN_AT + 1:
+            return NEED_MORE
+        if buf[i + KIND_AT] != kind:
+            return NOT_A_FRAME
+        return HEADER_LEN + buf[i + LEN_AT] + CRC_LEN
+
+    return Framing(sync=SYNC, frame_length=frame_length, checksum_error=_crc_error)
 
 
-class TagFrameParser:
-    """Incremental parser of tag frames (or base frames with `kind=KIND_BASE`).
+def _crc_error(buf: bytearray, i: int, length: int) -> str | None:
+    end = i + length - CRC_LEN
+    if crc16(memoryview(buf)[i + LEN_AT:end]) == buf[end] | buf[end + 1] << 8:
+        return None
+    return "CRC-16 mismatch"
+
+
+class TagFrameParser(FrameScanner):
+    """Incremental parser of tag frames (`BaseFrameParser`: base frames).
 
     `emit_headers=True` also returns a `TagFrameHeader` per accepted frame (decode turns it on)."""
 
     protocol = "tag"
     kind = KIND_TAG
     location = "tag"
+    framing = _framing(KIND_TAG)
 
     def __init__(self, anchor_map: Mapping[str, str] | None = None, emit_headers: bool = False,
                  uwb_source: str = "uwb", baro_source: str = "baro", imu_source: str = "imu") -> None:
-        self._buf = bytearray()
-        self.stats = ParserStats()
+        super().__init__()
         self.anchor_map = dict(anchor_map or {})
         self.emit_headers = emit_headers
         self.prom: tuple[int, ...] | None = None
@@ -105,85 +132,13 @@ class TagFrameParser:
         self._jy = jy901.Jy901Parser()
         self._asm = jy901.Jy901Assembler(close_type=-1, source=imu_source)
 
-    def feed(self, data: bytes, t_ns: int) -> list[object]:
-        buf = self._buf
-        buf += data
-        out: list[object] = []
-        n = len(buf)
-        i = 0
-        skip = 0
-        stats = self.stats
-        kind = self.kind
-        while True:
-            j = buf.find(SYNC, i)
-            if j < 0:
-                skip += n - i
-                i = n
-                break
-            skip += j - i
-            i = j
-            if n - i < 3:
-                break
-            if buf[i + 1] != kind:
-                skip += 1
-                i += 1
-                continue
-            total = HEADER_LEN + buf[i + 2] + CRC_LEN
-            if n - i < total:
-                # a false sync with a large len would stall a real frame behind it: if a complete
-                # CRC-valid frame starts later in the buffer, this candidate is not real
-                k = self._next_complete(i + 1)
-                if k < 0:
-                    break
-                skip += k - i
-                i = k
-                continue
-            frame = memoryview(buf)[i:i + total]
-            crc = frame[total - 2] | frame[total - 1] << 8
-            if crc16(frame[2:total - 2]) != crc:
-                frame.release()
-                stats.bad_checksum += 1
-                out.append(ParseErrorEvent(t_ns, self.protocol, BAD_CHECKSUM, 0, "CRC-16 mismatch"))
-                skip += 1
-                i += 1
-                continue
-            _, _, plen, seq, t_us = _HEAD.unpack_from(frame)
-            payload = bytes(frame[HEADER_LEN:HEADER_LEN + plen])
-            frame.release()
-            try:
-                recs = self._payload(payload, seq, t_ns)
-            except _Reject as r:
-                stats.bad_frame += 1
-                out.append(ParseErrorEvent(t_ns, self.protocol, BAD_FRAME, 0, str(r)))
-                skip += 1
-                i += 1
-                continue
-            if skip:
-                stats.skipped_bytes += skip
-                out.append(skipped(self.protocol, t_ns, skip))
-                skip = 0
-            if self.emit_headers:
-                out.append(TagFrameHeader(t_ns, self.location, seq, t_us, plen))
-            out.extend(recs)
-            stats.frames += 1
-            i += total
-        del buf[:i]
-        if skip:
-            stats.skipped_bytes += skip
-            out.append(skipped(self.protocol, t_ns, skip))
-        return out
-
-    def _next_complete(self, start: int) -> int:
-        buf = self._buf
-        n = len(buf)
-        k = buf.find(SYNC, start)
-        while 0 <= k and n - k >= 3:
-            total = HEADER_LEN + buf[k + 2] + CRC_LEN
-            if buf[k + 1] == self.kind and n - k >= total and \
-                    crc16(memoryview(buf)[k + 2:k + total - 2]) == (buf[k + total - 2] | buf[k + total - 1] << 8):
-                return k
-            k = buf.find(SYNC, k + 1)
-        return -1
+    def decode(self, buf: bytearray, i: int, length: int, t_ns: int) -> list[object]:
+        _, _, plen, seq, t_us = _HEAD.unpack_from(buf, i)
+        payload = bytes(memoryview(buf)[i + HEADER_LEN:i + HEADER_LEN + plen])
+        records = self._payload(payload, seq, t_ns)
+        if self.emit_headers:
+            records.insert(0, TagFrameHeader(t_ns, self.location, seq, t_us, plen))
+        return records
 
     def _payload(self, p: bytes, seq: int, t_ns: int) -> list[object]:
         """Decode the blocks; the whole frame is rejected (nothing emitted) if any block is malformed."""
@@ -199,24 +154,24 @@ class TagFrameParser:
             bt = p[k]
             k += 1
             if bt not in allowed:
-                raise _Reject(f"block type 0x{bt:02x} not allowed here")
+                raise Reject(BAD_FRAME, f"block type 0x{bt:02x} not allowed here")
             if bt == BLOCK_MS5611_RAW:
-                if k + 6 > len(p):
-                    raise _Reject("short MS5611 raw block")
+                if k + MS5611_RAW_LEN > len(p):
+                    raise Reject(BAD_FRAME, "short MS5611 raw block")
                 raw = (int.from_bytes(p[k:k + 3], "little"), int.from_bytes(p[k + 3:k + 6], "little"))
-                k += 6
+                k += MS5611_RAW_LEN
             elif bt == BLOCK_MS5611_PROM:
-                if k + 16 > len(p):
-                    raise _Reject("short PROM block")
-                prom = struct.unpack_from("<8H", p, k)
-                k += 16
+                if k + MS5611_PROM_LEN > len(p):
+                    raise Reject(BAD_FRAME, "short PROM block")
+                prom = _PROM.unpack_from(p, k)
+                k += MS5611_PROM_LEN
             else:
                 if k >= len(p):
-                    raise _Reject("block without count")
+                    raise Reject(BAD_FRAME, "block without count")
                 cnt = p[k]
-                size = 1 + cnt * (6 if bt == BLOCK_UWB else 11)
+                size = 1 + cnt * (UWB_ENTRY_LEN if bt == BLOCK_UWB else jy901.FRAME_LEN)
                 if k + size > len(p):
-                    raise _Reject("block longer than frame")
+                    raise Reject(BAD_FRAME, "block longer than frame")
                 body = p[k + 1:k + size]
                 k += size
                 if bt == BLOCK_UWB:
@@ -233,11 +188,11 @@ class TagFrameParser:
         if uwb is not None:
             ranges: dict[str, float] = {}
             rssi: dict[str, float] = {}
-            for o in range(0, len(uwb), 6):
+            for o in range(0, len(uwb), UWB_ENTRY_LEN):
                 name = anchors.name(str(uwb[o]), self.anchor_map)
-                ranges[name] = int.from_bytes(uwb[o + 1:o + 5], "little", signed=True) / 1000.0
+                ranges[name] = int.from_bytes(uwb[o + 1:o + 5], "little", signed=True) / MM_PER_M
                 if uwb[o + 5]:
-                    rssi[name] = uwb[o + 5] / -2.0
+                    rssi[name] = uwb[o + 5] / RSSI_PER_DBM
             out.append(RangeFrame(t_ns=t_ns, ranges_m=ranges, rssi_dbm=rssi, seq=seq, source=uwb_src))
         if raw is not None:
             if self.prom is None:
@@ -253,7 +208,7 @@ class TagFrameParser:
                 else:
                     # an IMU frame whose own checksum fails inside a CRC-good tag frame: the IMU->MCU link
                     out.append(item)
-            self._jy._buf.clear()  # a broken IMU frame must not leak into the next tag frame's block
+            self._jy.reset()  # a broken IMU frame must not leak into the next tag frame's block
             out.extend(self._asm.flush())
         return out
 
@@ -264,6 +219,7 @@ class BaseFrameParser(TagFrameParser):
     protocol = "base"
     kind = KIND_BASE
     location = "base"
+    framing = _framing(KIND_BASE)
 
 
 # ---------------------------------------------------------------------------------------------- encoders
@@ -273,7 +229,7 @@ def encode_frame(kind: int, seq: int, t_us: int, payload: bytes) -> bytes:
     """One frame around an already-built payload."""
     if len(payload) > MAX_PAYLOAD:
         raise ParseError(f"tag frame payload is at most {MAX_PAYLOAD} bytes, got {len(payload)}")
-    body = _HEAD.pack(SYNC, kind, len(payload), seq & 0xFFFF, t_us & 0xFFFFFFFF) + payload
+    body = _HEAD.pack(SYNC, kind, len(payload), seq % SEQ_MODULUS, t_us & 0xFFFFFFFF) + payload
     return body + crc16(body[2:]).to_bytes(2, "little")
 
 
@@ -287,10 +243,10 @@ def block_uwb(frame: RangeFrame, anchor_map: Mapping[str, str] | None = None) ->
             raise ParseError(f"tag frame: anchor {anchor!r} has no numeric id 0..255 (give anchor_map)") from None
         if not 0 <= aid <= 255:
             raise ParseError(f"tag frame: anchor id {aid} outside 0..255")
-        mm = max(-(1 << 31), min((1 << 31) - 1, int(round(r * 1000.0))))
+        mm = max(-(1 << 31), min((1 << 31) - 1, int(round(r * MM_PER_M))))
         rssi = frame.rssi_dbm.get(anchor)
         out += bytes((aid,)) + mm.to_bytes(4, "little", signed=True)
-        out.append(0 if rssi is None else max(0, min(255, int(round(-2.0 * rssi)))))
+        out.append(0 if rssi is None else max(0, min(255, int(round(RSSI_PER_DBM * rssi)))))
     return bytes(out)
 
 
@@ -299,7 +255,7 @@ def block_ms5611_raw(d1: int, d2: int) -> bytes:
 
 
 def block_prom(prom: tuple[int, ...] | list[int]) -> bytes:
-    return bytes((BLOCK_MS5611_PROM,)) + struct.pack("<8H", *prom)
+    return bytes((BLOCK_MS5611_PROM,)) + _PROM.pack(*prom)
 
 
 def block_jy901(frames: bytes) -> bytes:
@@ -325,13 +281,13 @@ class TagEncoder:
         if not ms5611.prom_crc_ok(self.prom):
             raise ParseError("TagEncoder: PROM CRC4 is wrong (use ms5611.make_prom)")
         self.prom_every = prom_every
-        self.seq = seq0 & 0xFFFF
+        self.seq = seq0 % SEQ_MODULUS
         self.anchor_map = anchor_map
         self.imu_temp_c = imu_temp_c
         self._frames_sent = 0
 
     def skip_seq(self, k: int = 1) -> None:
-        self.seq = (self.seq + k) & 0xFFFF
+        self.seq = (self.seq + k) % SEQ_MODULUS
 
     def encode(self, t_us: int, ranges: RangeFrame | None = None, baro: BaroSample | None = None,
                imu: ImuSample | None = None) -> bytes:
@@ -346,7 +302,7 @@ class TagEncoder:
         if imu is not None and self.kind == KIND_TAG:
             blocks.append(block_jy901(jy901.encode_imu_sample(imu, temp_c=self.imu_temp_c)))
         out = encode_frame(self.kind, self.seq, t_us, b"".join(blocks))
-        self.seq = (self.seq + 1) & 0xFFFF
+        self.seq = (self.seq + 1) % SEQ_MODULUS
         self._frames_sent += 1
         return out
 

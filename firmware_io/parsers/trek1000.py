@@ -17,7 +17,8 @@ from typing import Mapping
 
 from firmware_io.errors import BAD_FRAME, SKIPPED, ParseError
 from firmware_io.parsers import anchors
-from firmware_io.parsers.lines import LineParser, Reject
+from firmware_io.parsers.base import Reject
+from firmware_io.parsers.lines import LineParser
 from firmware_io.records import RangeFrame
 
 PROTOCOL = "trek1000"
