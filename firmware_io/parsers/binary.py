@@ -1,8 +1,8 @@
 """The sync-scan loop of the binary protocols (JY901, NLink, tag and base frames), written once.
 
 A binary protocol is described by a `Framing` (its sync byte, how long the frame starting at an offset
-is, and whether its checksum holds) and by the parser's `decode` (the accepted frame's content to
-records). `FrameScanner` owns everything in between:
+is, its checksum) and by the parser's `decode` (an accepted frame's content to records).
+`FrameScanner` owns everything in between:
 
 * the buffer: bytes of a frame not complete yet are held across `feed` calls, at most one frame;
 * the search: the next sync byte; bytes before it are skipped bytes, reported as one
@@ -15,6 +15,10 @@ records). `FrameScanner` owns everything in between:
   cannot be real (frames do not overlap) and the search moves to that frame;
 * `stats`: frames accepted, bad checksums, bad frames, skipped bytes (every byte not part of an
   accepted frame).
+
+The checksum is data, not a callback, because it is checked for every frame: the scanner computes it
+inline (for the byte sums with the C builtin `sum`), which keeps the shared loop as fast as the
+per-protocol loops it replaced.
 """
 from __future__ import annotations
 
@@ -32,20 +36,45 @@ NO_HEADER = "no frame header"  # the detail of every skipped-bytes event
 
 
 @dataclass(frozen=True)
+class Checksum:
+    """A frame's checksum: `compute(frame[start:len - size]) & mask` must equal the `size`-byte
+    little-endian value (`size` 1 or 2) that ends the frame."""
+
+    compute: Callable[[bytes | bytearray], int]
+    start: int
+    size: int
+    mask: int
+
+    def __post_init__(self) -> None:
+        if self.size not in (1, 2):
+            raise ValueError(f"checksum size is 1 or 2 bytes, got {self.size}")
+
+    def of(self, covered: bytes | bytearray) -> int:
+        """The checksum value of the covered bytes (what an encoder appends)."""
+        return self.compute(covered) & self.mask
+
+
+BYTE_SUM = Checksum(compute=sum, start=0, size=1, mask=0xFF)
+"""Low byte of the sum of every byte before it (JY901, NLink)."""
+
+
+@dataclass(frozen=True)
 class Framing:
     """How a binary protocol's frames are found in a byte stream.
 
-    sync            first byte of every frame (what the search looks for)
-    frame_length    `(buf, i, n) -> int`: for the sync byte at `buf[i]`, with `n` bytes buffered, the
-                    total frame length in bytes (> 0), `NEED_MORE` or `NOT_A_FRAME`; it may read only
-                    `buf[i:n]`, and it answers `NEED_MORE` rather than guess from bytes not yet there
-    checksum_error  `(buf, i, length) -> str | None`: None when the checksum of the complete frame
-                    `buf[i:i + length]` holds, else the detail of the `bad_checksum` event
+    sync             first byte of every frame (what the search looks for)
+    frame_length     `(buf, i, n) -> int`: for the sync byte at `buf[i]`, with `n` bytes buffered, the
+                     total frame length in bytes (> 0), `NEED_MORE` or `NOT_A_FRAME`; it reads only
+                     `buf[i:n]` and answers `NEED_MORE` rather than guess from bytes not there yet
+    checksum         how the complete frame is checked
+    checksum_detail  `(buf, i, length) -> str`: the detail of the `bad_checksum` event of the frame
+                     `buf[i:i + length]`
     """
 
     sync: int
     frame_length: Callable[[bytearray, int, int], int]
-    checksum_error: Callable[[bytearray, int, int], str | None]
+    checksum: Checksum
+    checksum_detail: Callable[[bytearray, int, int], str]
 
 
 class FrameScanner:
@@ -60,6 +89,9 @@ class FrameScanner:
     def __init__(self) -> None:
         self._buf = bytearray()
         self.stats = ParserStats()
+        f = self.framing
+        c = f.checksum
+        self._scan = (f.sync, f.frame_length, c.compute, c.start, c.size, c.mask)  # read once per feed
 
     def decode(self, buf: bytearray, i: int, length: int, t_ns: int) -> list[object]:  # pragma: no cover - abstract
         """The records of the checksum-valid frame `buf[i:i + length]`; raise `Reject(BAD_FRAME, why)`
@@ -73,27 +105,26 @@ class FrameScanner:
     def feed(self, data: bytes, t_ns: int) -> list[object]:
         buf = self._buf
         buf += data
-        find = buf.find
-        framing = self.framing
-        sync, frame_length, checksum_error = framing.sync, framing.frame_length, framing.checksum_error
+        sync, frame_length, compute, start, size, mask = self._scan
         stats = self.stats
         out: list[object] = []
         n = len(buf)
         i = 0
         skip = 0  # skipped bytes not reported yet
         while True:
-            j = find(sync, i)
-            if j < 0:
-                skip += n - i
-                i = n
-                break
-            skip += j - i
-            i = j
+            if i >= n or buf[i] != sync:  # frames back to back need no search
+                j = buf.find(sync, i)
+                if j < 0:
+                    skip += n - i
+                    i = n
+                    break
+                skip += j - i
+                i = j
             length = frame_length(buf, i, n)
-            if length == NEED_MORE:
-                break
-            if length == NOT_A_FRAME:
-                skip += 1
+            if length <= 0:
+                if length == NEED_MORE:
+                    break
+                skip += 1  # NOT_A_FRAME
                 i += 1
                 continue
             if n - i < length:
@@ -103,10 +134,12 @@ class FrameScanner:
                 skip += k - i
                 i = k
                 continue
-            why = checksum_error(buf, i, length)
-            if why is not None:
+            end = i + length - size
+            stored = buf[end] if size == 1 else buf[end] | buf[end + 1] << 8
+            if compute(buf[i + start:end]) & mask != stored:
                 stats.bad_checksum += 1
-                out.append(ParseErrorEvent(t_ns, self.protocol, BAD_CHECKSUM, 0, why))
+                out.append(ParseErrorEvent(t_ns, self.protocol, BAD_CHECKSUM, 0,
+                                           self.framing.checksum_detail(buf, i, length)))
                 skip += 1
                 i += 1
                 continue
@@ -133,16 +166,23 @@ class FrameScanner:
         self.stats.skipped_bytes += n
         out.append(ParseErrorEvent(t_ns, self.protocol, SKIPPED, n, NO_HEADER))
 
+    def _checksum_ok(self, i: int, length: int) -> bool:
+        _, _, compute, start, size, mask = self._scan
+        buf = self._buf
+        end = i + length - size
+        stored = buf[end] if size == 1 else buf[end] | buf[end + 1] << 8
+        return compute(buf[i + start:end]) & mask == stored
+
     def _next_complete(self, start: int) -> int:
         """Offset of the first sync byte at or after `start` that begins a complete checksum-valid
         frame within the buffer, or -1."""
         buf = self._buf
         n = len(buf)
-        framing = self.framing
-        k = buf.find(framing.sync, start)
+        sync, frame_length = self._scan[:2]
+        k = buf.find(sync, start)
         while k >= 0:
-            length = framing.frame_length(buf, k, n)
-            if 0 < length <= n - k and framing.checksum_error(buf, k, length) is None:
+            length = frame_length(buf, k, n)
+            if 0 < length <= n - k and self._checksum_ok(k, length):
                 return k
-            k = buf.find(framing.sync, k + 1)
+            k = buf.find(sync, k + 1)
         return -1

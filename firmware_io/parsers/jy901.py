@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 from firmware_io.errors import ParseError, ParseErrorEvent
 from firmware_io.parsers.base import ParserStats
-from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
+from firmware_io.parsers.binary import BYTE_SUM, NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
 from firmware_io.records import ImuSample
 
 PROTOCOL = "jy901"
@@ -105,11 +105,6 @@ class Jy901Frame:
                 **self.values()}
 
 
-def checksum(frame10: bytes | bytearray | memoryview) -> int:
-    """Low byte of the sum of the first 10 bytes of a frame."""
-    return sum(frame10) & 0xFF
-
-
 def _frame_length(buf: bytearray, i: int, n: int) -> int:
     # the type byte is judged only once the whole fixed-size frame is buffered
     if n - i < FRAME_LEN:
@@ -117,13 +112,11 @@ def _frame_length(buf: bytearray, i: int, n: int) -> int:
     return FRAME_LEN if buf[i + 1] in KNOWN_TYPES else NOT_A_FRAME
 
 
-def _checksum_error(buf: bytearray, i: int, length: int) -> str | None:
-    if checksum(buf[i:i + CHECKSUM_AT]) == buf[i + CHECKSUM_AT]:
-        return None
+def _checksum_detail(buf: bytearray, i: int, length: int) -> str:
     return f"type 0x{buf[i + 1]:02x}"
 
 
-FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum_error=_checksum_error)
+FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum=BYTE_SUM, checksum_detail=_checksum_detail)
 
 
 class Jy901Parser(FrameScanner):
@@ -146,7 +139,7 @@ def decode_frame(frame: bytes, t_ns: int = 0) -> Jy901Frame:
         raise ParseError(f"jy901: header 0x{frame[0]:02x}, expected 0x55")
     if frame[1] not in KNOWN_TYPES:
         raise ParseError(f"jy901: unknown frame type 0x{frame[1]:02x}")
-    expected = checksum(frame[:CHECKSUM_AT])
+    expected = BYTE_SUM.of(frame[:CHECKSUM_AT])
     if expected != frame[CHECKSUM_AT]:
         raise ParseError(f"jy901: checksum 0x{frame[CHECKSUM_AT]:02x}, computed 0x{expected:02x}")
     return Jy901Frame(t_ns, frame[1], bytes(frame[PAYLOAD_AT:CHECKSUM_AT]))
@@ -253,7 +246,7 @@ def encode_frame(frame_type: int, payload: bytes) -> bytes:
     if len(payload) != 8:
         raise ParseError(f"jy901: payload is 8 bytes, got {len(payload)}")
     head = bytes((HEADER, frame_type)) + payload
-    return head + bytes((checksum(head),))
+    return head + bytes((BYTE_SUM.of(head),))
 
 
 def encode_words(frame_type: int, words: tuple[int, int, int, int] | list[int]) -> bytes:

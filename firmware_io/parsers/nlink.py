@@ -22,7 +22,7 @@ from typing import Mapping
 from firmware_io.errors import BAD_FRAME, ParseError
 from firmware_io.parsers import anchors
 from firmware_io.parsers.base import Reject
-from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
+from firmware_io.parsers.binary import BYTE_SUM, NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
 from firmware_io.records import RangeFrame
 
 PROTOCOL = "nlink"
@@ -63,10 +63,6 @@ def _p24(v: int) -> bytes:
     return (v & 0xFFFFFF).to_bytes(3, "little")
 
 
-def _sum8(b: bytes | bytearray | memoryview) -> int:
-    return sum(b) & 0xFF
-
-
 def _node2_length_ok(length: int) -> bool:
     """A Node_Frame2 length field is possible: fixed part, whole 13-byte nodes, checksum byte."""
     return NODE2_MIN_LEN <= length <= NODE2_MAX_LEN and (length - NODE2_MIN_LEN) % NODE2_NODE == 0
@@ -86,13 +82,11 @@ def _frame_length(buf: bytearray, i: int, n: int) -> int:
     return length if _node2_length_ok(length) else NOT_A_FRAME
 
 
-def _checksum_error(buf: bytearray, i: int, length: int) -> str | None:
-    if _sum8(memoryview(buf)[i:i + length - 1]) == buf[i + length - 1]:
-        return None
+def _checksum_detail(buf: bytearray, i: int, length: int) -> str:
     return f"mark 0x{buf[i + MARK_AT]:02x} length {length}"
 
 
-FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum_error=_checksum_error)
+FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum=BYTE_SUM, checksum_detail=_checksum_detail)
 
 
 class NlinkParser(FrameScanner):
@@ -181,7 +175,7 @@ def encode_node_frame2(frame: RangeFrame, *, node_id: int = 0, system_time_ms: i
         node[NODE_FP_RSSI_AT] = node[NODE_RX_RSSI_AT] = r
         struct.pack_into("<I", node, NODE_SYSTEM_TIME_AT, system_time_ms & 0xFFFFFFFF)
         body += node
-    return bytes(body) + bytes((_sum8(body),))
+    return bytes(body) + bytes((BYTE_SUM.of(body),))
 
 
 def encode_tag_frame0(frame: RangeFrame, *, node_id: int = 0, system_time_ms: int = 0, local_time_ms: int = 0,
@@ -197,4 +191,4 @@ def encode_tag_frame0(frame: RangeFrame, *, node_id: int = 0, system_time_ms: in
     struct.pack_into("<I", body, TAG0_LOCAL_TIME_AT, local_time_ms & 0xFFFFFFFF)
     struct.pack_into("<I", body, TAG0_SYSTEM_TIME_AT, system_time_ms & 0xFFFFFFFF)
     struct.pack_into("<H", body, TAG0_VOLTAGE_AT, int(round(voltage_v * MV_PER_V)) & 0xFFFF)
-    return bytes(body) + bytes((_sum8(body),))
+    return bytes(body) + bytes((BYTE_SUM.of(body),))

@@ -43,7 +43,7 @@ from typing import Mapping
 from firmware_io.errors import BAD_FRAME, BAD_PROM, NO_PROM, ParseError, ParseErrorEvent
 from firmware_io.parsers import anchors, jy901, ms5611
 from firmware_io.parsers.base import Reject
-from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
+from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, Checksum, FrameScanner, Framing
 from firmware_io.parsers.ms5611_lines import Ms5611Prom
 from firmware_io.records import BaroSample, ImuSample, RangeFrame
 
@@ -92,6 +92,9 @@ class TagFrameHeader:
                 "device_t_us": self.device_t_us, "payload_len": self.payload_len}
 
 
+_CRC = Checksum(compute=crc16, start=LEN_AT, size=CRC_LEN, mask=0xFFFF)
+
+
 def _framing(kind: int) -> Framing:
     """The envelope of frames of one kind (tag or base): sync, kind, len, ..., CRC-16."""
 
@@ -102,13 +105,10 @@ def _framing(kind: int) -> Framing:
             return NOT_A_FRAME
         return HEADER_LEN + buf[i + LEN_AT] + CRC_LEN
 
-    return Framing(sync=SYNC, frame_length=frame_length, checksum_error=_crc_error)
+    return Framing(sync=SYNC, frame_length=frame_length, checksum=_CRC, checksum_detail=_crc_detail)
 
 
-def _crc_error(buf: bytearray, i: int, length: int) -> str | None:
-    end = i + length - CRC_LEN
-    if crc16(memoryview(buf)[i + LEN_AT:end]) == buf[end] | buf[end + 1] << 8:
-        return None
+def _crc_detail(buf: bytearray, i: int, length: int) -> str:
     return "CRC-16 mismatch"
 
 
@@ -133,15 +133,10 @@ class TagFrameParser(FrameScanner):
         self._asm = jy901.Jy901Assembler(close_type=-1, source=imu_source)
 
     def decode(self, buf: bytearray, i: int, length: int, t_ns: int) -> list[object]:
+        """The frame's blocks as records (after a `TagFrameHeader` when `emit_headers`); the whole frame
+        is rejected (nothing emitted, no state changed) if any block is malformed."""
         _, _, plen, seq, t_us = _HEAD.unpack_from(buf, i)
-        payload = bytes(memoryview(buf)[i + HEADER_LEN:i + HEADER_LEN + plen])
-        records = self._payload(payload, seq, t_ns)
-        if self.emit_headers:
-            records.insert(0, TagFrameHeader(t_ns, self.location, seq, t_us, plen))
-        return records
-
-    def _payload(self, p: bytes, seq: int, t_ns: int) -> list[object]:
-        """Decode the blocks; the whole frame is rejected (nothing emitted) if any block is malformed."""
+        p = bytes(memoryview(buf)[i + HEADER_LEN:i + HEADER_LEN + plen])
         out: list[object] = []
         raw: tuple[int, int] | None = None
         prom: tuple[int, ...] | None = None
@@ -210,6 +205,8 @@ class TagFrameParser(FrameScanner):
                     out.append(item)
             self._jy.reset()  # a broken IMU frame must not leak into the next tag frame's block
             out.extend(self._asm.flush())
+        if self.emit_headers:
+            out.insert(0, TagFrameHeader(t_ns, self.location, seq, t_us, plen))
         return out
 
 

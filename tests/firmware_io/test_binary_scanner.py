@@ -12,16 +12,18 @@ from __future__ import annotations
 import dataclasses
 import functools
 import random
+import struct
 import zlib
 from types import MappingProxyType
 
 import pytest
 
-from firmware_io.errors import BAD_CHECKSUM, BAD_FRAME, SKIPPED, ParseErrorEvent
+from firmware_io.errors import BAD_CHECKSUM, BAD_FRAME, BAD_PROM, NO_PROM, SKIPPED, ParseErrorEvent
 from firmware_io.parsers import anchors, jy901, ms5611, nlink, tag_frame
 from firmware_io.parsers.base import Reject
-from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
+from firmware_io.parsers.binary import BYTE_SUM, NEED_MORE, NOT_A_FRAME, Checksum, FrameScanner, Framing
 from firmware_io.parsers.jy901 import Jy901Frame, Jy901Parser
+from firmware_io.parsers.ms5611_lines import Ms5611Prom
 from firmware_io.parsers.nlink import NlinkParser
 from firmware_io.parsers.tag_frame import BaseEncoder, BaseFrameParser, TagEncoder, TagFrameParser
 from firmware_io.records import BaroSample, ImuSample, RangeFrame
@@ -33,6 +35,9 @@ CASES_PER_PARSER = 50  # a parser pair lives this many cases, so state carried a
 
 
 # ------------------------------------------------------------------------------ the reference (frozen)
+
+
+_OLD_KNOWN_TYPES = frozenset(range(0x50, 0x5B))
 
 
 def _old_skipped(protocol, t_ns, n):
@@ -59,7 +64,7 @@ class _OldJy901(Jy901Parser):
             if n - i < 11:
                 break
             typ = buf[i + 1]
-            if typ not in frozenset(range(0x50, 0x5B)):
+            if typ not in _OLD_KNOWN_TYPES:
                 skip += 1
                 i += 1
                 continue
@@ -202,8 +207,12 @@ class _OldNlink(NlinkParser):
 
 
 class _OldTagMixin:
-    """The old tag/base feed loop; the block decoder `_payload` is shared with the current parser (it
-    raised the module's private `_Reject` then, `Reject` now)."""
+    """The old tag/base feed loop and block decoder (whose private `_Reject` is `Reject` here), with the
+    old JY901 loop for the IMU block."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._jy = _OldJy901()
 
     def feed(self, data, t_ns):
         buf = self._buf
@@ -271,6 +280,75 @@ class _OldTagMixin:
             out.append(_old_skipped(self.protocol, t_ns, skip))
         return out
 
+    def _payload(self, p, seq, t_ns):
+        out = []
+        raw = None
+        prom = None
+        uwb = None
+        jy = None
+        k = 0
+        allowed = (0x02, 0x03) if self.kind == 0x5B else (0x01, 0x02, 0x03, 0x04)
+        while k < len(p):
+            bt = p[k]
+            k += 1
+            if bt not in allowed:
+                raise Reject(BAD_FRAME, f"block type 0x{bt:02x} not allowed here")
+            if bt == 0x02:
+                if k + 6 > len(p):
+                    raise Reject(BAD_FRAME, "short MS5611 raw block")
+                raw = (int.from_bytes(p[k:k + 3], "little"), int.from_bytes(p[k + 3:k + 6], "little"))
+                k += 6
+            elif bt == 0x03:
+                if k + 16 > len(p):
+                    raise Reject(BAD_FRAME, "short PROM block")
+                prom = struct.unpack_from("<8H", p, k)
+                k += 16
+            else:
+                if k >= len(p):
+                    raise Reject(BAD_FRAME, "block without count")
+                cnt = p[k]
+                size = 1 + cnt * (6 if bt == 0x01 else 11)
+                if k + size > len(p):
+                    raise Reject(BAD_FRAME, "block longer than frame")
+                body = p[k + 1:k + size]
+                k += size
+                if bt == 0x01:
+                    uwb = body
+                else:
+                    jy = body
+        if prom is not None:
+            if ms5611.prom_crc_ok(prom):
+                self.prom = prom
+                out.append(Ms5611Prom(t_ns, prom))
+            else:
+                out.append(ParseErrorEvent(t_ns, self.protocol, BAD_PROM, 0, "PROM CRC4 mismatch"))
+        uwb_src, baro_src, _ = self._sources
+        if uwb is not None:
+            ranges = {}
+            rssi = {}
+            for o in range(0, len(uwb), 6):
+                name = anchors.name(str(uwb[o]), self.anchor_map)
+                ranges[name] = int.from_bytes(uwb[o + 1:o + 5], "little", signed=True) / 1000.0
+                if uwb[o + 5]:
+                    rssi[name] = uwb[o + 5] / -2.0
+            out.append(RangeFrame(t_ns=t_ns, ranges_m=ranges, rssi_dbm=rssi, seq=seq, source=uwb_src))
+        if raw is not None:
+            if self.prom is None:
+                out.append(ParseErrorEvent(t_ns, self.protocol, NO_PROM, 0, "MS5611 raw words before any valid PROM"))
+            else:
+                r = ms5611.compensate(self.prom, *raw)
+                out.append(BaroSample(t_ns=t_ns, location=self.location, pressure_pa=r.pressure_pa,
+                                      temp_c=r.temp_c, seq=seq, source=baro_src))
+        if jy is not None:
+            for item in self._jy.feed(jy, t_ns):
+                if isinstance(item, jy901.Jy901Frame):
+                    out.extend(self._asm.push(item, seq))
+                else:
+                    out.append(item)
+            self._jy._buf.clear()
+            out.extend(self._asm.flush())
+        return out
+
     def _old_next_complete(self, start):
         buf = self._buf
         n = len(buf)
@@ -312,7 +390,7 @@ def _baro(rng, location="tag"):
 
 
 def _with_sum8(body: bytes | bytearray) -> bytes:
-    return bytes(body) + bytes((sum(body) & 0xFF,))
+    return bytes(body) + bytes((sum(body) % 256,))
 
 
 def _jy901_pieces(rng):
@@ -490,16 +568,12 @@ def _toy_length(buf, i, n):
     return NOT_A_FRAME if buf[i + 1] == 0xFF else 2 + buf[i + 1] + 1
 
 
-def _toy_checksum(buf, i, length):
-    return None if sum(buf[i:i + length - 1]) & 0xFF == buf[i + length - 1] else "sum"
-
-
 class _Toy(FrameScanner):
     protocol = "toy"
-    framing = Framing(sync=0x7E, frame_length=_toy_length, checksum_error=_toy_checksum)
+    framing = Framing(sync=0x7E, frame_length=_toy_length, checksum=BYTE_SUM, checksum_detail=lambda buf, i, n: "sum")
 
     def decode(self, buf, i, length, t_ns):
-        payload = bytes(buf[i + 2:i + length - 1])
+        payload = bytes(buf[i + 2:i + 2 + buf[i + 1]])
         if payload == b"no":
             raise Reject(BAD_FRAME, "refused")
         return [payload]
@@ -536,3 +610,19 @@ def test_need_more_holds_bytes_across_reads():
     frame = _toy(b"split")
     got = [x for k in range(len(frame)) for x in p.feed(frame[k:k + 1], k)]
     assert got == [b"split"] and p.stats.skipped_bytes == 0
+
+
+def test_two_byte_checksum_is_little_endian_and_covers_from_start():
+    """A CRC-style checksum: covers bytes 1.. (not the sync), stored low byte first."""
+    crc = Checksum(compute=lambda b: sum(b) * 7, start=1, size=2, mask=0xFFFF)
+
+    class Wide(_Toy):
+        framing = Framing(sync=0x7E, frame_length=lambda buf, i, n: NEED_MORE if n - i < 2 else 2 + buf[i + 1] + 2,
+                          checksum=crc, checksum_detail=lambda buf, i, n: "crc")
+
+    body = bytes((0x7E, 3)) + b"abc"
+    good = body + crc.of(body[1:]).to_bytes(2, "little")
+    out = Wide().feed(good + body + crc.of(body[1:]).to_bytes(2, "big"), 0)
+    assert out[0] == b"abc" and [x.kind for x in out[1:]] == [BAD_CHECKSUM, SKIPPED]
+    with pytest.raises(ValueError):
+        Checksum(compute=sum, start=0, size=4, mask=0xFFFFFFFF)
