@@ -111,6 +111,7 @@ class FrameScanner:
         n = len(buf)
         i = 0
         skip = 0  # skipped bytes not reported yet
+        frames = 0  # frames accepted by this call (added to stats once, at the end)
         while True:
             if i >= n or buf[i] != sync:  # frames back to back need no search
                 j = buf.find(sync, i)
@@ -155,9 +156,10 @@ class FrameScanner:
                 self._skipped(out, t_ns, skip)
                 skip = 0
             out += records
-            stats.frames += 1
+            frames += 1
             i += length
         del buf[:i]
+        stats.frames += frames
         if skip:
             self._skipped(out, t_ns, skip)
         return out
