@@ -8,15 +8,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
-
-from firmware_io.records import reduce_frozen
 from typing import Any, Mapping
 
 from firmware_io.errors import ParseError
+from firmware_io.parsers import registry
 from firmware_io.parsers.registry import PROTOCOLS
+from firmware_io.records import reduce_frozen
 
-BARO_PROTOCOLS = ("ms5611",)
-UWB_PROTOCOLS = ("nlink", "dwm1001-lec", "trek1000", "tag")
+BITS_PER_BYTE_8N1 = 10.0  # start bit, 8 data bits, stop bit
 
 
 class ConfigError(ParseError):
@@ -83,12 +82,24 @@ class DeviceConfig:
     @property
     def byte_rate_bps(self) -> float:
         """Line capacity in bytes/s (8N1: 10 bits per byte)."""
-        return self.baud / 10.0
+        return self.baud / BITS_PER_BYTE_8N1
+
+    @property
+    def streams(self) -> tuple[str, ...]:
+        """The watchdog sensor streams this device feeds (`uwb`, `imu`, `baro_tag`, `baro_base`)."""
+        return registry.streams_carried(self.protocol, self.location)
+
+    @property
+    def sequence_modulus(self) -> int | None:
+        """Where the sequence number of this device's records wraps (None: they carry none)."""
+        return registry.sequence_modulus(self.protocol)
 
     def stream_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments for `parsers.registry.make_stream(self.protocol, ...)`."""
-        if self.protocol in ("nlink", "dwm1001-lec", "trek1000", "tag"):
+        """Keyword arguments for `parsers.registry.make_stream(self.protocol, ...)`: the anchor map for a
+        protocol carrying UWB ranges, the location for a bare barometer."""
+        carried = registry.spec(self.protocol).streams
+        if "uwb" in carried:
             return {"anchor_map": dict(self.anchor_map)}
-        if self.protocol == "ms5611":
-            return {"location": self.location or "tag"}
+        if any(registry.LOCATION in s for s in carried):
+            return {"location": self.location or registry.DEFAULT_LOCATION}
         return {}

@@ -161,22 +161,25 @@ class DeviceDecoder:
 
 
 class DeviceSet:
-    """All configured devices: their sources (threads) and their decoders.
+    """All configured devices: their sources (threads) and, with `decode=True`, their decoders.
 
     `poll(timeout_s)` drains what the readers queued (waiting up to `timeout_s` for the first item) and
     returns `(device, item)` pairs in arrival order: records, `ParseErrorEvent`s and the readers'
     `SensorStatus`es. Every `CaptureRecord` is passed to `on_capture` before it is parsed, so the log
-    holds the raw bytes in the order they were consumed."""
+    holds the raw bytes in the order they were consumed. With `decode=False` nothing is parsed: each
+    capture comes back itself, as `(device, CaptureRecord)`, for a consumer that parses with its own
+    `DeviceDecoder` (the runtime loop, which shares its decoder with replay); `decoder` is then None."""
 
     def __init__(self, configs: Iterable[DeviceConfig], clock: Clock, *,
                  serial_factory: SerialFactory = open_serial,
-                 on_capture: Callable[[CaptureRecord], None] | None = None, queue_size: int = 100_000) -> None:
+                 on_capture: Callable[[CaptureRecord], None] | None = None, queue_size: int = 100_000,
+                 decode: bool = True) -> None:
         configs = list(configs)
         names = [c.name for c in configs]
         if len(set(names)) != len(names):
             raise ValueError(f"device names must be unique: {names}")
         self.queue: "queue.Queue[object]" = queue.Queue(queue_size)
-        self.decoder = DeviceDecoder(configs)
+        self.decoder = DeviceDecoder(configs) if decode else None
         self.sources = {c.name: SerialSource(c, clock, self.queue, serial_factory) for c in configs}
         self.on_capture = on_capture
 
@@ -206,7 +209,10 @@ class DeviceSet:
             if isinstance(item, CaptureRecord):
                 if self.on_capture is not None:
                     self.on_capture(item)
-                out.extend(self.decoder.ingest(item))
+                if self.decoder is None:
+                    out.append((item.port, item))
+                else:
+                    out.extend(self.decoder.ingest(item))
             else:
                 out.append((getattr(item, "sensor", "?"), item))
             n += 1

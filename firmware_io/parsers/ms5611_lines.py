@@ -26,6 +26,7 @@ from firmware_io.parsers.lines import LineParser
 from firmware_io.records import BaroSample
 
 PROTOCOL = "ms5611"
+SEQ_MODULUS = 1 << 16  # the bridge's conversion counter wraps here
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ def encode_prom(prom: tuple[int, ...] | list[int]) -> bytes:
 
 def encode_raw(seq: int, d1: int, d2: int) -> bytes:
     """The `$MSD` line for one conversion pair."""
-    return _wrap(f"MSD,{seq & 0xFFFF},{d1 & 0xFFFFFF:06X},{d2 & 0xFFFFFF:06X}")
+    return _wrap(f"MSD,{seq % SEQ_MODULUS},{d1 & 0xFFFFFF:06X},{d2 & 0xFFFFFF:06X}")
 
 
 def encode_sample(sample: BaroSample, prom: tuple[int, ...], seq: int | None = None) -> bytes:

@@ -22,6 +22,7 @@ from firmware_io.parsers.lines import LineParser
 from firmware_io.records import RangeFrame
 
 PROTOCOL = "trek1000"
+SEQ_MODULUS = 1 << 8  # rseq is one byte
 _LINE = re.compile(rb"(m[cra]) ([0-9a-fA-F]{2}) ([0-9a-fA-F]{8}) ([0-9a-fA-F]{8}) ([0-9a-fA-F]{8}) ([0-9a-fA-F]{8}) "
                    rb"([0-9a-fA-F]{4}) ([0-9a-fA-F]{2}) ([0-9a-fA-F]{8}) ([at])(\d+):(\d+)")
 
@@ -88,6 +89,6 @@ def encode_mc(frame: RangeFrame, *, nranges: int = 0, tag_id: int = 0, anchor_id
             raise ParseError(f"trek1000: anchor index {i} outside 0..3")
         mask |= 1 << i
         mm[i] = int(round(r * 1000.0)) & 0xFFFFFFFF
-    seq = (frame.seq or 0) & 0xFF
+    seq = (frame.seq or 0) % SEQ_MODULUS
     return (f"{kind} {mask:02x} " + " ".join(f"{v:08x}" for v in mm)
             + f" {nranges & 0xFFFF:04x} {seq:02x} 00000000 a{tag_id}:{anchor_id}\r\n").encode()

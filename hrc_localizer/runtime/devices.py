@@ -198,10 +198,9 @@ class LiveDevices:
 
         self.configs = tuple(configs)
         self._captures: list[CaptureRecord] = []
-        self._set = DeviceSet(self.configs, clock, serial_factory=serial_factory or open_serial,
-                              on_capture=self._captures.append)
         # The loop parses with its own DeviceDecoder (shared with replay): keep DeviceSet from parsing twice.
-        self._set.decoder.streams = {}
+        self._set = DeviceSet(self.configs, clock, serial_factory=serial_factory or open_serial,
+                              on_capture=self._captures.append, decode=False)
 
     def start(self) -> None:
         self._set.start()

@@ -129,3 +129,48 @@ def test_device_config_validation_and_from_table():
                   {"port": "x", "protocol": "jy901"}, {"port": "x", "baud": 9600, "protocol": "jy901", "bud": 1}):
         with pytest.raises(ConfigError):
             DeviceConfig.from_table("d", table)
+
+
+class _ScriptedPort:
+    """A port that delivers the given reads once each, then times out (returns b"") forever."""
+
+    def __init__(self, reads, timeout_s):
+        self._reads = list(reads)
+        self._timeout_s = timeout_s
+        self.in_waiting = 0
+
+    def read(self, n):
+        if self._reads:
+            return self._reads.pop(0)
+        time.sleep(self._timeout_s)
+        return b""
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("decode", [True, False])
+def test_decode_switch_hands_over_raw_captures_unparsed(decode):
+    cfg = DeviceConfig(name="tag", port="scripted", baud=921600, protocol="tag", read_timeout_s=0.01)
+    enc = TagEncoder(prom_every=5)
+    frames = [enc.encode(i * 50_000, *e) for i, e in enumerate(_epochs(6))]
+    # one byte first: read(1) returns it alone, then each frame is its own read (in_waiting is 0)
+    reads = [frames[0][:1], frames[0][1:]] + frames[1:]
+    captured: list[CaptureRecord] = []
+    with DeviceSet([cfg], StepClock(), serial_factory=lambda c: _ScriptedPort(reads, c.read_timeout_s),
+                   on_capture=captured.append, decode=decode) as devs:
+        got = _collect(devs, lambda g: len(captured) >= len(reads))
+    items = [x for _, x in got if not isinstance(x, SensorStatus)]
+    assert b"".join(c.data for c in captured) == b"".join(frames)
+    dec = DeviceDecoder([cfg])
+    replayed = [x for c in captured for _, x in dec.ingest(c)]
+    if decode:
+        assert devs.decoder is not None
+        assert [type(x).__name__ for x in items] == [type(x).__name__ for x in replayed]
+        assert sum(isinstance(x, RangeFrame) for x in items) == 6
+    else:
+        # nothing parsed: every capture comes back itself, in order, next to the readers' statuses
+        assert devs.decoder is None
+        assert items == captured and all(dev == "tag" for dev, x in got if isinstance(x, CaptureRecord))
+        assert sum(isinstance(x, RangeFrame) for x in replayed) == 6
+    assert any(isinstance(x, SensorStatus) and x.state == "ok" for _, x in got)
