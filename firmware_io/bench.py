@@ -1,7 +1,7 @@
 """Parsing benchmarks (not tests: timing never decides a test). Called by `hrc-localizer bench`.
 
 `bench_stages(n)` times single parser calls; `throughput()` measures sustained bytes/s per protocol and
-compares with the target of the issue: parsing must sustain at least 10x the devices' combined byte
+compares with the parsing target: parsing must sustain at least 10x the devices' combined byte
 rate with every port saturated at 921600 baud (8N1: 92 160 bytes/s per port). This module reads the
 wall clock (`time.perf_counter_ns`); it is a benchmark, not part of any parsing path.
 

@@ -53,7 +53,6 @@ class SerialSource:
         self.out = out
         self.factory = serial_factory
         self.seq = 0
-        self.bytes_read = 0
         self.dropped_chunks = 0
         self.connects = 0
         self.disconnects = 0
@@ -140,7 +139,6 @@ class SerialSource:
             t_ns = clock.now_ns()
             self._put(CaptureRecord(t_ns=t_ns, port=cfg.name, seq=self.seq, data=bytes(data)))
             self.seq += 1
-            self.bytes_read += len(data)
 
 
 class DeviceDecoder:

@@ -23,6 +23,8 @@ from firmware_io.records import RangeFrame
 
 PROTOCOL = "trek1000"
 SEQ_MODULUS = 1 << 8  # rseq is one byte
+ANCHORS = 4  # ranges r0..r3, one mask bit each
+MM_PER_M = 1000.0
 _LINE = re.compile(rb"(m[cra]) ([0-9a-fA-F]{2}) ([0-9a-fA-F]{8}) ([0-9a-fA-F]{8}) ([0-9a-fA-F]{8}) ([0-9a-fA-F]{8}) "
                    rb"([0-9a-fA-F]{4}) ([0-9a-fA-F]{2}) ([0-9a-fA-F]{8}) ([at])(\d+):(\d+)")
 
@@ -37,15 +39,15 @@ def _parse(line: bytes, t_ns: int, kind: bytes, anchor_map: Mapping[str, str] | 
     if tag_id is not None and int(m.group(11)) != tag_id:
         raise Reject(SKIPPED, f"tag {int(m.group(11))} is not tag {tag_id}")
     mask = int(m.group(2), 16)
-    if mask > 0x0F:
-        raise Reject(BAD_FRAME, f"mask 0x{mask:02x} names more than 4 anchors")
+    if mask >> ANCHORS:
+        raise Reject(BAD_FRAME, f"mask 0x{mask:02x} names more than {ANCHORS} anchors")
     ranges: dict[str, float] = {}
-    for i in range(4):
+    for i in range(ANCHORS):
         if mask >> i & 1:
             mm = int(m.group(3 + i), 16)
             if mm >= 1 << 31:
                 mm -= 1 << 32  # the firmware prints an int32: negative ranges do occur
-            ranges[anchors.name(str(i), anchor_map)] = mm / 1000.0
+            ranges[anchors.name(str(i), anchor_map)] = mm / MM_PER_M
     return [RangeFrame(t_ns=t_ns, ranges_m=ranges, seq=int(m.group(8), 16), source=source)]
 
 
@@ -82,13 +84,13 @@ def encode_mc(frame: RangeFrame, *, nranges: int = 0, tag_id: int = 0, anchor_id
               anchor_map: Mapping[str, str] | None = None) -> bytes:
     """The line a TREK1000 unit prints for `frame` (anchor keys "0".."3" or mapped); ranges to 1 mm."""
     mask = 0
-    mm = [0, 0, 0, 0]
+    mm = [0] * ANCHORS
     for anchor, r in frame.ranges_m.items():
         i = int(anchors.device_id(anchor, anchor_map))
-        if not 0 <= i <= 3:
-            raise ParseError(f"trek1000: anchor index {i} outside 0..3")
+        if not 0 <= i < ANCHORS:
+            raise ParseError(f"trek1000: anchor index {i} outside 0..{ANCHORS - 1}")
         mask |= 1 << i
-        mm[i] = int(round(r * 1000.0)) & 0xFFFFFFFF
+        mm[i] = int(round(r * MM_PER_M)) & 0xFFFFFFFF
     seq = (frame.seq or 0) % SEQ_MODULUS
     return (f"{kind} {mask:02x} " + " ".join(f"{v:08x}" for v in mm)
             + f" {nranges & 0xFFFF:04x} {seq:02x} 00000000 a{tag_id}:{anchor_id}\r\n").encode()

@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 from firmware_io.errors import ParseError, ParseErrorEvent
 from firmware_io.parsers import ms5611
-from firmware_io.parsers.ms5611_lines import Ms5611LineParser, Ms5611Prom, encode_prom, encode_raw
+from firmware_io.parsers.ms5611_lines import Ms5611LineParser, Ms5611Prom, encode_prom, encode_raw, encode_sample
 from firmware_io.records import BaroSample
 
 
@@ -112,3 +112,12 @@ def test_line_split_and_garbage_before_dollar():
         out += p.feed(data[k:k + 3], k)
     recs = [x for x in out if not isinstance(x, ParseErrorEvent)]
     assert [type(x).__name__ for x in recs] == ["Ms5611Prom", "BaroSample"]
+
+
+def test_encode_sample_is_the_inverse_of_the_line_parser():
+    prom = ms5611.make_prom()
+    sample = BaroSample(t_ns=0, location="base", pressure_pa=99_876.5, temp_c=12.25, seq=7)
+    p = Ms5611LineParser(location="base")
+    (got,) = p.feed(encode_prom(prom) + encode_sample(sample, prom), 3)[1:]
+    assert isinstance(got, BaroSample) and (got.t_ns, got.location, got.seq) == (3, "base", 7)
+    assert got.pressure_pa == pytest.approx(99_876.5, abs=0.05) and got.temp_c == pytest.approx(12.25, abs=0.01)

@@ -174,3 +174,16 @@ def test_decode_switch_hands_over_raw_captures_unparsed(decode):
         assert items == captured and all(dev == "tag" for dev, x in got if isinstance(x, CaptureRecord))
         assert sum(isinstance(x, RangeFrame) for x in replayed) == 6
     assert any(isinstance(x, SensorStatus) and x.state == "ok" for _, x in got)
+
+
+def test_a_full_queue_drops_and_counts_chunks_without_blocking_the_reader():
+    cfg = DeviceConfig(name="imu", port="scripted", baud=115200, protocol="jy901", read_timeout_s=0.01)
+    port = _ScriptedPort([b"a", b"b", b"c"], cfg.read_timeout_s)
+    devs = DeviceSet([cfg], StepClock(), serial_factory=lambda c: port, queue_size=1)
+    with devs:
+        end = time.monotonic() + DEADLINE_S
+        while port._reads and time.monotonic() < end:  # nobody polls: the "connected" status fills the queue
+            time.sleep(0.01)
+    # stop() joined the reader, which had put (dropped) its last chunk before it looked at the stop flag
+    assert devs.sources["imu"].dropped_chunks == 3
+    assert [x.state for _, x in devs.poll()] == ["ok"]
