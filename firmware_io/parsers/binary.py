@@ -63,18 +63,28 @@ class Framing:
     """How a binary protocol's frames are found in a byte stream.
 
     sync             first byte of every frame (what the search looks for)
-    frame_length     `(buf, i, n) -> int`: for the sync byte at `buf[i]`, with `n` bytes buffered, the
-                     total frame length in bytes (> 0), `NEED_MORE` or `NOT_A_FRAME`; it reads only
-                     `buf[i:n]` and answers `NEED_MORE` rather than guess from bytes not there yet
+    kinds            the values the byte after it may have (frame type, mark or kind); any other value:
+                     the sync byte does not start a frame
+    header_len       bytes that must be buffered before a candidate is judged (at least 2)
+    frame_length     the length in bytes of every frame, or `(buf, i, n) -> int` giving the length of
+                     the frame whose header (`header_len` bytes, kind valid) starts at `buf[i]`, with
+                     `n` bytes buffered: > 0, `NEED_MORE` when it depends on bytes not there yet, or
+                     `NOT_A_FRAME` when the header announces an impossible length
     checksum         how the complete frame is checked
     checksum_detail  `(buf, i, length) -> str`: the detail of the `bad_checksum` event of the frame
                      `buf[i:i + length]`
     """
 
     sync: int
-    frame_length: Callable[[bytearray, int, int], int]
+    kinds: frozenset[int]
+    header_len: int
+    frame_length: int | Callable[[bytearray, int, int], int]
     checksum: Checksum
     checksum_detail: Callable[[bytearray, int, int], str]
+
+    def __post_init__(self) -> None:
+        if self.header_len < 2:
+            raise ValueError("a header holds at least the sync and the kind byte")
 
 
 class FrameScanner:
@@ -91,7 +101,9 @@ class FrameScanner:
         self.stats = ParserStats()
         f = self.framing
         c = f.checksum
-        self._scan = (f.sync, f.frame_length, c.compute, c.start, c.size, c.mask)  # read once per feed
+        fixed = f.frame_length if isinstance(f.frame_length, int) else 0
+        # everything the loop needs, read once per feed
+        self._scan = (f.sync, f.kinds, f.header_len, fixed, f.frame_length, c.compute, c.start, c.size, c.mask)
 
     def decode(self, buf: bytearray, i: int, length: int, t_ns: int) -> list[object]:  # pragma: no cover - abstract
         """The records of the checksum-valid frame `buf[i:i + length]`; raise `Reject(BAD_FRAME, why)`
@@ -105,7 +117,7 @@ class FrameScanner:
     def feed(self, data: bytes, t_ns: int) -> list[object]:
         buf = self._buf
         buf += data
-        sync, frame_length, compute, start, size, mask = self._scan
+        sync, kinds, header_len, fixed, frame_length, compute, start, size, mask = self._scan
         stats = self.stats
         out: list[object] = []
         n = len(buf)
@@ -121,13 +133,22 @@ class FrameScanner:
                     break
                 skip += j - i
                 i = j
-            length = frame_length(buf, i, n)
-            if length <= 0:
-                if length == NEED_MORE:
-                    break
-                skip += 1  # NOT_A_FRAME
+            if n - i < header_len:
+                break
+            if buf[i + 1] not in kinds:
+                skip += 1
                 i += 1
                 continue
+            if fixed:
+                length = fixed
+            else:
+                length = frame_length(buf, i, n)
+                if length <= 0:
+                    if length == NEED_MORE:
+                        break
+                    skip += 1  # NOT_A_FRAME
+                    i += 1
+                    continue
             if n - i < length:
                 k = self._next_complete(i + 1)
                 if k < 0:
@@ -169,7 +190,7 @@ class FrameScanner:
         out.append(ParseErrorEvent(t_ns, self.protocol, SKIPPED, n, NO_HEADER))
 
     def _checksum_ok(self, i: int, length: int) -> bool:
-        _, _, compute, start, size, mask = self._scan
+        compute, start, size, mask = self._scan[5:]
         buf = self._buf
         end = i + length - size
         stored = buf[end] if size == 1 else buf[end] | buf[end + 1] << 8
@@ -180,11 +201,12 @@ class FrameScanner:
         frame within the buffer, or -1."""
         buf = self._buf
         n = len(buf)
-        sync, frame_length = self._scan[:2]
+        sync, kinds, header_len, fixed, frame_length = self._scan[:5]
         k = buf.find(sync, start)
         while k >= 0:
-            length = frame_length(buf, k, n)
-            if 0 < length <= n - k and self._checksum_ok(k, length):
-                return k
+            if n - k >= header_len and buf[k + 1] in kinds:
+                length = fixed or frame_length(buf, k, n)
+                if 0 < length <= n - k and self._checksum_ok(k, length):
+                    return k
             k = buf.find(sync, k + 1)
         return -1

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 from firmware_io.errors import ParseError, ParseErrorEvent
 from firmware_io.parsers.base import ParserStats
-from firmware_io.parsers.binary import BYTE_SUM, NEED_MORE, NOT_A_FRAME, FrameScanner, Framing
+from firmware_io.parsers.binary import BYTE_SUM, FrameScanner, Framing
 from firmware_io.records import ImuSample
 
 PROTOCOL = "jy901"
@@ -105,18 +105,13 @@ class Jy901Frame:
                 **self.values()}
 
 
-def _frame_length(buf: bytearray, i: int, n: int) -> int:
-    # the type byte is judged only once the whole fixed-size frame is buffered
-    if n - i < FRAME_LEN:
-        return NEED_MORE
-    return FRAME_LEN if buf[i + 1] in KNOWN_TYPES else NOT_A_FRAME
-
-
 def _checksum_detail(buf: bytearray, i: int, length: int) -> str:
     return f"type 0x{buf[i + 1]:02x}"
 
 
-FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum=BYTE_SUM, checksum_detail=_checksum_detail)
+# the type byte is judged only once the whole fixed-size frame is buffered
+FRAMING = Framing(sync=HEADER, kinds=KNOWN_TYPES, header_len=FRAME_LEN, frame_length=FRAME_LEN, checksum=BYTE_SUM,
+                  checksum_detail=_checksum_detail)
 
 
 class Jy901Parser(FrameScanner):

@@ -69,13 +69,8 @@ def _node2_length_ok(length: int) -> bool:
 
 
 def _frame_length(buf: bytearray, i: int, n: int) -> int:
-    if n - i < MARK_AT + 1:
-        return NEED_MORE
-    mark = buf[i + MARK_AT]
-    if mark == TAG_FRAME0:
+    if buf[i + MARK_AT] == TAG_FRAME0:
         return TAG_FRAME0_LEN
-    if mark != NODE_FRAME2:
-        return NOT_A_FRAME
     if n - i < NODE2_LENGTH_AT + 2:
         return NEED_MORE
     length = buf[i + NODE2_LENGTH_AT] | buf[i + NODE2_LENGTH_AT + 1] << 8
@@ -86,7 +81,8 @@ def _checksum_detail(buf: bytearray, i: int, length: int) -> str:
     return f"mark 0x{buf[i + MARK_AT]:02x} length {length}"
 
 
-FRAMING = Framing(sync=HEADER, frame_length=_frame_length, checksum=BYTE_SUM, checksum_detail=_checksum_detail)
+FRAMING = Framing(sync=HEADER, kinds=frozenset((TAG_FRAME0, NODE_FRAME2)), header_len=MARK_AT + 1,
+                  frame_length=_frame_length, checksum=BYTE_SUM, checksum_detail=_checksum_detail)
 
 
 class NlinkParser(FrameScanner):

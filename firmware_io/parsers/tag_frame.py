@@ -43,7 +43,7 @@ from typing import Mapping
 from firmware_io.errors import BAD_FRAME, BAD_PROM, NO_PROM, ParseError, ParseErrorEvent
 from firmware_io.parsers import anchors, jy901, ms5611
 from firmware_io.parsers.base import Reject
-from firmware_io.parsers.binary import NEED_MORE, NOT_A_FRAME, Checksum, FrameScanner, Framing
+from firmware_io.parsers.binary import Checksum, FrameScanner, Framing
 from firmware_io.parsers.ms5611_lines import Ms5611Prom
 from firmware_io.records import BaroSample, ImuSample, RangeFrame
 
@@ -95,21 +95,18 @@ class TagFrameHeader:
 _CRC = Checksum(compute=crc16, start=LEN_AT, size=CRC_LEN, mask=0xFFFF)
 
 
-def _framing(kind: int) -> Framing:
-    """The envelope of frames of one kind (tag or base): sync, kind, len, ..., CRC-16."""
-
-    def frame_length(buf: bytearray, i: int, n: int) -> int:
-        if n - i < LEN_AT + 1:
-            return NEED_MORE
-        if buf[i + KIND_AT] != kind:
-            return NOT_A_FRAME
-        return HEADER_LEN + buf[i + LEN_AT] + CRC_LEN
-
-    return Framing(sync=SYNC, frame_length=frame_length, checksum=_CRC, checksum_detail=_crc_detail)
-
-
 def _crc_detail(buf: bytearray, i: int, length: int) -> str:
     return "CRC-16 mismatch"
+
+
+def _frame_length(buf: bytearray, i: int, n: int) -> int:
+    return HEADER_LEN + buf[i + LEN_AT] + CRC_LEN
+
+
+def _framing(kind: int) -> Framing:
+    """The envelope of frames of one kind (tag or base): sync, kind, len, ..., CRC-16."""
+    return Framing(sync=SYNC, kinds=frozenset((kind,)), header_len=LEN_AT + 1, frame_length=_frame_length,
+                   checksum=_CRC, checksum_detail=_crc_detail)
 
 
 class TagFrameParser(FrameScanner):

@@ -563,14 +563,16 @@ def test_scanner_reproduces_the_old_feed_loops_exactly(protocol):
 
 def _toy_length(buf, i, n):
     """Toy protocol: `0x7E, len, payload[len], sum8`; a len byte of 0xFF is not a frame."""
-    if n - i < 2:
-        return NEED_MORE
-    return NOT_A_FRAME if buf[i + 1] == 0xFF else 2 + buf[i + 1] + 1
+    return 2 + buf[i + 1] + 1
+
+
+TOY_LENS = frozenset(range(0xFF))
 
 
 class _Toy(FrameScanner):
     protocol = "toy"
-    framing = Framing(sync=0x7E, frame_length=_toy_length, checksum=BYTE_SUM, checksum_detail=lambda buf, i, n: "sum")
+    framing = Framing(sync=0x7E, kinds=TOY_LENS, header_len=2, frame_length=_toy_length, checksum=BYTE_SUM,
+                      checksum_detail=lambda buf, i, n: "sum")
 
     def decode(self, buf, i, length, t_ns):
         payload = bytes(buf[i + 2:i + 2 + buf[i + 1]])
@@ -617,7 +619,7 @@ def test_two_byte_checksum_is_little_endian_and_covers_from_start():
     crc = Checksum(compute=lambda b: sum(b) * 7, start=1, size=2, mask=0xFFFF)
 
     class Wide(_Toy):
-        framing = Framing(sync=0x7E, frame_length=lambda buf, i, n: NEED_MORE if n - i < 2 else 2 + buf[i + 1] + 2,
+        framing = Framing(sync=0x7E, kinds=TOY_LENS, header_len=2, frame_length=lambda buf, i, n: 2 + buf[i + 1] + 2,
                           checksum=crc, checksum_detail=lambda buf, i, n: "crc")
 
     body = bytes((0x7E, 3)) + b"abc"
