@@ -16,9 +16,9 @@ is, its checksum) and by the parser's `decode` (an accepted frame's content to r
 * `stats`: frames accepted, bad checksums, bad frames, skipped bytes (every byte not part of an
   accepted frame).
 
-The checksum is data, not a callback, because it is checked for every frame: the scanner computes it
-inline (for the byte sums with the C builtin `sum`), which keeps the shared loop as fast as the
-per-protocol loops it replaced.
+The kind byte, a fixed length and the checksum are data, not callbacks, because they are checked for
+every frame: the scanner tests them inline (the byte sums with the C builtin `sum`), so the shared loop
+costs about what a loop written for one protocol would.
 """
 from __future__ import annotations
 
@@ -156,7 +156,7 @@ class FrameScanner:
                 skip += k - i
                 i = k
                 continue
-            end = i + length - size
+            end = i + length - size  # `_checksum_ok`, inline: it runs for every frame
             stored = buf[end] if size == 1 else buf[end] | buf[end + 1] << 8
             if compute(buf[i + start:end]) & mask != stored:
                 stats.bad_checksum += 1

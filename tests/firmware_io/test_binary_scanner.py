@@ -21,7 +21,7 @@ import pytest
 from firmware_io.errors import BAD_CHECKSUM, BAD_FRAME, BAD_PROM, NO_PROM, SKIPPED, ParseErrorEvent
 from firmware_io.parsers import anchors, jy901, ms5611, nlink, tag_frame
 from firmware_io.parsers.base import Reject
-from firmware_io.parsers.binary import BYTE_SUM, NEED_MORE, NOT_A_FRAME, Checksum, FrameScanner, Framing
+from firmware_io.parsers.binary import BYTE_SUM, NOT_A_FRAME, Checksum, FrameScanner, Framing
 from firmware_io.parsers.jy901 import Jy901Frame, Jy901Parser
 from firmware_io.parsers.ms5611_lines import Ms5611Prom
 from firmware_io.parsers.nlink import NlinkParser
@@ -562,8 +562,9 @@ def test_scanner_reproduces_the_old_feed_loops_exactly(protocol):
 
 
 def _toy_length(buf, i, n):
-    """Toy protocol: `0x7E, len, payload[len], sum8`; a len byte of 0xFF is not a frame."""
-    return 2 + buf[i + 1] + 1
+    """Toy protocol: `0x7E, len, payload[len], sum8`; a len byte of 0xFF is not a frame (not a kind),
+    0xFE announces an impossible length."""
+    return NOT_A_FRAME if buf[i + 1] == 0xFE else 2 + buf[i + 1] + 1
 
 
 TOY_LENS = frozenset(range(0xFF))
@@ -587,13 +588,13 @@ def _toy(payload: bytes) -> bytes:
 
 def test_scanner_contract_on_a_toy_protocol():
     p = _Toy()
-    stream = b"xx" + _toy(b"no") + b"\x7e\xff" + _toy(b"a")[:-1] + b"\x00" + _toy(b"b")
+    stream = b"xx" + _toy(b"no") + b"\x7e\xff\x7e\xfe" + _toy(b"a")[:-1] + b"\x00" + _toy(b"b")
     out = p.feed(stream, 5)
     kinds = [(x.kind, x.n_bytes, x.detail) if isinstance(x, ParseErrorEvent) else x for x in out]
     # the refused frame and the bad checksum each cost one byte; skipped bytes are reported once,
     # just before the next accepted frame
-    assert kinds == [(BAD_FRAME, 0, "refused"), (BAD_CHECKSUM, 0, "sum"), (SKIPPED, 2 + 5 + 2 + 4, "no frame header"), b"b"]
-    assert (p.stats.frames, p.stats.bad_frame, p.stats.bad_checksum, p.stats.skipped_bytes) == (1, 1, 1, 13)
+    assert kinds == [(BAD_FRAME, 0, "refused"), (BAD_CHECKSUM, 0, "sum"), (SKIPPED, 2 + 5 + 4 + 4, "no frame header"), b"b"]
+    assert (p.stats.frames, p.stats.bad_frame, p.stats.bad_checksum, p.stats.skipped_bytes) == (1, 1, 1, 15)
 
 
 def test_false_header_announcing_a_long_frame_does_not_stall_a_real_one():
