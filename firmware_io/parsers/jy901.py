@@ -1,6 +1,6 @@
 """WitMotion JY901 serial protocol: parser, IMU-sample assembler and encoder.
 
-Wire format (WitMotion manual): 11-byte frames `0x55, type, 8 payload bytes, checksum`,
+Wire format (WitMotion manual, docs/facts.md): 11-byte frames `0x55, type, 8 payload bytes, checksum`,
 checksum = low byte of the sum of the first 10 bytes. Payload is four little-endian int16 words except
 for 0x50 (time, bytes) and 0x56 (two int32: pressure Pa, height cm).
 

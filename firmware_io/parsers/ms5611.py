@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 from firmware_io.errors import ParseError
 
-# The datasheet's worked example: C1..C6, D1, D2 -> TEMP 2007, P 100009.
+# The datasheet's worked example (docs/facts.md): C1..C6, D1, D2 -> TEMP 2007, P 100009.
 DATASHEET_C = (40127, 36924, 23317, 23282, 33464, 28312)
 DATASHEET_D1 = 9085466
 DATASHEET_D2 = 8569150
