@@ -112,7 +112,8 @@ def _framing(kind: int) -> Framing:
 class TagFrameParser(FrameScanner):
     """Incremental parser of tag frames (`BaseFrameParser`: base frames).
 
-    `emit_headers=True` also returns a `TagFrameHeader` per accepted frame (decode turns it on)."""
+    `emit_headers=True` also returns a `TagFrameHeader` before the records of each accepted frame (a
+    diagnostic; `hrc-localizer decode` leaves it off)."""
 
     protocol = "tag"
     kind = KIND_TAG
