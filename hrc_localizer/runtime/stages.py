@@ -28,25 +28,23 @@ from hrc_localizer.runtime.hand_observation import hand_observation
 
 Emit = Callable[[str, int, int, dict], None]
 
-# which watchdog streams a device protocol carries
-_STREAMS = {"tag": ("uwb", "imu", "baro_tag"), "base": ("baro_base",), "nlink": ("uwb",), "dwm1001-lec": ("uwb",),
-            "trek1000": ("uwb",), "jy901": ("imu",)}
-
-
-def device_streams(cfg: DeviceConfig) -> tuple[str, ...]:
-    if cfg.protocol == "ms5611":
-        return (f"baro_{cfg.location or 'tag'}",)
-    return _STREAMS.get(cfg.protocol, ())
+# the wrap of a sequence counter where no device says (records without a sequence number are not checked)
+DEFAULT_SEQ_MODULUS = 65536
 
 
 def watchdog_for(configs: Sequence[DeviceConfig], params, extra_streams: Sequence[str] = ()) -> Watchdog:
-    """One watchdog entry per stream the devices carry, plus `extra_streams` (the streams of a log-driven
-    run, which has no devices); staleness limits from RuntimeParams."""
+    """One watchdog entry per stream the devices carry (the parser registry says which, and where their
+    sequence counters wrap), plus `extra_streams` (the streams of a log-driven run, which has no devices);
+    staleness limits from RuntimeParams."""
     stale = {"uwb": params.uwb_stale_ns, "imu": params.imu_stale_ns, "baro_tag": params.baro_stale_ns,
              "baro_base": params.baro_stale_ns}
-    streams = sorted({s for c in configs for s in device_streams(c)} | set(extra_streams))
-    trek = any(c.protocol == "trek1000" for c in configs)  # its range counter wraps at 256
-    return Watchdog({s: WatchdogParams(stale_after_ns=stale[s], seq_modulus=256 if (s == "uwb" and trek) else 65536)
+    modulus: dict[str, int] = {}
+    for c in configs:
+        for stream in c.streams:
+            if c.sequence_modulus is not None:
+                modulus.setdefault(stream, c.sequence_modulus)
+    streams = sorted({s for c in configs for s in c.streams} | set(extra_streams))
+    return Watchdog({s: WatchdogParams(stale_after_ns=stale[s], seq_modulus=modulus.get(s, DEFAULT_SEQ_MODULUS))
                      for s in streams})
 
 
@@ -99,7 +97,7 @@ class LocalizerStage:
         so replay reproduces a disconnect): applies to every stream the device carries."""
         self.emit(T.SOURCE_STATUS, t_ns, st.t_ns, T.source_status_msg(st))
         cfg = self.configs.get(st.sensor)
-        for stream in device_streams(cfg) if cfg else ():
+        for stream in cfg.streams if cfg else ():
             if stream in self.watchdog.params:
                 self.watchdog.set_connected(stream, st.state != "disconnected", st.detail)
 
