@@ -79,16 +79,17 @@ def plan_joint_trajectory(waypoints_rad: np.ndarray, duration_s: float, v_max: n
 
 
 class ArmKinematics:
-    """Forward kinematics of robot_bridge's Panda for many joint vectors: TCP pose and link capsules."""
+    """Forward kinematics of robot_bridge's Panda for many joint vectors: TCP pose and link capsules.
+    `exclude_links`: links whose capsules are not occluders (by default the ones that carry the tag)."""
 
-    def __init__(self, panda) -> None:
+    def __init__(self, panda, exclude_links: frozenset[str] = TAG_MOUNT_LINKS) -> None:
         import pinocchio as pin
 
         self._pin = pin
         self.panda = panda
         self._data = panda.model.createData()  # own scratch data: PandaModel's is not ours to share
         self._gdata = pin.GeometryData(panda.capsules)
-        self.occluders = [i for i, link in enumerate(panda.capsule_links) if link not in TAG_MOUNT_LINKS]
+        self.occluders = [i for i, link in enumerate(panda.capsule_links) if link not in exclude_links]
         geoms = panda.capsules.geometryObjects
         self.radius = np.array([geoms[i].geometry.radius for i in self.occluders])
         self.half_length = np.array([geoms[i].geometry.halfLength for i in self.occluders])

@@ -3,6 +3,9 @@
 An override is a keyword whose name is the key path joined by double underscores:
 `uwb__los_sigma_m=0.05` sets [uwb] los_sigma_m of sensors.toml, `uwb__nlos__metal__median_m=1.0` a nested
 key, `duration_s=30` or `worker__facing_deg=10` a key of the scenario file. Unknown paths are refused.
+
+A scenario file may name a `base` data file (`base = "shared-cell"`): the scenario is that file with the
+scenario's own keys and tables merged over it (the near-field scenarios share their cell, robot and worker).
 """
 from __future__ import annotations
 
@@ -11,9 +14,9 @@ import tomllib
 from pathlib import Path
 from typing import Any, Mapping
 
-SCENARIO_KINDS = ("worker", "arm")
-SENSOR_SECTIONS = ("timing", "uwb", "baro", "imu")
-_NOT_SCENARIOS = {"sensors", "body", "world", "paper-lab"}
+SCENARIO_KINDS = ("worker", "arm", "nearfield")
+SENSOR_SECTIONS = ("timing", "uwb", "baro", "imu", "radio")
+_NOT_SCENARIOS = {"sensors", "body", "world", "paper-lab", "shared-cell", "campaign"}
 
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -44,19 +47,26 @@ def list_scenarios() -> list[str]:
 
 def load_scenario(name: str) -> dict[str, Any]:
     """The scenario file `name`; ValueError (naming the known ones) for an unknown scenario."""
-    known = list_scenarios()
-    if name not in known:
-        raise ValueError(f"unknown scenario {name!r} (known: {', '.join(known)})")
-    return load_data(name)
+    entry = _data_dir() / f"{name}.toml"
+    doc = load_data(name) if name not in _NOT_SCENARIOS and entry.is_file() else {}
+    if doc.get("kind") not in SCENARIO_KINDS:
+        raise ValueError(f"unknown scenario {name!r} (known: {', '.join(list_scenarios())})")
+    base = doc.pop("base", None)
+    return doc if base is None else deep_merge(load_data(str(base)), doc, new_keys=True)
 
 
-def deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-    """A copy of `base` with the tables of `extra` merged in (extra wins; keys must exist in base)."""
+def deep_merge(base: Mapping[str, Any], extra: Mapping[str, Any], new_keys: bool = False) -> dict[str, Any]:
+    """A copy of `base` with the tables of `extra` merged in (extra wins). Keys of `extra` must exist in
+    `base` unless `new_keys`."""
     out = copy.deepcopy(dict(base))
     for k, v in extra.items():
         if k not in out:
-            raise ValueError(f"unknown parameter {k!r} (known: {', '.join(sorted(out))})")
-        out[k] = deep_merge(out[k], v) if isinstance(v, Mapping) and isinstance(out[k], Mapping) else v
+            if not new_keys:
+                raise ValueError(f"unknown parameter {k!r} (known: {', '.join(sorted(out))})")
+            out[k] = copy.deepcopy(v)
+            continue
+        merge = isinstance(v, Mapping) and isinstance(out[k], Mapping)
+        out[k] = deep_merge(out[k], v, new_keys) if merge else v
     return out
 
 

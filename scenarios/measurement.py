@@ -13,7 +13,7 @@ from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 from scenarios.trajectories import min_jerk_profile
-from scenarios.world import KIND_NAMES, LOS
+from scenarios.world import KIND_NAMES, LOS, MATERIAL_CODES
 
 G0 = 9.80665          # m/s^2, standard gravity
 M_AIR = 0.0289644     # kg/mol
@@ -33,6 +33,58 @@ def quantise(x: np.ndarray, step: float) -> np.ndarray:
     return np.round(np.asarray(x) / step) * step if step > 0 else np.asarray(x)
 
 
+def _window_fields(w, key: str, fields: tuple[str, ...]) -> tuple:
+    if not isinstance(w, Mapping) or any(f not in w for f in fields):
+        raise ValueError(f"{key}: each window needs {', '.join(fields)}, got {w!r}")
+    if not float(w["duration_s"]) >= 0.0:
+        raise ValueError(f"{key}: duration_s must be >= 0, got {w['duration_s']!r}")
+    return tuple(w[f] for f in fields)
+
+
+def in_windows(t_s: np.ndarray, windows, key: str = "windows") -> np.ndarray:
+    """(T,) True where t_s falls in any window [start_s, start_s + duration_s) of `windows` (mappings)."""
+    hit = np.zeros(len(t_s), bool)
+    for w in windows:
+        start, length = _window_fields(w, key, ("start_s", "duration_s"))
+        hit |= (t_s >= float(start)) & (t_s < float(start) + float(length))
+    return hit
+
+
+def _anchor_column(anchor_ids, anchor, key: str) -> int:
+    if anchor not in anchor_ids:
+        raise ValueError(f"{key}: unknown anchor {anchor!r} (known: {', '.join(anchor_ids)})")
+    return list(anchor_ids).index(anchor)
+
+
+def anchor_outage_mask(t_s: np.ndarray, anchor_ids, outages) -> np.ndarray:
+    """(T, K) True where an anchor is out (uwb.anchor_outages: {anchor, start_s, duration_s} windows): a failed
+    or rebooting anchor answers nothing."""
+    lost = np.zeros((len(t_s), len(anchor_ids)), bool)
+    for w in outages:
+        anchor, start, length = _window_fields(w, "uwb.anchor_outages", ("anchor", "start_s", "duration_s"))
+        k = _anchor_column(anchor_ids, anchor, "uwb.anchor_outages")
+        lost[:, k] |= (t_s >= float(start)) & (t_s < float(start) + float(length))
+    return lost
+
+
+def with_nlos_bursts(kind: np.ndarray, t_s: np.ndarray, anchor_ids, bursts) -> np.ndarray:
+    """Obstacle kinds (T, K) with the transient obstacles of uwb.nlos_bursts ({anchor, start_s, duration_s,
+    material} windows: a passing person, "body", or a trolley, "metal", in that anchor's path) added: the
+    worse of the geometric kind and the burst's material decides the NLOS model, as for fixed obstacles."""
+    if not bursts:
+        return kind
+    out = kind.copy()
+    for w in bursts:
+        anchor, start, length, material = _window_fields(w, "uwb.nlos_bursts",
+                                                         ("anchor", "start_s", "duration_s", "material"))
+        k = _anchor_column(anchor_ids, anchor, "uwb.nlos_bursts")
+        if material not in MATERIAL_CODES:
+            raise ValueError(f"uwb.nlos_bursts: unknown material {material!r} (known: {', '.join(MATERIAL_CODES)})")
+        on = (t_s >= float(start)) & (t_s < float(start) + float(length))
+        out[on, k] = np.maximum(out[on, k], MATERIAL_CODES[material])
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class UwbMeasurement:
     """Simulated ranges and why each one looks the way it does.
@@ -41,6 +93,7 @@ class UwbMeasurement:
     offset_m: (K,) constant per-anchor offsets included in every raw range.
     nlos_bias_m: (T, K) positive NLOS bias added (0 in LOS). outlier: (T, K) gross outlier substituted.
     dropped: (T, K) scheduled but lost. scheduled: (T, K) the anchor was due in this report.
+    kind: (T, K) obstacle kind that decided the model (the geometric kind, worsened by NLOS bursts).
     """
 
     measured_m: np.ndarray
@@ -49,17 +102,24 @@ class UwbMeasurement:
     outlier: np.ndarray
     dropped: np.ndarray
     scheduled: np.ndarray
+    kind: np.ndarray
 
 
 def uwb_ranges(rng: np.random.Generator, t_s: np.ndarray, true_range_m: np.ndarray, kind: np.ndarray,
-               p: Mapping, offset_m: np.ndarray | None = None) -> UwbMeasurement:
+               p: Mapping, offset_m: np.ndarray | None = None, anchor_ids=None,
+               tag_silent: np.ndarray | None = None) -> UwbMeasurement:
     """Raw UWB ranges from true ranges (T, K) and the obstacle kind of each (T, K) (world.LOS/BODY/...).
 
     raw = true + offset[k] + N(0, los_sigma) + NLOS bias, then dropouts, gross outliers, resolution.
     The NLOS bias is log-normal, bias = min(exp(ln(median) + sigma * z), max_m), with z a unit AR(1) per anchor
     (time constant bias_corr_s): multipath changes smoothly as the hand moves, it is not white.
+    Scripted faults (none by default; they draw no random numbers, so a run without them is unchanged):
+    p["nlos_bursts"] and p["anchor_outages"] (windows per anchor of `anchor_ids`, see `with_nlos_bursts`,
+    `anchor_outage_mask`) and `tag_silent` (T,): reports the tag never sent.
     """
     T, K = true_range_m.shape
+    ids = tuple(anchor_ids) if anchor_ids is not None else tuple(str(k) for k in range(K))
+    kind = with_nlos_bursts(kind, t_s, ids, p.get("nlos_bursts", ()))
     dt = float(np.median(np.diff(t_s))) if T > 1 else 0.05
     if offset_m is None:
         offset_m = rng.uniform(p["offset_min_m"], p["offset_max_m"], size=K)
@@ -81,6 +141,9 @@ def uwb_ranges(rng: np.random.Generator, t_s: np.ndarray, true_range_m: np.ndarr
         n_bursts = rng.poisson(p["burst_rate_per_min"] * duration / 60.0)
         for start, length in zip(rng.uniform(t_s[0], t_s[-1], n_bursts), rng.exponential(p["burst_mean_s"], n_bursts)):
             dropped[(t_s >= start) & (t_s < start + length), k] = True
+    dropped |= anchor_outage_mask(t_s, ids, p.get("anchor_outages", ()))
+    if tag_silent is not None:
+        dropped |= np.asarray(tag_silent, bool)[:, None]
     raw = true_range_m + offset_m[None, :] + noise + bias
     outlier = rng.random((T, K)) < p["outlier_prob"]
     negative = rng.random((T, K)) < p["outlier_negative_frac"]
@@ -94,7 +157,8 @@ def uwb_ranges(rng: np.random.Generator, t_s: np.ndarray, true_range_m: np.ndarr
     elif p["mode"] != "synchronous":
         raise ValueError(f"uwb.mode must be 'synchronous' or 'round_robin', got {p['mode']!r}")
     measured = np.where(scheduled & ~dropped, raw, np.nan)
-    return UwbMeasurement(measured, offset_m, bias, outlier & scheduled & ~dropped, dropped & scheduled, scheduled)
+    return UwbMeasurement(measured, offset_m, bias, outlier & scheduled & ~dropped, dropped & scheduled, scheduled,
+                          kind)
 
 
 def pressure_at_height(z_m: np.ndarray, floor_pressure_pa: np.ndarray | float, temp_c: float) -> np.ndarray:
@@ -137,6 +201,9 @@ def barometers(rng: np.random.Generator, t_s: np.ndarray, tag_z_m: np.ndarray, b
     temp = float(p["temp_base_c"])
     rel = rng.normal(0.0, p["relative_offset_sd_pa"])
     tag = pressure_at_height(tag_z_m, floor, temp) + rel + rng.normal(0.0, p["noise_pa"], len(t_s))
+    drift_rate = float(p.get("tag_drift_pa_per_min", 0.0))
+    if drift_rate:  # the tag's sensor alone drifts (it warms on the hand); the base one does not
+        tag = tag + drift_rate * (t_s - t_s[0]) / 60.0
     tag_t = p["temp_tag_c"] + rng.normal(0.0, p["temp_noise_c"], len(t_s))
     base = base_t = None
     if base_height_m is not None:

@@ -16,10 +16,11 @@ from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord,
 from scenarios import config
 from scenarios.body import body_capsules
 from scenarios.geometry import obstacle_kind, true_ranges
-from scenarios.measurement import barometers, imu, uwb_ranges
+from scenarios.measurement import barometers, imu, in_windows, uwb_ranges
 from scenarios.spec import CellSpec
 from scenarios.trajectories import worker_motion
-from scenarios.world import BODY, KIND_NAMES, LOS, Boxes, Placement, concat, furniture_boxes, placement_for, robot_table_box
+from scenarios.world import (BODY, KIND_NAMES, LOS, Boxes, Placement, concat, furniture_boxes, placement_for,
+                             robot_table_box)
 
 _DERIV_STEP_S = 1e-3  # central differences of the analytic motions (exact to ~1e-6 for these smooth paths)
 
@@ -29,8 +30,9 @@ class RangeLabels:
     """Every scheduled UWB range of a run, with the simulator's ground truth about it.
 
     t_ns (T,) report times; anchor_ids (K,); true_range_m (T, K) geometric distance at the measurement
-    instant; kind (T, K) obstacle code (world.LOS/BODY/FURNITURE/METAL); measured_m (T, K) raw reported
-    range (NaN: not reported); nlos_bias_m, outlier, dropped, scheduled (T, K).
+    instant; kind (T, K) obstacle code (world.LOS/BODY/ROBOT/FURNITURE/METAL, including scripted NLOS bursts);
+    measured_m (T, K) raw reported range (NaN: not reported); nlos_bias_m, outlier, dropped (lost, also by an
+    anchor outage or the tag's silence), scheduled (T, K).
     """
 
     t_ns: np.ndarray
@@ -73,8 +75,10 @@ class SimulatedRun:
     truth: (t_ns (N,), p_m (N, 3)) tag truth at the truth rate. ranges: per-range labels.
     range_offsets_m: the constant offsets inside the raw ranges; calibrated_offsets_m: what a calibration
     found (true + residual error), written to the cell file by `simulate`; range_sd_m: LOS noise sd.
-    joints: (t_s (J,), q_rad (J, 7)) of the arm scenarios, None for the drill tasks.
-    metadata: scenario name, kind, description, seed, duration and the resolved parameters.
+    joints: (t_s (J,), q_rad (J, 7)) of the arm scenarios, None for the drill tasks and near-field scenarios.
+    metadata: scenario name, kind, description, seed, duration and the resolved parameters; `tag_silent` (the
+    windows without tag frames); near-field scenarios add `event` (nearfield.NearFieldEvent.as_dict()) and
+    `robot` (program, start_s, cycle_s of the nominal cycle).
     """
 
     name: str
@@ -143,6 +147,28 @@ def _worker(scn, duration, rng, cell, room_lo, room_hi):
     return _Motion(motion.tag, motion.tag_rotation, capsules), placement, None
 
 
+def _nearfield(scn, duration, rng, cell, room_lo, room_hi):
+    """(motion, placement, robot, event) of a near-field scenario: the worker's body and the nominal arm's
+    links occlude; the lab furniture is placed around the worker's area as for the drill tasks."""
+    from scenarios.nearfield import RobotFrame, nearfield_motion  # the arm needs robot_bridge: load it only here
+
+    body, world = config.load_data("body"), config.load_data("world")
+    motion, robot, event = nearfield_motion(scn, duration, rng, cell, room_lo, room_hi, body, world["robot_table"])
+    frame = RobotFrame.of(cell)
+    area = frame.point(np.array([[*scn["worker"]["stance_m"], 0.0]] + [c["p_m"] for c in scn["motion"]["cycle"]]))
+    placement = placement_for(cell, area[:, :2].min(axis=0) - 0.5, area[:, :2].max(axis=0) + 0.5)
+    n_body = len(body_capsules(body, motion.posture, motion.origin(np.zeros(1)), motion.yaw(np.zeros(1)),
+                               motion.tag(np.zeros(1))).radius)
+
+    def capsules(t):
+        caps = body_capsules(body, motion.posture, motion.origin(t), motion.yaw(t), motion.tag(t))
+        ra, rb, rr, rk = robot.capsules(t)
+        return (np.concatenate([caps.a, ra], axis=1), np.concatenate([caps.b, rb], axis=1),
+                np.concatenate([caps.radius, rr]), np.concatenate([np.full(n_body, BODY), rk]))
+
+    return _Motion(motion.tag, motion.tag_rotation, capsules), placement, robot, event
+
+
 def _world_boxes(scn, cell, placement, room_lo, room_hi) -> Boxes:
     world = config.load_data("world")
     boxes = furniture_boxes(world.get("box", []) + scn.get("box", []), placement, room_lo, room_hi)
@@ -166,8 +192,12 @@ def simulate(name: str, seed: int, cell: CellSpec, **overrides: Any) -> Simulate
     if duration <= 0 or timing["tick_hz"] <= 0:
         raise ValueError("duration_s and timing.tick_hz must be positive")
 
+    robot = event = None
     if scn["kind"] == "worker":
         motion, placement, joints = _worker(scn, duration, rng["motion"], cell, room_lo, room_hi)
+    elif scn["kind"] == "nearfield":
+        motion, placement, robot, event = _nearfield(scn, duration, rng["motion"], cell, room_lo, room_hi)
+        joints = None
     else:
         from scenarios.arm import arm_motion  # the arm needs robot_bridge (Pinocchio): load it only here
         motion, placement, joints = arm_motion(scn, duration, cell, rng["motion"], room_lo, room_hi)
@@ -182,7 +212,9 @@ def simulate(name: str, seed: int, cell: CellSpec, **overrides: Any) -> Simulate
     tag_u = motion.tag(t_u)
     kind = obstacle_kind(anchors, tag_u, boxes, *motion.capsules(t_u))
     d_true = true_ranges(anchors, tag_u)
-    meas = uwb_ranges(rng["uwb"], t_u, d_true, kind, up)
+    silent = list(p["radio"]["silent"]) + (list(event.silent) if event else [])
+    meas = uwb_ranges(rng["uwb"], t_u, d_true, kind, up, anchor_ids=ids,
+                      tag_silent=in_windows(t_u, silent, "radio.silent"))
     t_u_ns = _stamp(rng["timing"], t_u, timing["jitter_sd_s"])
 
     # --- barometers and IMU on the tick grid ----------------------------------------------------------
@@ -201,14 +233,17 @@ def simulate(name: str, seed: int, cell: CellSpec, **overrides: Any) -> Simulate
     t_t_ns = np.round(t_t * 1e9).astype(np.int64)
 
     records = _assemble(rng["timing"], timing["jitter_sd_s"], ids, t_u_ns, meas.measured_m, t_b, baro, t_i, im,
-                        t_t_ns, p_t)
+                        t_t_ns, p_t, tag_sent_b=~in_windows(t_b, silent), tag_sent_i=~in_windows(t_i, silent))
     cal = rng["calibration"].normal(0.0, up["calibration_residual_sd_m"], len(ids))
-    labels = RangeLabels(t_u_ns, ids, d_true, kind, meas.measured_m, meas.nlos_bias_m, meas.outlier,
+    labels = RangeLabels(t_u_ns, ids, d_true, meas.kind, meas.measured_m, meas.nlos_bias_m, meas.outlier,
                          meas.dropped, meas.scheduled)
     meta = {"scenario": name, "kind": scn["kind"], "description": scn.get("description", ""), "seed": int(seed),
             "duration_s": duration, "placement_scale": placement.scale, "scenario_params": scn,
-            "sensor_params": p, "furniture": list(boxes.names),
+            "sensor_params": p, "furniture": list(boxes.names), "tag_silent": [dict(w) for w in silent],
             "acc_bias_mps2": im.acc_bias_mps2.tolist(), "gyro_bias_radps": im.gyro_bias_radps.tolist()}
+    if event is not None:
+        meta["event"] = event.as_dict()
+        meta["robot"] = {"program": scn["robot"]["program"], "start_s": robot.start_s, "cycle_s": robot.cycle_s}
     return SimulatedRun(
         name=name, seed=int(seed), cell=cell, records=records, truth=(t_t_ns, p_t), ranges=labels,
         range_offsets_m=dict(zip(ids, meas.offset_m.tolist())),
@@ -220,20 +255,25 @@ def simulate(name: str, seed: int, cell: CellSpec, **overrides: Any) -> Simulate
 _ORDER = {RangeFrame: 0, ImuSample: 1, BaroSample: 2, TruthSample: 3}
 
 
-def _assemble(rng, jitter_sd_s, ids, t_u_ns, ranges, t_b, baro, t_i, im, t_t_ns, p_t) -> tuple[SensorRecord, ...]:
-    """All records in non-decreasing t_ns (ties: ranges, IMU, barometers, truth)."""
+def _assemble(rng, jitter_sd_s, ids, t_u_ns, ranges, t_b, baro, t_i, im, t_t_ns, p_t, tag_sent_b, tag_sent_i
+              ) -> tuple[SensorRecord, ...]:
+    """All records in non-decreasing t_ns (ties: ranges, IMU, barometers, truth). tag_sent_b / tag_sent_i:
+    which tag-barometer / IMU samples the tag's radio delivered (a lost frame keeps its seq number)."""
     out: list[SensorRecord] = []
     for seq, (t, row) in enumerate(zip(t_u_ns.tolist(), ranges.tolist())):
         r = {a: v for a, v in zip(ids, row) if v == v}  # NaN != NaN: not reported
         if r:  # a report in which every anchor was lost is never sent
             out.append(RangeFrame(t_ns=t, ranges_m=r, seq=seq))
     t_i_ns = _stamp(rng, t_i, jitter_sd_s)
-    for seq, (t, a, g, q) in enumerate(zip(t_i_ns.tolist(), im.acc_mps2.tolist(), im.gyro_radps.tolist(),
-                                           im.quat_wxyz.tolist())):
-        out.append(ImuSample(t_ns=t, acc_mps2=tuple(a), gyro_radps=tuple(g), quat_wxyz=tuple(q), seq=seq))
+    for seq, (t, a, g, q, sent) in enumerate(zip(t_i_ns.tolist(), im.acc_mps2.tolist(), im.gyro_radps.tolist(),
+                                                 im.quat_wxyz.tolist(), tag_sent_i.tolist())):
+        if sent:
+            out.append(ImuSample(t_ns=t, acc_mps2=tuple(a), gyro_radps=tuple(g), quat_wxyz=tuple(q), seq=seq))
     t_tag_ns = _stamp(rng, t_b, jitter_sd_s)
-    for seq, (t, pa, tc) in enumerate(zip(t_tag_ns.tolist(), baro.tag_pa.tolist(), baro.tag_temp_c.tolist())):
-        out.append(BaroSample(t_ns=t, location="tag", pressure_pa=pa, temp_c=tc, seq=seq))
+    for seq, (t, pa, tc, sent) in enumerate(zip(t_tag_ns.tolist(), baro.tag_pa.tolist(), baro.tag_temp_c.tolist(),
+                                                tag_sent_b.tolist())):
+        if sent:
+            out.append(BaroSample(t_ns=t, location="tag", pressure_pa=pa, temp_c=tc, seq=seq))
     if baro.base_pa is not None:
         t_base_ns = _stamp(rng, t_b, jitter_sd_s)
         for seq, (t, pa, tc) in enumerate(zip(t_base_ns.tolist(), baro.base_pa.tolist(), baro.base_temp_c.tolist())):

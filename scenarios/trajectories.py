@@ -21,21 +21,46 @@ def min_jerk_profile(tau: np.ndarray) -> np.ndarray:
     return tau ** 3 * (10.0 + tau * (-15.0 + 6.0 * tau))
 
 
+def _ramp_distance(x: np.ndarray) -> np.ndarray:
+    """Integral of the minimum-jerk profile from 0 to x (x in [0, 1]): x^4 (2.5 - 3 x + x^2); 0.5 at x = 1."""
+    return x ** 4 * (2.5 + x * (-3.0 + x))
+
+
+def cruise_profile(tau: np.ndarray, ramp: float) -> np.ndarray:
+    """Position profile s(tau) on tau in [0, 1] of a move at constant speed between two smooth ramps: the
+    speed rises from 0 along a minimum-jerk profile during the first `ramp` of the duration (0 < ramp <= 0.5),
+    stays at 1 / (1 - ramp) (the cruise, in path lengths per duration) and falls symmetrically at the end.
+    Velocity and acceleration are continuous and zero at both ends: a lunge or a walk at a stated speed."""
+    tau = np.clip(tau, 0.0, 1.0)
+    v = 1.0 / (1.0 - ramp)
+    up = v * ramp * _ramp_distance(np.minimum(tau, ramp) / ramp)
+    down = v * ramp * _ramp_distance(np.clip(1.0 - tau, 0.0, ramp) / ramp)
+    return np.where(tau < ramp, up, np.where(tau > 1.0 - ramp, 1.0 - down, v * (0.5 * ramp + tau - ramp)))
+
+
 @dataclass(frozen=True, eq=False)
 class PiecewiseMinJerk:
     """Consecutive segments: segment i moves from p0[i] to p1[i] during [t0[i], t0[i] + dur[i]] (s, m).
     A dwell is a segment with p0 == p1. Before the first segment the path rests at p0[0], after the last
-    at p1[-1]."""
+    at p1[-1]. `ramp` (optional, per segment): 0 for a minimum-jerk move, in (0, 0.5] for a
+    `cruise_profile` move with that ramp fraction."""
 
     t0: np.ndarray
     dur: np.ndarray
     p0: np.ndarray
     p1: np.ndarray
+    ramp: np.ndarray | None = None
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, float)
         i = np.clip(np.searchsorted(self.t0, t, side="right") - 1, 0, len(self.t0) - 1)
-        s = min_jerk_profile((t - self.t0[i]) / self.dur[i])
+        tau = (t - self.t0[i]) / self.dur[i]
+        s = min_jerk_profile(tau)
+        if self.ramp is not None:
+            r = self.ramp[i]
+            cruising = r > 0.0
+            if np.any(cruising):
+                s = np.where(cruising, cruise_profile(tau, np.where(cruising, r, 0.5)), s)
         return self.p0[i] + (self.p1[i] - self.p0[i]) * s[..., None]
 
 
@@ -97,7 +122,8 @@ class SumOfSines:
 @dataclass(frozen=True, eq=False)
 class WorkerMotion:
     """The worker during one run: the tag on the back of the right hand, the support point under the
-    pelvis and the facing direction, as functions of time (s). World frame, metres, radians."""
+    pelvis and the facing direction, as functions of time (s). World frame, metres, radians. `stance`
+    (optional) moves the support point (the worker steps); without it the worker stands at `origin_m`."""
 
     path: PiecewiseMinJerk
     hand_sway: SumOfSines
@@ -112,6 +138,7 @@ class WorkerMotion:
     room_min_m: np.ndarray
     room_max_m: np.ndarray
     wall_margin_m: float = 0.1
+    stance: PiecewiseMinJerk | None = None
 
     def tag(self, t: np.ndarray) -> np.ndarray:
         """(T, 3) tag position, kept `wall_margin_m` inside the room."""
@@ -120,7 +147,7 @@ class WorkerMotion:
 
     def origin(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, float)
-        o = np.broadcast_to(self.origin_m, (len(t), 3)).copy()
+        o = np.broadcast_to(self.origin_m, (len(t), 3)).copy() if self.stance is None else self.stance(t)
         o[:, :2] += self.body_sway(t)
         return o
 
@@ -143,17 +170,26 @@ def worker_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.Gene
     yaw = np.deg2rad(float(w["facing_deg"]) + rng.normal(0.0, w.get("facing_sd_deg", 0.0)))
     path = cycle_path(m["cycle"], duration_s + 1.0, rng, via_sd_m=m["via_sd_m"], move_scale=m["move_scale"],
                       dwell_scale=m["dwell_scale"], transform=transform)
+    return dressed_motion(w, m, rng, path, origin, float(yaw), room_min_m, room_max_m)
+
+
+def dressed_motion(w: Mapping[str, Any], m: Mapping[str, Any], rng: np.random.Generator, path, origin_m: np.ndarray,
+                   yaw_rad: float, room_min_m: np.ndarray, room_max_m: np.ndarray,
+                   stance: PiecewiseMinJerk | None = None) -> WorkerMotion:
+    """A hand path dressed as a person: hand wander, tremor, body sway, facing and hand-attitude wobble drawn
+    from `rng` with the amplitudes of a scenario's [worker] (`w`) and [motion] (`m`) tables."""
     return WorkerMotion(
         path=path,
         hand_sway=SumOfSines.draw(rng, 4, m["hand_sway_hz"], m["hand_sway_m"], 3),
         tremor=SumOfSines.draw(rng, 3, m["tremor_hz"], m["tremor_m"], 3),
-        origin_m=origin,
+        origin_m=origin_m,
         body_sway=SumOfSines.draw(rng, 3, w["sway_hz"], w["sway_m"], 2),
-        yaw_rad=float(yaw),
+        yaw_rad=yaw_rad,
         yaw_sway=SumOfSines.draw(rng, 3, w["sway_hz"], np.deg2rad(w["yaw_sway_deg"]), 1),
         hand_rpy_rad=np.deg2rad(np.asarray(m["hand_rpy_deg"], float)),
         hand_att_sway=SumOfSines.draw(rng, 4, m["hand_sway_hz"], np.deg2rad(m["hand_att_sway_deg"]), 3),
         posture=str(w["posture"]),
         room_min_m=room_min_m,
         room_max_m=room_max_m,
+        stance=stance,
     )

@@ -1,0 +1,123 @@
+"""Randomised runs for a Monte-Carlo safety campaign: one run of a scenario with its parameters drawn from the
+documented distributions of scenarios/data/campaign.toml, seeded per run so (scenario, run_seed) re-makes it
+exactly.
+
+    d = scenarios.campaign.draw("handover", 17)
+    d.overrides    # {"approach__phase_s": 4.43, ..., "uwb__nlos_bursts": [...], "radio__silent": [...], ...}
+    run = d.simulate(cell)          # scenarios.simulate("handover", 17, cell, **d.overrides)
+
+`draw` is pure (no global state; the data files are only read) and cheap (about a millisecond). The run's
+simulator noise uses the same run_seed through `simulate`'s own streams; the draw has a stream of its own, so
+a change to a distribution does not change the sensor noise of a run, and vice versa.
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from scenarios import config
+from scenarios.spec import CellSpec, paper_cell
+
+DRAW_STREAM = zlib.crc32(b"scenarios.campaign")  # third entropy word: keeps the draw apart from simulate()'s streams
+NEARFIELD_TABLE = "nearfield"
+_TRUNCATION_TRIES = 1000
+
+
+@dataclass(frozen=True)
+class RunDraw:
+    """One drawn run: the scenario, its run seed and the `overrides` (key path -> value, JSON-friendly) that
+    make it. `simulate(cell)` runs it."""
+
+    scenario: str
+    run_seed: int
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    def simulate(self, cell: CellSpec | None = None, **extra: Any):
+        """scenarios.simulate(scenario, run_seed, cell, **overrides, **extra) (extra: e.g. duration_s)."""
+        from scenarios.runner import simulate
+        return simulate(self.scenario, self.run_seed, cell, **{**self.overrides, **extra})
+
+
+def sample(rng: np.random.Generator, spec: Mapping[str, Any], key: str = "parameter"):
+    """One value of a distribution spec ({uniform: [lo, hi]}, {normal: [mean, sd], within: [lo, hi]},
+    {choice: [...]}); ValueError naming `key` for anything else."""
+    if "uniform" in spec:
+        lo, hi = (float(v) for v in spec["uniform"])
+        if not hi >= lo:
+            raise ValueError(f"{key}: uniform needs low <= high, got {spec['uniform']!r}")
+        return float(rng.uniform(lo, hi))
+    if "normal" in spec:
+        mean, sd = (float(v) for v in spec["normal"])
+        lo, hi = (float(v) for v in spec.get("within", (-np.inf, np.inf)))
+        if not (sd >= 0 and lo <= mean <= hi):
+            raise ValueError(f"{key}: normal needs sd >= 0 and the mean within its bounds, got {dict(spec)!r}")
+        for _ in range(_TRUNCATION_TRIES):
+            v = float(rng.normal(mean, sd))
+            if lo <= v <= hi:
+                return v
+        raise ValueError(f"{key}: the bounds {spec['within']!r} keep almost nothing of normal{spec['normal']!r}")
+    if "choice" in spec:
+        values = list(spec["choice"])
+        if not values:
+            raise ValueError(f"{key}: choice needs at least one value")
+        return values[int(rng.integers(len(values)))]
+    raise ValueError(f"{key}: a distribution is {{uniform = [lo, hi]}}, {{normal = [mean, sd], within = [lo, hi]}} "
+                     f"or {{choice = [...]}}, got {dict(spec)!r}")
+
+
+def _windows(rng: np.random.Generator, rate_per_min: float, length_s: Sequence[float], duration_s: float):
+    """(start_s, duration_s) pairs: Poisson starts (uniform over the run), uniform lengths."""
+    n = int(rng.poisson(float(rate_per_min) * duration_s / 60.0))
+    starts = np.sort(rng.uniform(0.0, duration_s, n))
+    lengths = rng.uniform(float(length_s[0]), float(length_s[1]), n)
+    return [(round(float(s), 4), round(float(d), 4)) for s, d in zip(starts, lengths)]
+
+
+def draw_faults(rng: np.random.Generator, faults: Mapping[str, Any], anchor_ids: Sequence[str],
+                duration_s: float) -> dict[str, Any]:
+    """The scripted faults of one run as overrides: NLOS bursts, tag dropouts, an anchor failure, tag
+    barometer drift ([faults] of campaign.toml)."""
+    b = faults["nlos_bursts"]
+    bursts = [{"anchor": str(anchor_ids[int(rng.integers(len(anchor_ids)))]), "start_s": s, "duration_s": d,
+               "material": str(b["materials"][int(rng.integers(len(b["materials"])))])}
+              for s, d in _windows(rng, b["rate_per_min"], b["duration_s"], duration_s)]
+    t = faults["tag_dropouts"]
+    silent = [{"start_s": s, "duration_s": d} for s, d in _windows(rng, t["rate_per_min"], t["duration_s"], duration_s)]
+    a = faults["anchor_failure"]
+    fails, anchor = rng.random() < float(a["probability"]), str(anchor_ids[int(rng.integers(len(anchor_ids)))])
+    length = float(rng.uniform(*(float(v) for v in a["duration_s"])))
+    start = float(rng.uniform(0.0, max(duration_s - length, 0.0)))
+    outages = [{"anchor": anchor, "start_s": round(start, 4), "duration_s": round(length, 4)}] if fails else []
+    drift = sample(rng, faults["baro_drift"]["tag_drift_pa_per_min"], "faults.baro_drift.tag_drift_pa_per_min")
+    return {"uwb__nlos_bursts": bursts, "radio__silent": silent, "uwb__anchor_outages": outages,
+            "baro__tag_drift_pa_per_min": round(drift, 4)}
+
+
+def draw(name: str, run_seed: int, cell: CellSpec | None = None, duration_s: float | None = None) -> RunDraw:
+    """Draw run `run_seed` (a non-negative integer) of scenario `name` for `cell` (its anchors; default the
+    paper cell), `duration_s` long (default the scenario's; fault windows fall inside it). Near-field
+    scenarios get [parameters.nearfield] and their own [parameters.<name>]; every scenario gets the [faults].
+    Values are rounded to 1e-4 (0.1 mm, 0.1 ms) so the overrides print exactly."""
+    if not isinstance(run_seed, (int, np.integer)) or run_seed < 0:
+        raise ValueError(f"run_seed must be a non-negative integer, got {run_seed!r}")
+    scn = config.load_scenario(name)
+    dist = config.load_data("campaign")
+    rng = np.random.default_rng(np.random.SeedSequence([int(run_seed), zlib.crc32(name.encode()), DRAW_STREAM]))
+    tables = ([NEARFIELD_TABLE] if scn["kind"] == "nearfield" else []) + [name]
+    overrides: dict[str, Any] = {}
+    for table in tables:
+        params = dist.get("parameters", {}).get(table, {})
+        for key in sorted(params):
+            value = sample(rng, params[key], f"campaign.parameters.{table}.{key}")
+            overrides[key] = round(value, 4) if isinstance(value, float) else value
+    anchors = (cell or paper_cell()).anchor_ids
+    length = float(scn["duration_s"] if duration_s is None else duration_s)
+    if not length > 0:
+        raise ValueError(f"duration_s must be positive, got {duration_s!r}")
+    overrides.update(draw_faults(rng, dist["faults"], anchors, length))
+    if duration_s is not None:
+        overrides["duration_s"] = length
+    return RunDraw(name, int(run_seed), overrides)
