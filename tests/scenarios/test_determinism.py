@@ -56,3 +56,12 @@ def test_unknown_scenario_and_override_are_refused():
         scenarios.simulate("task1", 0, paper_cell_spec(), uwb__no_such_key=1.0)
     with pytest.raises(ValueError, match="seed"):
         scenarios.simulate("task1", -1, paper_cell_spec())
+
+
+def test_a_scenario_builds_on_its_base_file():
+    from scenarios import config
+    base, handover = config.load_data("shared-cell"), config.load_scenario("handover")
+    assert "base" not in handover and handover["kind"] == "nearfield"
+    assert handover["robot"] == base["robot"] and handover["worker"] == base["worker"]
+    assert handover["approach"]["withdraw_s"] != base["approach"]["withdraw_s"]   # the scenario's own value wins
+    assert handover["approach"]["ramp_s"] == base["approach"]["ramp_s"]           # the rest of the table is kept

@@ -98,3 +98,79 @@ def test_imu_at_rest_measures_gravity_in_the_sensor_frame():
     assert np.all(np.abs(m.acc_bias_mps2) <= PARAMS["imu"]["acc_bias_max_g"] * g)
     assert np.allclose(m.gyro_radps.mean(axis=0), m.gyro_bias_radps, atol=2e-3)
     assert np.allclose(np.linalg.norm(m.quat_wxyz, axis=1), 1.0, atol=1e-3)
+
+
+# --- scripted faults: NLOS bursts, anchor outages, the tag's silence, tag barometer drift --------------------
+
+def _faults(**uwb):
+    return {**PARAMS["uwb"], **uwb}
+
+
+def test_an_anchor_outage_loses_that_anchor_only_in_its_window():
+    T, t = 400, np.arange(400) * 0.05
+    p = _faults(anchor_outages=[{"anchor": "B", "start_s": 5.0, "duration_s": 3.0}], dropout_los=0.0,
+                burst_rate_per_min=0.0)
+    m = uwb_ranges(np.random.default_rng(0), t, np.full((T, 3), 4.0), np.full((T, 3), LOS), p, anchor_ids=("A", "B", "C"))
+    out = (t >= 5.0) & (t < 8.0)
+    assert np.all(np.isnan(m.measured_m[out, 1])) and np.all(m.dropped[out, 1])
+    assert not np.isnan(m.measured_m[~out, 1]).any()
+    assert not np.isnan(m.measured_m[:, [0, 2]]).any()
+
+
+def test_an_nlos_burst_makes_a_clear_path_nlos_with_its_material_model():
+    T, t = 400, np.arange(400) * 0.05
+    p = _faults(nlos_bursts=[{"anchor": "A", "start_s": 2.0, "duration_s": 4.0, "material": "metal"}])
+    m = uwb_ranges(np.random.default_rng(1), t, np.full((T, 2), 4.0), np.full((T, 2), LOS), p, anchor_ids=("A", "B"))
+    on = (t >= 2.0) & (t < 6.0)
+    assert np.all(m.kind[on, 0] == METAL) and np.all(m.kind[~on, 0] == LOS) and np.all(m.kind[:, 1] == LOS)
+    assert np.all(m.nlos_bias_m[on, 0] > 0) and np.all(m.nlos_bias_m[~on, 0] == 0)
+    # a burst never makes a worse obstacle milder
+    body = uwb_ranges(np.random.default_rng(1), t, np.full((T, 2), 4.0), np.full((T, 2), METAL),
+                      _faults(nlos_bursts=[{"anchor": "A", "start_s": 0.0, "duration_s": 20.0, "material": "body"}]),
+                      anchor_ids=("A", "B"))
+    assert np.all(body.kind == METAL)
+
+
+def test_bad_fault_windows_are_named():
+    t, true, kind = np.arange(10) * 0.05, np.full((10, 2), 4.0), np.zeros((10, 2), int)
+    import pytest
+    with pytest.raises(ValueError, match="uwb.anchor_outages: unknown anchor 'Z'"):
+        uwb_ranges(np.random.default_rng(0), t, true, kind,
+                   _faults(anchor_outages=[{"anchor": "Z", "start_s": 0, "duration_s": 1}]), anchor_ids=("A", "B"))
+    with pytest.raises(ValueError, match="uwb.nlos_bursts: each window needs"):
+        uwb_ranges(np.random.default_rng(0), t, true, kind, _faults(nlos_bursts=[{"anchor": "A"}]), anchor_ids=("A", "B"))
+    with pytest.raises(ValueError, match="unknown material"):
+        uwb_ranges(np.random.default_rng(0), t, true, kind,
+                   _faults(nlos_bursts=[{"anchor": "A", "start_s": 0, "duration_s": 1, "material": "glass"}]),
+                   anchor_ids=("A", "B"))
+
+
+def test_the_tag_barometer_alone_drifts_linearly():
+    t = np.arange(1200) * 0.05
+    z = np.full(1200, 1.0)
+    calm = barometers(np.random.default_rng(4), t, z, 1.914, {**PARAMS["baro"], "resolution_pa": 0.0})
+    drifting = barometers(np.random.default_rng(4), t, z, 1.914,
+                          {**PARAMS["baro"], "resolution_pa": 0.0, "tag_drift_pa_per_min": 6.0})
+    assert np.allclose(drifting.tag_pa - calm.tag_pa, 6.0 * t / 60.0)
+    assert np.array_equal(drifting.base_pa, calm.base_pa)
+
+
+def test_a_silent_tag_sends_no_ranges_imu_or_tag_barometer():
+    import scenarios
+    from firmware_io.records import BaroSample, ImuSample, RangeFrame
+
+    r = scenarios.simulate("task2", 3, duration_s=6.0, radio__silent=[{"start_s": 2.0, "duration_s": 0.5}])
+    quiet = scenarios.simulate("task2", 3, duration_s=6.0)
+    for kind in (RangeFrame, ImuSample, BaroSample):
+        def times(run):
+            return np.array([x.t_ns / 1e9 for x in run.records
+                             if isinstance(x, kind) and getattr(x, "location", "tag") == "tag"])
+        ts, tq = times(r), times(quiet)
+        assert not np.any((ts > 2.01) & (ts < 2.49)) and np.any((tq > 2.01) & (tq < 2.49))
+    seqs = [x.seq for x in r.records if isinstance(x, ImuSample)]
+    assert max(np.diff(seqs)) == 11               # the lost frames leave a gap in the sequence numbers
+    assert sum(isinstance(x, BaroSample) and x.location == "base" for x in r.records) == \
+        sum(isinstance(x, BaroSample) and x.location == "base" for x in quiet.records)
+    # everything outside the window (widened by the 0.5 ms stamping jitter) is the quiet run's
+    keep = [repr(x) for x in quiet.records if not (1.99 <= x.t_ns / 1e9 < 2.51)]
+    assert keep == [repr(x) for x in r.records if not (1.99 <= x.t_ns / 1e9 < 2.51)]

@@ -73,3 +73,31 @@ def test_cell_spec_validation():
         scenarios.CellSpec(anchors={"a": (0, 0, 2), "b": (1, 0, 2)})
     with pytest.raises(ValueError, match="finite"):
         scenarios.CellSpec(anchors={"a": (0, 0, 2), "b": (1, 0, 2), "c": (float("nan"), 1, 2)})
+
+
+def test_the_cruise_profile_runs_at_constant_speed_between_smooth_ramps():
+    from scenarios.trajectories import cruise_profile
+    tau = np.linspace(0.0, 1.0, 100001)
+    for ramp in (0.1, 0.25, 0.5):
+        s = cruise_profile(tau, ramp)
+        v = np.gradient(s, tau)
+        a = np.gradient(v, tau)
+        assert s[0] == 0.0 and s[-1] == pytest.approx(1.0, abs=1e-12)
+        assert np.all(np.diff(s) >= -1e-15)
+        middle = (tau > ramp + 0.01) & (tau < 1.0 - ramp - 0.01)
+        if middle.any():
+            assert np.allclose(v[middle], 1.0 / (1.0 - ramp), rtol=1e-6)
+        assert v.max() <= 1.0 / (1.0 - ramp) + 1e-6 and abs(v[0]) < 1e-3 and abs(v[-1]) < 1e-3
+        assert np.abs(np.diff(a)).max() < 1.0  # no acceleration step (an IMU would see a spike)
+
+
+def test_a_path_with_cruise_segments_leaves_minimum_jerk_segments_alone():
+    from scenarios.trajectories import PiecewiseMinJerk
+    args = (np.array([0.0, 1.0]), np.array([1.0, 2.0]), np.array([[0.0, 0, 0], [1.0, 0, 0]]),
+            np.array([[1.0, 0, 0], [3.0, 0, 0]]))
+    t = np.linspace(0.0, 3.0, 301)
+    plain = PiecewiseMinJerk(*args)(t)
+    mixed = PiecewiseMinJerk(*args, ramp=np.array([0.0, 0.2]))(t)
+    assert np.array_equal(plain[t < 1.0], mixed[t < 1.0])
+    assert not np.allclose(plain[t > 1.2], mixed[t > 1.2])
+    assert mixed[-1, 0] == pytest.approx(3.0)
