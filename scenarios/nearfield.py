@@ -11,7 +11,7 @@ worker steps toward it (and back), never into the robot table.
 
 Timeline of the event (run time, s): go -> [prepare: the hand moves to `start_distance_m` from the target]
 -> approach (minimum-jerk over `move_s`, or at `speed_mps` between smooth ramps) -> arrive -> dwell ->
-leave -> withdraw -> back. `dropout` silences the tag for `duration_s` from the moment the approaching hand
+leave -> withdraw -> back (a run shorter than that is the start of the full one). `dropout` silences the tag for `duration_s` from the moment the approaching hand
 is `at_separation_m` from the nominal arm.
 """
 from __future__ import annotations
@@ -195,6 +195,9 @@ def nearfield_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.G
     robot = nominal_cycle(panda, r["cycle_deg"], float(r["start_s"]))
     frame = RobotFrame.of(cell)
 
+    # Separate streams for the pieces, so that the run's length (how much work follows the event) does not
+    # change the rest of the motion: a shorter run is the start of the full one.
+    rng, work_rng, after_rng, dress_rng = rng.spawn(4)
     # The worker's place: the scenario's stance, the run's drawn offsets and a small per-seed jitter.
     yaw = frame.yaw_rad + np.deg2rad(float(w["facing_deg"]) + float(w["facing_offset_deg"])
                                      + rng.normal(0.0, float(w["facing_sd_deg"])))
@@ -220,12 +223,11 @@ def nearfield_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.G
     dur, ramp = _approach_timing(a)
     t_approach = arrive - dur
     t_go = t_approach - prepare_s
-    if t_go <= 0.0 or arrive + float(a["dwell_s"]) + float(a["withdraw_s"]) >= duration_s:
-        raise ValueError(f"the event ({t_go:.2f}-{arrive + float(a['dwell_s']) + float(a['withdraw_s']):.2f} s) "
-                         f"does not fit in the run (0-{duration_s:.2f} s): change approach.cycle/phase_s or duration_s")
+    if t_go <= 0.0:
+        raise ValueError(f"the event would start at {t_go:.2f} s, before the run: change approach.cycle/phase_s")
 
     work = dict(via_sd_m=m["via_sd_m"], move_scale=m["move_scale"], dwell_scale=m["dwell_scale"], transform=place)
-    hand, rest = _work_until(cycle_path(m["cycle"], t_go, rng, **work), t_go)
+    hand, rest = _work_until(cycle_path(m["cycle"], t_go, work_rng, **work), t_go)
     fallback = np.array([*(-facing), 0.0])
     u = _rotate_z(_horizontal_unit(rest - robot_point, fallback), np.deg2rad(float(a["azimuth_deg"])))
     target = robot_point + float(a["standoff_m"]) * u + np.array([0.0, 0.0, float(a["height_offset_m"])])
@@ -254,13 +256,15 @@ def nearfield_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.G
     hand.add(arrive, float(a["dwell_s"]), target, target)
     stance.add(arrive, float(a["dwell_s"]), stance_at, stance_at)
     back = leave + float(a["withdraw_s"])
-    after = cycle_path(m["cycle"], duration_s + 1.0 - back, rng, **work)
+    # A run shorter than the event is the start of the full one: the motion is built to the event's end.
+    horizon = max(duration_s, back) + 1.0
+    after = cycle_path(m["cycle"], horizon - back, after_rng, **work)
     hand.add(leave, float(a["withdraw_s"]), target, after.p0[0])
     stance.add(leave, float(a["withdraw_s"]), stance_at, stance0)
     hand.extend(after, back)
-    stance.add(back, duration_s + 1.0 - back, stance0, stance0)
+    stance.add(back, horizon - back, stance0, stance0)
 
-    motion = dressed_motion(w, m, rng, hand.path(), stance0, float(yaw), room_lo, room_hi, stance=stance.path())
+    motion = dressed_motion(w, m, dress_rng, hand.path(), stance0, float(yaw), room_lo, room_hi, stance=stance.path())
     silent = _dropout(scn["dropout"], motion, robot, t_approach, arrive, float(r["hand_radius_m"]))
     event = NearFieldEvent(
         go_s=t_go, approach_s=t_approach, arrive_s=arrive, leave_s=leave, back_s=back,

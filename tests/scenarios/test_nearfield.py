@@ -177,11 +177,18 @@ def test_the_worker_never_stands_in_the_robot_table(run, name):
         assert not inside
 
 
-def test_an_event_that_does_not_fit_the_run_is_refused():
-    with pytest.raises(ValueError, match="does not fit"):
-        scenarios.simulate("handover", 1, duration_s=8.0)
+def test_an_event_before_the_run_or_a_bad_target_is_refused():
+    with pytest.raises(ValueError, match="before the run"):
+        scenarios.simulate("handover", 1, approach__cycle=0, approach__phase_s=0.5)
     with pytest.raises(ValueError, match="approach.target"):
         scenarios.simulate("handover", 1, approach__target="elbow")
+
+
+def test_a_shorter_run_is_the_start_of_the_full_one(run):
+    full, short = run("handover", 1), scenarios.simulate("handover", 1, duration_s=5.0)
+    n = len(short.truth[0])
+    assert np.array_equal(short.truth[1], full.truth[1][:n])  # the same motion (the noise streams differ in length)
+    assert short.metadata["event"] == full.metadata["event"]
 
 
 def test_a_near_field_scenario_follows_the_robot_to_another_cell():
