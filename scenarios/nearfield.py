@@ -182,6 +182,37 @@ def _approach_timing(a: Mapping[str, Any]) -> tuple[float, float]:
     return dur, float(a["ramp_s"]) / dur
 
 
+@dataclass(frozen=True)
+class _Place:
+    """Where the worker stands (stance_m, world, support height in z) and faces (yaw_rad; unit vectors
+    facing_xy and left_xy), and the shift (world, m) that moves the work spots with the worker."""
+
+    stance_m: np.ndarray
+    yaw_rad: float
+    facing_xy: np.ndarray
+    left_xy: np.ndarray
+    shift_m: np.ndarray
+
+
+def _worker_place(w: Mapping[str, Any], frame: RobotFrame, rng: np.random.Generator) -> _Place:
+    """The scenario's stance and facing, moved by the run's drawn offsets and a small per-seed jitter."""
+    yaw = frame.yaw_rad + np.deg2rad(float(w["facing_deg"]) + float(w["facing_offset_deg"])
+                                     + rng.normal(0.0, float(w["facing_sd_deg"])))
+    facing, left = np.array([np.cos(yaw), np.sin(yaw)]), np.array([-np.sin(yaw), np.cos(yaw)])
+    shift_xy = float(w["offset_forward_m"]) * facing + float(w["offset_left_m"]) * left \
+        + rng.normal(0.0, float(w["origin_sd_m"]), 2)
+    shift = np.array([*shift_xy, 0.0])
+    stance = frame.point(np.array([*w["stance_m"], float(w["support_z_m"])])) + shift
+    return _Place(stance, float(yaw), facing, left, shift)
+
+
+def _carry_pose(a: Mapping[str, Any]) -> np.ndarray | None:
+    carry = np.asarray(a["carry_m"], float)
+    if carry.shape not in ((0,), (3,)):
+        raise ValueError(f"approach.carry_m must be [] or [forward, left, height] (m), got {a['carry_m']!r}")
+    return carry if carry.shape == (3,) else None
+
+
 def nearfield_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.Generator, cell, room_lo, room_hi,
                      body: Mapping[str, Any], table: Mapping[str, Any]) -> tuple[WorkerMotion, NominalCycle,
                                                                                NearFieldEvent]:
@@ -194,32 +225,21 @@ def nearfield_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.G
     panda = load_panda(cell.robot_base_position_m, cell.robot_base_rpy_deg)
     robot = nominal_cycle(panda, r["cycle_deg"], float(r["start_s"]))
     frame = RobotFrame.of(cell)
-
     # Separate streams for the pieces, so that the run's length (how much work follows the event) does not
     # change the rest of the motion: a shorter run is the start of the full one.
     rng, work_rng, after_rng, dress_rng = rng.spawn(4)
-    # The worker's place: the scenario's stance, the run's drawn offsets and a small per-seed jitter.
-    yaw = frame.yaw_rad + np.deg2rad(float(w["facing_deg"]) + float(w["facing_offset_deg"])
-                                     + rng.normal(0.0, float(w["facing_sd_deg"])))
-    facing, left = np.array([np.cos(yaw), np.sin(yaw)]), np.array([-np.sin(yaw), np.cos(yaw)])
-    shift_xy = float(w["offset_forward_m"]) * facing + float(w["offset_left_m"]) * left \
-        + rng.normal(0.0, float(w["origin_sd_m"]), 2)
-    shift = np.array([*shift_xy, 0.0])
-    stance0 = frame.point(np.array([*w["stance_m"], float(w["support_z_m"])])) + shift
+    where = _worker_place(w, frame, rng)
+    stance0, yaw, facing, left = where.stance_m, where.yaw_rad, where.facing_xy, where.left_xy
 
     def place(p):
-        return frame.point(p) + shift
+        return frame.point(p) + where.shift_m
 
-    # When the hand arrives, and at what.
+    # When the hand arrives, and at what. The approach's duration does not depend on its direction (which
+    # is set by where the hand rests before the event), so the time the hand leaves the work is known first.
     arrive = robot.cycle_start_s(int(a["cycle"])) + float(a["phase_s"])
     robot_point = robot.ee_m(arrive)[0] if a["target"] == "ee" else frame.point(np.asarray(a["point_m"], float))
-    carry = np.asarray(a["carry_m"], float)
-    if carry.shape not in ((0,), (3,)):
-        raise ValueError(f"approach.carry_m must be [] or [forward, left, height] (m), got {a['carry_m']!r}")
-    carrying = carry.shape == (3,)
-    prepare_s = float(a["prepare_s"]) if float(a["start_distance_m"]) > 0 or carrying else 0.0
-    # The approach's duration does not depend on its direction (which is set by where the hand rests before
-    # the event), so the time the hand leaves the work is known first.
+    carry = _carry_pose(a)
+    prepare_s = float(a["prepare_s"]) if float(a["start_distance_m"]) > 0 or carry is not None else 0.0
     dur, ramp = _approach_timing(a)
     t_approach = arrive - dur
     t_go = t_approach - prepare_s
@@ -232,9 +252,9 @@ def nearfield_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.G
     u = _rotate_z(_horizontal_unit(rest - robot_point, fallback), np.deg2rad(float(a["azimuth_deg"])))
     target = robot_point + float(a["standoff_m"]) * u + np.array([0.0, 0.0, float(a["height_offset_m"])])
     box = robot_table_box(cell, table)
-    stepper = _Stepper(body, str(w["posture"]), float(yaw), box["min_m"], box["max_m"], float(w["reach_m"]),
+    stepper = _Stepper(body, str(w["posture"]), yaw, box["min_m"], box["max_m"], float(w["reach_m"]),
                        float(w["table_clearance_m"]))
-    if carrying:  # the hand is brought to the carry pose, then the worker walks in with it
+    if carry is not None:  # the hand is brought to the carry pose, then the worker walks in with it
         carry_xy = carry[0] * facing + carry[1] * left
         target[2] = carry[2] + float(a["height_offset_m"])
         start = np.array([*(stance0[:2] + carry_xy), carry[2]])
@@ -264,7 +284,7 @@ def nearfield_motion(scn: Mapping[str, Any], duration_s: float, rng: np.random.G
     hand.extend(after, back)
     stance.add(back, horizon - back, stance0, stance0)
 
-    motion = dressed_motion(w, m, dress_rng, hand.path(), stance0, float(yaw), room_lo, room_hi, stance=stance.path())
+    motion = dressed_motion(w, m, dress_rng, hand.path(), stance0, yaw, room_lo, room_hi, stance=stance.path())
     silent = _dropout(scn["dropout"], motion, robot, t_approach, arrive, float(r["hand_radius_m"]))
     event = NearFieldEvent(
         go_s=t_go, approach_s=t_approach, arrive_s=arrive, leave_s=leave, back_s=back,
@@ -286,4 +306,4 @@ def _dropout(d: Mapping[str, Any], motion: WorkerMotion, robot: NominalCycle, t_
     sep = robot.separation_m(t, motion.tag(t), hand_radius_m)
     near = np.flatnonzero(sep <= float(d["at_separation_m"]))
     start = float(t[near[0]] if len(near) else t[int(np.argmin(sep))])
-    return ({"start_s": start, "duration_s": length},)
+    return ({"start_s": round(start, 6), "duration_s": length},)
