@@ -128,21 +128,35 @@ def test_lunge_runs_up_from_1_5_m_at_1_6_to_2_0_m_per_s(run):
     assert 1.6 <= e["cruise_speed_mps"] <= 2.0
 
 
-def test_occluded_approach_is_body_blocked_over_its_last_half_metre(run):
-    r = run("occluded-approach", 1)
-    e = r.metadata["event"]
-    lab = r.ranges
+def _last_half_metre_kinds(r):
+    """Obstacle kinds (reports, anchors) of the range reports while the approaching hand is within 0.5 m of
+    its target."""
+    e, lab = r.metadata["event"], r.ranges
     t = lab.t_ns / 1e9
     on = (t >= e["approach_s"]) & (t <= e["arrive_s"])
     left = np.linalg.norm(_hand(r, t[on]) - np.array(e["target_m"]), axis=1)
-    last = np.flatnonzero(on)[left <= 0.5]
-    assert len(last) >= 10
-    kind = lab.kind[last]
+    return lab.kind[np.flatnonzero(on)[left <= 0.5]]
+
+
+def test_occluded_approach_is_body_blocked_over_its_last_half_metre(run):
+    r = run("occluded-approach", 1)
+    kind = _last_half_metre_kinds(r)
+    assert len(kind) >= 10
     assert np.all((kind != LOS).sum(axis=1) >= 2)            # every report of the last 0.5 m: >= 2 anchors NLOS
     body_blocked = (kind == BODY).mean(axis=0)
     assert np.sum(body_blocked >= 0.9) >= 2                  # ... and two of them behind the worker's body
     # the walk itself starts out of the arm's reach: an approach, not a hover
+    e = r.metadata["event"]
     assert _robot(r).separation_m([e["approach_s"]], _hand(r, e["approach_s"]), 0.05)[0] > 1.0
+
+
+def test_occluded_approach_stays_occluded_over_drawn_runs():
+    """The worker's drawn pose and approach direction keep the defining occlusion (faults left out)."""
+    quiet = {"uwb__nlos_bursts": [], "uwb__anchor_outages": [], "radio__silent": []}
+    for seed in range(8):
+        r = scenarios.campaign.draw("occluded-approach", seed).simulate(**quiet)
+        kind = _last_half_metre_kinds(r)
+        assert np.mean((kind != LOS).sum(axis=1) >= 2) >= 0.9, seed
 
 
 def test_dropout_near_silences_the_tag_for_0_3_s_at_0_6_m(run):
