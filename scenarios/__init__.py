@@ -7,7 +7,7 @@ plus ground truth. Scenario definitions and every parameter live in scenarios/da
     import scenarios
     run = scenarios.simulate("task1", 1, cell_spec)   # cell_spec: a CellSpec (hrc_localizer converts cell files)
     run.records, run.truth, run.ranges.nlos_fraction()
-    run = scenarios.campaign.draw("handover", 17).simulate()     # one randomised campaign run
+    run = scenarios.simulate("handover", 17, cell_spec, **scenarios.campaign.draw("handover", 17))  # randomised
 
 This package imports firmware_io and robot_bridge only, never hrc_localizer, and reads no cell file.
 """

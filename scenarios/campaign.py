@@ -2,43 +2,30 @@
 documented distributions of scenarios/data/campaign.toml, seeded per run so (scenario, run_seed) re-makes it
 exactly.
 
-    d = scenarios.campaign.draw("handover", 17)
-    d.overrides    # {"approach__phase_s": 4.43, ..., "uwb__nlos_bursts": [...], "radio__silent": [...], ...}
-    run = d.simulate(cell)          # scenarios.simulate("handover", 17, cell, **d.overrides)
+    overrides = scenarios.campaign.draw("handover", 17)
+    # {"approach__phase_s": 4.43, ..., "uwb__nlos_bursts": [...], "radio__silent": [...], ...}
+    run = scenarios.simulate("handover", 17, cell, **overrides)
 
-`draw` is pure (no global state; the data files are only read) and cheap (about a millisecond). The run's
-simulator noise uses the same run_seed through `simulate`'s own streams; the draw has a stream of its own, so
-a change to a distribution does not change the sensor noise of a run, and vice versa.
+`draw` is pure (no global state; the data files are only read), cheap (about 5 ms, TOML parsing) and needs no
+cell: a fault names its anchor by an index that the simulator takes modulo the cell's number of anchors. The
+run's simulator noise uses the same run_seed through `simulate`'s own streams; the draw has a stream of its
+own, so a change to a distribution does not change the sensor noise of a run, and vice versa.
 """
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from scenarios import config
-from scenarios.spec import CellSpec, paper_cell
 
 DRAW_STREAM = zlib.crc32(b"scenarios.campaign")  # third entropy word: keeps the draw apart from simulate()'s streams
 NEARFIELD_TABLE = "nearfield"
+# A fault's anchor is drawn as an integer in [0, ANCHOR_SLOTS) and taken modulo the cell's number of anchors:
+# 840 is divisible by 1..8, so the choice is uniform for any cell of up to 8 anchors.
+ANCHOR_SLOTS = 840
 _TRUNCATION_TRIES = 1000
-
-
-@dataclass(frozen=True)
-class RunDraw:
-    """One drawn run: the scenario, its run seed and the `overrides` (key path -> value, JSON-friendly) that
-    make it. `simulate(cell)` runs it."""
-
-    scenario: str
-    run_seed: int
-    overrides: Mapping[str, Any] = field(default_factory=dict)
-
-    def simulate(self, cell: CellSpec | None = None, **extra: Any):
-        """scenarios.simulate(scenario, run_seed, cell, **overrides, **extra) (extra: e.g. duration_s)."""
-        from scenarios.runner import simulate
-        return simulate(self.scenario, self.run_seed, cell, **{**self.overrides, **extra})
 
 
 def sample(rng: np.random.Generator, spec: Mapping[str, Any], key: str = "parameter"):
@@ -76,18 +63,17 @@ def _windows(rng: np.random.Generator, rate_per_min: float, length_s: Sequence[f
     return [(round(float(s), 4), round(float(d), 4)) for s, d in zip(starts, lengths)]
 
 
-def draw_faults(rng: np.random.Generator, faults: Mapping[str, Any], anchor_ids: Sequence[str],
-                duration_s: float) -> dict[str, Any]:
+def draw_faults(rng: np.random.Generator, faults: Mapping[str, Any], duration_s: float) -> dict[str, Any]:
     """The scripted faults of one run as overrides: NLOS bursts, tag dropouts, an anchor failure, tag
-    barometer drift ([faults] of campaign.toml)."""
+    barometer drift ([faults] of campaign.toml). Anchors are indices (see ANCHOR_SLOTS)."""
     b = faults["nlos_bursts"]
-    bursts = [{"anchor": str(anchor_ids[int(rng.integers(len(anchor_ids)))]), "start_s": s, "duration_s": d,
+    bursts = [{"anchor": int(rng.integers(ANCHOR_SLOTS)), "start_s": s, "duration_s": d,
                "material": str(b["materials"][int(rng.integers(len(b["materials"])))])}
               for s, d in _windows(rng, b["rate_per_min"], b["duration_s"], duration_s)]
     t = faults["tag_dropouts"]
     silent = [{"start_s": s, "duration_s": d} for s, d in _windows(rng, t["rate_per_min"], t["duration_s"], duration_s)]
     a = faults["anchor_failure"]
-    fails, anchor = rng.random() < float(a["probability"]), str(anchor_ids[int(rng.integers(len(anchor_ids)))])
+    fails, anchor = rng.random() < float(a["probability"]), int(rng.integers(ANCHOR_SLOTS))
     length = float(rng.uniform(*(float(v) for v in a["duration_s"])))
     start = float(rng.uniform(0.0, max(duration_s - length, 0.0)))
     outages = [{"anchor": anchor, "start_s": round(start, 4), "duration_s": round(length, 4)}] if fails else []
@@ -96,12 +82,12 @@ def draw_faults(rng: np.random.Generator, faults: Mapping[str, Any], anchor_ids:
             "baro__tag_drift_pa_per_min": round(drift, 4)}
 
 
-def draw(name: str, run_seed: int, cell: CellSpec | None = None, duration_s: float | None = None) -> RunDraw:
-    """Draw run `run_seed` (a non-negative integer) of scenario `name` for `cell` (its anchors; default the
-    paper cell), `duration_s` long (default the scenario's; fault windows fall inside it). Near-field
-    scenarios get [parameters.nearfield] and their own [parameters.<name>]; every scenario gets the [faults].
-    Values are rounded to 1e-4 (0.1 mm, 0.1 ms) so the overrides print exactly."""
-    if not isinstance(run_seed, (int, np.integer)) or run_seed < 0:
+def draw(name: str, run_seed: int, duration_s: float | None = None) -> dict[str, Any]:
+    """The overrides (key path -> value, plain JSON) of run `run_seed` (a non-negative integer) of scenario
+    `name`, `duration_s` long (default the scenario's; fault windows fall inside it, and it is then one of
+    the overrides). Near-field scenarios get [parameters.nearfield] and their own [parameters.<name>]; every
+    scenario gets the [faults]. Values are rounded to 1e-4 (0.1 mm, 0.1 ms) so the overrides print exactly."""
+    if not isinstance(run_seed, (int, np.integer)) or isinstance(run_seed, bool) or run_seed < 0:
         raise ValueError(f"run_seed must be a non-negative integer, got {run_seed!r}")
     scn = config.load_scenario(name)
     dist = config.load_data("campaign")
@@ -113,11 +99,10 @@ def draw(name: str, run_seed: int, cell: CellSpec | None = None, duration_s: flo
         for key in sorted(params):
             value = sample(rng, params[key], f"campaign.parameters.{table}.{key}")
             overrides[key] = round(value, 4) if isinstance(value, float) else value
-    anchors = (cell or paper_cell()).anchor_ids
     length = float(scn["duration_s"] if duration_s is None else duration_s)
     if not length > 0:
         raise ValueError(f"duration_s must be positive, got {duration_s!r}")
-    overrides.update(draw_faults(rng, dist["faults"], anchors, length))
+    overrides.update(draw_faults(rng, dist["faults"], length))
     if duration_s is not None:
         overrides["duration_s"] = length
-    return RunDraw(name, int(run_seed), overrides)
+    return overrides

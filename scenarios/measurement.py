@@ -51,14 +51,18 @@ def in_windows(t_s: np.ndarray, windows, key: str = "windows") -> np.ndarray:
 
 
 def _anchor_column(anchor_ids, anchor, key: str) -> int:
+    """Column of `anchor`: an anchor id, or an integer taken modulo the number of anchors (so a drawn fault
+    needs no cell: scenarios.campaign)."""
+    if isinstance(anchor, (int, np.integer)) and not isinstance(anchor, bool):
+        return int(anchor) % len(anchor_ids)
     if anchor not in anchor_ids:
-        raise ValueError(f"{key}: unknown anchor {anchor!r} (known: {', '.join(anchor_ids)})")
+        raise ValueError(f"{key}: unknown anchor {anchor!r} (known: {', '.join(anchor_ids)}, or an index)")
     return list(anchor_ids).index(anchor)
 
 
 def anchor_outage_mask(t_s: np.ndarray, anchor_ids, outages) -> np.ndarray:
-    """(T, K) True where an anchor is out (uwb.anchor_outages: {anchor, start_s, duration_s} windows): a failed
-    or rebooting anchor answers nothing."""
+    """(T, K) True where an anchor is out (uwb.anchor_outages: {anchor, start_s, duration_s} windows, the anchor
+    an id or an index): a failed or rebooting anchor answers nothing."""
     lost = np.zeros((len(t_s), len(anchor_ids)), bool)
     for w in outages:
         anchor, start, length = _window_fields(w, "uwb.anchor_outages", ("anchor", "start_s", "duration_s"))

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import scenarios
+from hrc_localizer.scenario_bridge import paper_cell_spec
 from scenarios import campaign, config
 
 NEARFIELD = ("handover", "reach-in", "lunge", "occluded-approach", "dropout-near")
@@ -14,26 +15,26 @@ N_DRAWS = 200
 
 @functools.lru_cache(maxsize=None)
 def _draws(name):
-    return tuple(campaign.draw(name, s).overrides for s in range(N_DRAWS))
+    return tuple(campaign.draw(name, s) for s in range(N_DRAWS))
 
 
 @pytest.mark.parametrize("name", NEARFIELD + ("task2",))
 def test_a_draw_is_reproducible_and_seeds_differ(name):
     a, b = campaign.draw(name, 11), campaign.draw(name, 11)
     assert a == b
-    assert json.loads(json.dumps(a.overrides)) == a.overrides      # JSON-friendly: a results file can hold it
-    assert campaign.draw(name, 12).overrides != a.overrides
+    assert json.loads(json.dumps(a)) == a      # JSON-friendly: a results file can hold it
+    assert campaign.draw(name, 12) != a
 
 
 def test_a_draw_is_pure_order_does_not_matter():
-    forward = [campaign.draw("lunge", s).overrides for s in range(5)]
+    forward = [campaign.draw("lunge", s) for s in range(5)]
     campaign.draw("handover", 99)
-    backward = [campaign.draw("lunge", s).overrides for s in reversed(range(5))]
+    backward = [campaign.draw("lunge", s) for s in reversed(range(5))]
     assert forward == backward[::-1]
 
 
 def test_bad_seeds_are_refused():
-    for bad in (-1, 1.5, "3"):
+    for bad in (-1, 1.5, "3", True):
         with pytest.raises(ValueError, match="run_seed"):
             campaign.draw("handover", bad)
 
@@ -74,29 +75,38 @@ def test_faults_follow_their_rates_and_stay_inside_the_run():
     for w in bursts + silent + [o for os in outages for o in os]:
         assert 0.0 <= w["start_s"] < duration
     assert {b["material"] for b in bursts} == set(faults["nlos_bursts"]["materials"])
-    assert {b["anchor"] for b in bursts} == set(scenarios.paper_cell().anchor_ids)
+    # anchors are indices into the cell's anchors: every anchor of a 4-anchor cell is hit, about equally
+    per_anchor = np.bincount([b["anchor"] % 4 for b in bursts], minlength=4)
+    assert per_anchor.min() > 0.6 * len(bursts) / 4
     lo, hi = faults["tag_dropouts"]["duration_s"]
     assert all(lo <= w["duration_s"] <= hi for w in silent)
     drift = np.array([d["baro__tag_drift_pa_per_min"] for d in draws])
     assert np.all(np.abs(drift) <= 9.0) and 2.0 < np.std(drift) < 3.5
 
 
-def test_fault_windows_follow_a_shorter_run_and_the_cells_anchors():
-    cell = scenarios.CellSpec(anchors={"N1": (0, 0, 2), "N2": (4, 0, 2), "N3": (0, 4, 2), "N4": (4, 4, 2.5)})
-    draws = [campaign.draw("task2", s, cell=cell, duration_s=5.0).overrides for s in range(200)]
+def test_fault_windows_follow_a_shorter_run_and_any_cells_anchors():
+    draws = [campaign.draw("task2", s, duration_s=5.0) for s in range(200)]
     assert all(d["duration_s"] == 5.0 for d in draws)
     windows = [w for d in draws for w in d["uwb__nlos_bursts"] + d["radio__silent"] + d["uwb__anchor_outages"]]
     assert windows and all(w["start_s"] < 5.0 for w in windows)
-    assert {w["anchor"] for d in draws for w in d["uwb__nlos_bursts"]} <= set(cell.anchor_ids)
+    three = scenarios.CellSpec(anchors={"N1": (0, 0, 2), "N2": (4, 0, 2), "N3": (0, 4, 2.5)})
+    d = next(d for d in draws if d["uwb__anchor_outages"])
+    r = scenarios.simulate("task2", 1, three, **d)           # an index fits any cell
+    out = d["uwb__anchor_outages"][0]
+    k = out["anchor"] % 3
+    t = r.ranges.t_ns / 1e9
+    window = (t >= out["start_s"]) & (t < out["start_s"] + out["duration_s"])
+    assert r.ranges.dropped[window, k].all()
 
 
 @pytest.mark.parametrize("name", NEARFIELD)
 def test_a_drawn_run_simulates_and_is_re_made_exactly(name):
     d = campaign.draw(name, 5)
-    a, b = d.simulate(), campaign.draw(name, 5).simulate()
+    a = scenarios.simulate(name, 5, paper_cell_spec(), **d)
+    b = scenarios.simulate(name, 5, paper_cell_spec(), **campaign.draw(name, 5))
     assert [repr(x) for x in a.records] == [repr(x) for x in b.records]
-    assert a.metadata["scenario_params"]["approach"]["phase_s"] == d.overrides["approach__phase_s"]
-    assert a.metadata["sensor_params"]["uwb"]["nlos_bursts"] == d.overrides["uwb__nlos_bursts"]
+    assert a.metadata["scenario_params"]["approach"]["phase_s"] == d["approach__phase_s"]
+    assert a.metadata["sensor_params"]["uwb"]["nlos_bursts"] == d["uwb__nlos_bursts"]
 
 
 @pytest.mark.parametrize("name", NEARFIELD)
@@ -111,7 +121,7 @@ def test_the_extremes_of_the_ranges_still_fit_the_event_in_the_run(name):
     if name == "lunge":
         early["approach__speed_mps"] = spec["approach__speed_mps"]["uniform"][0]
     for overrides in (late, early):
-        scenarios.simulate(name, 1, **overrides)
+        scenarios.simulate(name, 1, paper_cell_spec(), **overrides)
 
 
 def test_a_bad_distribution_is_named():

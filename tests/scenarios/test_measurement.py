@@ -115,6 +115,10 @@ def test_an_anchor_outage_loses_that_anchor_only_in_its_window():
     assert np.all(np.isnan(m.measured_m[out, 1])) and np.all(m.dropped[out, 1])
     assert not np.isnan(m.measured_m[~out, 1]).any()
     assert not np.isnan(m.measured_m[:, [0, 2]]).any()
+    # an integer names the anchor at that index, modulo the number of anchors (a drawn fault needs no cell)
+    from scenarios.measurement import anchor_outage_mask
+    by_index = anchor_outage_mask(t, ("A", "B", "C"), [{"anchor": 7, "start_s": 5.0, "duration_s": 3.0}])
+    assert np.array_equal(by_index[:, 1], out) and not by_index[:, [0, 2]].any()
 
 
 def test_an_nlos_burst_makes_a_clear_path_nlos_with_its_material_model():
@@ -158,9 +162,11 @@ def test_the_tag_barometer_alone_drifts_linearly():
 def test_a_silent_tag_sends_no_ranges_imu_or_tag_barometer():
     import scenarios
     from firmware_io.records import BaroSample, ImuSample, RangeFrame
+    from hrc_localizer.scenario_bridge import paper_cell_spec
 
-    r = scenarios.simulate("task2", 3, duration_s=6.0, radio__silent=[{"start_s": 2.0, "duration_s": 0.5}])
-    quiet = scenarios.simulate("task2", 3, duration_s=6.0)
+    cell = paper_cell_spec()
+    r = scenarios.simulate("task2", 3, cell, duration_s=6.0, radio__silent=[{"start_s": 2.0, "duration_s": 0.5}])
+    quiet = scenarios.simulate("task2", 3, cell, duration_s=6.0)
     for kind in (RangeFrame, ImuSample, BaroSample):
         def times(run):
             return np.array([x.t_ns / 1e9 for x in run.records

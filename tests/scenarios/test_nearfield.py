@@ -5,6 +5,7 @@ import pytest
 
 import scenarios
 from firmware_io.records import BaroSample, ImuSample, RangeFrame
+from hrc_localizer.scenario_bridge import paper_cell_spec
 from scenarios import config
 from scenarios.robot_cycle import nominal_cycle
 from scenarios.world import BODY, LOS
@@ -42,7 +43,7 @@ def test_the_near_field_scenarios_are_listed():
 @pytest.mark.parametrize("name", NEARFIELD)
 def test_each_simulates_deterministically_with_the_tag_inside_the_room(run, name):
     a = run(name, 1)
-    b = scenarios.simulate(name, 1)
+    b = scenarios.simulate(name, 1, paper_cell_spec())
     assert _key(a.records) == _key(b.records)
     assert a.metadata["event"] == b.metadata["event"]
     lo, hi = a.cell.room_box()
@@ -61,7 +62,7 @@ def test_each_runs_the_program_the_runtime_plays(name):
     prog = program_for(name)
     assert prog.name == scn["robot"]["program"] and prog.kind == "cycle"
     assert np.allclose(prog.cycle_rad, np.deg2rad(scn["robot"]["cycle_deg"]), atol=1e-12)
-    cell = scenarios.paper_cell()
+    cell = paper_cell_spec()
     panda = load_panda(cell.robot_base_position_m, cell.robot_base_rpy_deg)
     assert nominal_cycle(panda, scn["robot"]["cycle_deg"], 0.0).cycle_s == pytest.approx(
         nominal_cycle_s(panda, prog.cycle_rad), abs=1e-9)
@@ -154,7 +155,8 @@ def test_occluded_approach_stays_occluded_over_drawn_runs():
     """The worker's drawn pose and approach direction keep the defining occlusion (faults left out)."""
     quiet = {"uwb__nlos_bursts": [], "uwb__anchor_outages": [], "radio__silent": []}
     for seed in range(8):
-        r = scenarios.campaign.draw("occluded-approach", seed).simulate(**quiet)
+        overrides = {**scenarios.campaign.draw("occluded-approach", seed), **quiet}
+        r = scenarios.simulate("occluded-approach", seed, paper_cell_spec(), **overrides)
         kind = _last_half_metre_kinds(r)
         assert np.mean((kind != LOS).sum(axis=1) >= 2) >= 0.9, seed
 
@@ -193,20 +195,20 @@ def test_the_worker_never_stands_in_the_robot_table(run, name):
 
 def test_an_event_before_the_run_or_a_bad_target_is_refused():
     with pytest.raises(ValueError, match="before the run"):
-        scenarios.simulate("handover", 1, approach__cycle=0, approach__phase_s=0.5)
+        scenarios.simulate("handover", 1, paper_cell_spec(), approach__cycle=0, approach__phase_s=0.5)
     with pytest.raises(ValueError, match="approach.target"):
-        scenarios.simulate("handover", 1, approach__target="elbow")
+        scenarios.simulate("handover", 1, paper_cell_spec(), approach__target="elbow")
 
 
 def test_a_shorter_run_is_the_start_of_the_full_one(run):
-    full, short = run("handover", 1), scenarios.simulate("handover", 1, duration_s=5.0)
+    full, short = run("handover", 1), scenarios.simulate("handover", 1, paper_cell_spec(), duration_s=5.0)
     n = len(short.truth[0])
     assert np.array_equal(short.truth[1], full.truth[1][:n])  # the same motion (the noise streams differ in length)
     assert short.metadata["event"] == full.metadata["event"]
 
 
 def test_a_near_field_scenario_follows_the_robot_to_another_cell():
-    cell = scenarios.CellSpec(anchors=scenarios.paper_cell().anchors, robot_base_position_m=(-0.5, 0.2, 0.75),
+    cell = scenarios.CellSpec(anchors=paper_cell_spec().anchors, robot_base_position_m=(-0.5, 0.2, 0.75),
                               robot_base_rpy_deg=(0.0, 0.0, 0.0))
     r = scenarios.simulate("handover", 1, cell)
     e = r.metadata["event"]
