@@ -35,14 +35,11 @@ def run_seed(campaign_seed: int, scenario: str, index: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
-def draw_overrides(scenario: str, seed: int) -> dict[str, Any]:
-    """The scenario's randomised parameters for a run seed (scenarios.campaign.draw), {} for a scenario
-    that draws none."""
-    try:
-        from scenarios.campaign import draw
-    except ImportError:  # a simulator without randomised runs: only the seed varies
-        return {}
-    return dict(draw(scenario, seed))
+def draw_overrides(scenario: str, seed: int, duration_s: float | None = None) -> dict[str, Any]:
+    """The scenario's randomised parameters for a run seed (`scenarios.campaign.draw`: a run's events fit
+    into `duration_s`); {} for a scenario whose file draws none."""
+    from scenarios.campaign import draw
+    return dict(draw(scenario, seed, duration_s=duration_s))
 
 
 def plan(scenarios: Sequence[str], runs: int, campaign_seed: int, methods: Sequence[str],
@@ -53,6 +50,6 @@ def plan(scenarios: Sequence[str], runs: int, campaign_seed: int, methods: Seque
     for i in range(runs):
         for name in scenarios:
             seed = run_seed(campaign_seed, name, i)
-            overrides = draw_overrides(name, seed)
+            overrides = draw_overrides(name, seed, duration_s)
             tasks += [RunTask(name, i, m, seed, overrides, duration_s) for m in methods]
     return tasks
