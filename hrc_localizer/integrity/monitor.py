@@ -1,0 +1,75 @@
+"""The integrity monitor: sits after any estimator and worsens what the data cannot support.
+
+`IntegrityMonitor.check(inputs, estimate)` runs every check and returns the estimate (the same object when
+all pass) and the tick's `IntegrityReport`; `step` returns the estimate alone. `observe(record)` takes every
+parsed sensor record before the front end sees it (the runtime and `pipeline.localize` call it): the raw
+barometer pressures are only visible there. No clock, no randomness: a replay reproduces it exactly.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from firmware_io.records import SensorRecord
+from hrc_localizer.cell import Cell
+from hrc_localizer.estimate import LOST_VARIANCE_M2, Estimate, Status
+from hrc_localizer.frontend import FrontendParams, TickInputs
+from hrc_localizer.integrity.anchor_map import AnchorMapCheck
+from hrc_localizer.integrity.innovation import RangeInnovation
+from hrc_localizer.integrity.params import IntegrityParams
+from hrc_localizer.integrity.plausibility import BaroPlausibility, FiniteEstimate, ImuPlausibility, RangeRejects
+from hrc_localizer.integrity.report import IntegrityReport, worst
+from hrc_localizer.integrity.stuck import StuckBaro, StuckImu, StuckRanges
+from hrc_localizer.integrity.volume import Box, CellVolume, VolumeCheck
+
+
+def worsened(estimate: Estimate, report: IntegrityReport, params: IntegrityParams) -> Estimate:
+    """The estimate with the report's status, reason and covariance inflation applied: `lost` adds the
+    "anywhere in the cell" variance; `degraded` scales the covariance by the largest request and adds the
+    largest requested variance, at least `degraded_sd_add_m`^2, on every axis."""
+    failed = report.failed
+    status = worst(estimate.status, report.status)
+    cov = estimate.cov_m2 if np.all(np.isfinite(estimate.cov_m2)) else np.zeros((3, 3))
+    if status is Status.LOST:
+        cov = cov + np.eye(3) * LOST_VARIANCE_M2
+    else:
+        scale = max(c.cov_scale for c in failed)
+        add = max(max(c.var_add_m2 for c in failed), params.degraded_sd_add_m ** 2)
+        cov = cov * scale + np.eye(3) * add
+    reason = "; ".join(r for r in (estimate.reason, "integrity: " + report.reason) if r)
+    return Estimate(estimate.t_ns, estimate.p_m, cov, status, estimate.method, reason)
+
+
+class IntegrityMonitor:
+    """`volume` is the cell's room box ((min_m, max_m) corners); None: the anchors' hull plus a margin."""
+
+    def __init__(self, cell: Cell, params: IntegrityParams = IntegrityParams(), volume: Box | None = None,
+                 frontend_params: FrontendParams = FrontendParams()) -> None:
+        self.params = params
+        cell_volume = CellVolume(cell, params.volume, volume)
+        self.checks = (
+            FiniteEstimate(),
+            VolumeCheck(cell_volume, params.volume),
+            RangeRejects(params.range_reject),
+            StuckRanges(cell, params.stuck, frontend_params.max_range_age_s),
+            StuckImu(params.stuck),
+            StuckBaro(params.stuck),
+            ImuPlausibility(params.imu),
+            BaroPlausibility(cell_volume.z_range_m, params.baro),
+            RangeInnovation(cell, params.innovation),
+            AnchorMapCheck(cell, params.anchor_map, params.innovation.unmodelled_sd_m),
+        )
+        self._previous: Estimate | None = None
+
+    def observe(self, record: SensorRecord) -> None:
+        for c in self.checks:
+            c.observe(record)
+
+    def check(self, inputs: TickInputs, estimate: Estimate) -> tuple[Estimate, IntegrityReport]:
+        report = IntegrityReport(inputs.t_ns, tuple(c.step(inputs, estimate, self._previous) for c in self.checks))
+        self._previous = estimate
+        if report.status is Status.OK:
+            return estimate, report
+        return worsened(estimate, report, self.params), report
+
+    def step(self, inputs: TickInputs, estimate: Estimate) -> Estimate:
+        return self.check(inputs, estimate)[0]

@@ -1,0 +1,124 @@
+"""Parameters of every integrity check, with units and the physics behind each default.
+
+One frozen `IntegrityParams` holds a small frozen record per check; `docs/integrity.md` explains each
+threshold and the measurements that chose it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+G_MPS2 = 9.80665
+ISO_13855_HAND_SPEED_MPS = 2.0  # K = 2000 mm/s for a hand or arm approaching
+
+
+@dataclass(frozen=True)
+class VolumeParams:
+    """Where a hand can be. With an explicit box (the cell's room) only `gate_sigma` applies; by default the
+    volume is the anchors' horizontal convex hull grown by `hull_margin_m`, between the lowest anchor minus
+    and the highest anchor plus `vertical_margin_m`."""
+
+    hull_margin_m: float = 1.5      # anchors stand at the cell's edge: the paper's room walls are 0.015-1.0 m
+                                    # beyond its anchors; the real RCV flight goes 1.0 m beyond its anchor square
+    vertical_margin_m: float = 2.5  # a floor-level anchor plane with a hand raised 2.5 m, or a ceiling plane
+                                    # (anchors at <= 2.5-3 m) with a hand near the floor
+    gate_sigma: float = 3.0         # an estimate this many (largest-axis) sd outside still counts as inside
+
+
+@dataclass(frozen=True)
+class StuckParams:
+    """Bit-identical repeats. A value with white noise of sd `sigma`, reported with resolution `q << sigma`,
+    repeats k times in a row with probability at most (q / (sqrt(2 pi) sigma))^(k-1) / sqrt(k) (the tag at
+    rest, the worst case: motion makes repeats rarer). A run is stuck once that probability, multiplied
+    over the streams that repeat together, falls below 10^`log10_p_max`."""
+
+    log10_p_max: float = -9.0
+    range_resolution_m: float = 0.01      # coarsest UWB report resolution supported (the RCV log: centimetres)
+    range_noise_sd_m: float = 0.05        # lowest LOS range noise seen on real UWB (UTIL static: 0.051 m);
+                                          # a cell anchor with a smaller calibrated sd uses its own
+    acc_resolution_mps2: float = 16.0 * G_MPS2 / 32768   # JY901: +-16 g in int16
+    acc_noise_sd_mps2: float = 0.013      # MPU-9250 (inside the JY901) 300 ug/sqrt(Hz) over a 20 Hz band
+    pressure_resolution_pa: float = 1.0   # MS5611 compensated output: 0.01 mbar
+    pressure_noise_sd_pa: float = 1.2     # MS5611 at OSR 4096 (its quietest setting): 0.012 mbar rms
+    hand_speed_mps: float = ISO_13855_HAND_SPEED_MPS  # the covariance grows by this speed x the frozen time
+
+
+@dataclass(frozen=True)
+class RangeRejectParams:
+    """Ranges the front end dropped as physically impossible (negative, zero, beyond the cell, NaN). Real UWB
+    has 0.1-1 % such outliers, alone; most of a window of them means the ranging is broken."""
+
+    window_s: float = 0.5
+    min_count: int = 4          # at least this many impossible ranges in the window ...
+    lost_fraction: float = 0.5  # ... and at least this fraction of all ranges in it: lost
+
+
+@dataclass(frozen=True)
+class InnovationParams:
+    """Short-side normalised residuals of the ranges against the estimate over a sliding window.
+
+    NLOS only lengthens a range (positive, heavy-tailed bias), so a range *longer* than the estimate predicts
+    is no evidence against it; a range shorter than predicted is. Each range contributes min(e, 0)^2 (clipped
+    at `clip_sigma`^2, so that one gross short outlier cannot fail a window) with e = residual /
+    sqrt(h P h^T + sd^2 + unmodelled_sd^2). Under the null the window sum is below a chi-square variable
+    with Binomial(n, 1/2) degrees of freedom; its (1 - `alpha`) quantile is the bound."""
+
+    window_s: float = 1.0
+    alpha: float = 1e-6             # false-alarm probability of one window under white noise
+    unmodelled_sd_m: float = 0.05   # real ranges also carry attitude-dependent biases (RCV: +-0.2-0.4 m for
+                                    # seconds) and LOS means of -0.07 m (IIoT19) that no cell sd describes
+    clip_sigma: float = 4.0
+    min_ranges: int = 8             # fewer ranges in the window: not judged
+    gross_sigma: float = 5.0        # a range this far short of the estimate is gross ...
+    gross_fraction: float = 0.25    # ... and this fraction of the window's ranges gross short: lost
+
+
+@dataclass(frozen=True)
+class ImuParams:
+    """Values a JY901 on a hand cannot report."""
+
+    acc_full_scale_mps2: float = 16.0 * G_MPS2   # the sensor's range: it cannot report more
+    gyro_full_scale_radps: float = 34.9066      # 2000 deg/s
+    full_scale_tolerance: float = 1e-3          # rounding of a full-scale reading
+    hand_acc_max_mps2: float = 5.0 * G_MPS2     # a hand sustains less than ~5 g (impacts are shorter)
+    hand_acc_window_s: float = 0.2              # "sustained": the mean |specific force| over this window
+    quat_norm_tol: float = 0.01                 # int16 quaternion components are unit to ~1e-4
+
+
+@dataclass(frozen=True)
+class BaroParams:
+    """Values a barometer in a room cannot report."""
+
+    pressure_min_pa: float = 50_000.0   # ~5500 m above sea level: above any permanently used workplace
+    pressure_max_pa: float = 110_000.0  # above the highest sea-level pressure ever recorded (108.4 kPa)
+    height_allowance_m: float = 1.0     # a raw barometric height may stray this far outside the volume's
+                                        # height range (10 x the 0.1 m sd of one raw MS5611 height)
+    step_allowance_m: float = 1.0       # one sample may jump by this beyond what the motion allows (6 sigma
+                                        # of the difference of two raw heights, plus door/ventilation steps)
+    tag_speed_mps: float = ISO_13855_HAND_SPEED_MPS  # the tag barometer moves with the hand; the base stays
+
+
+@dataclass(frozen=True)
+class AnchorMapParams:
+    """The ranges re-fitted per tick under the cell's anchor map and under every pairwise swap of two
+    anchors (each swapped range corrected with the offset of the anchor it is assumed to come from)."""
+
+    window_s: float = 1.0
+    min_epochs: int = 8            # fewer fixes in the window: not judged
+    max_range_age_s: float = 0.2   # ranges older than this at a tick are left out of its fix
+    huber_k: float = 3.0           # robust cost: NLOS outliers weigh linearly beyond k sigma
+    alpha: float = 1e-6            # the cell's map must be inconsistent at this level ...
+    min_improvement: float = 4.0   # ... and a swap must explain the ranges this many times better
+    hold_s: float = 5.0            # a wiring fault does not come and go: a detection is held this long
+
+
+@dataclass(frozen=True)
+class IntegrityParams:
+    volume: VolumeParams = field(default_factory=VolumeParams)
+    stuck: StuckParams = field(default_factory=StuckParams)
+    range_reject: RangeRejectParams = field(default_factory=RangeRejectParams)
+    innovation: InnovationParams = field(default_factory=InnovationParams)
+    imu: ImuParams = field(default_factory=ImuParams)
+    baro: BaroParams = field(default_factory=BaroParams)
+    anchor_map: AnchorMapParams = field(default_factory=AnchorMapParams)
+    degraded_sd_add_m: float = 0.35  # a degraded estimate gets at least this sd added on every axis: the sd
+                                     # above which robust-ekf itself calls an estimate degraded
