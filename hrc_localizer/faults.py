@@ -14,7 +14,7 @@ from typing import Iterable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord
+from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord, TruthSample
 from hrc_localizer.cell import Cell
 from hrc_localizer.height import height_to_pressure_pa, pressure_to_height_m
 
@@ -84,15 +84,28 @@ class FrozenRanges(_RangeFault):
 
 
 class RangesFromPoint(_RangeFault):
-    """Ranges exactly consistent with a tag at `point_m` (each with its anchor's offset in the cell file, so
-    that the corrected ranges are exact distances)."""
+    """Ranges consistent with a tag at `point_m` instead of where it is: each range moved by the difference
+    of the anchor's distances to the point and to the true tag (the newest `TruthSample` before it), so it
+    keeps its noise, NLOS bias and offset. Needs truth in the stream (the simulator's records have it)."""
 
     def __init__(self, cell: Cell, point_m: Sequence[float]) -> None:
-        p = np.asarray(point_m, float)
-        self.raw_m = {a.id: float(np.linalg.norm(p - np.asarray(a.position_m))) + a.range_offset_m for a in cell.anchors}
+        self.point_m = np.asarray(point_m, float)
+        self.anchor_m = {a.id: np.asarray(a.position_m, float) for a in cell.anchors}
+        self.truth_m: np.ndarray | None = None
+
+    def watch(self, record: SensorRecord) -> None:
+        if isinstance(record, TruthSample):
+            self.truth_m = np.asarray(record.p_m, float)
+
+    def rewrite(self, record: SensorRecord) -> SensorRecord:
+        self.watch(record)
+        return super().rewrite(record)
 
     def ranges(self, frame: RangeFrame) -> dict[str, float]:
-        return {a: self.raw_m.get(a, v) for a, v in frame.ranges_m.items()}
+        if self.truth_m is None:
+            raise ValueError("RangesFromPoint needs TruthSample records before the first range it moves")
+        return {a: v + float(np.linalg.norm(self.point_m - self.anchor_m[a]) - np.linalg.norm(self.truth_m - self.anchor_m[a]))
+                if a in self.anchor_m else v for a, v in frame.ranges_m.items()}
 
 
 class SwappedAnchors(_RangeFault):

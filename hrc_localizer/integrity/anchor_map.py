@@ -1,16 +1,20 @@
 """Miswired anchor map: are the ranges better explained with two anchors' ids swapped?
 
-At every tick the newest ranges (at most `max_range_age_s` old) are fitted with a least-squares fix (at the
-fused height when there is one) under the cell's map and under every pairwise swap of two anchors, each
-swapped range corrected with the offset of the anchor it is assumed to come from. The robust (Huber) costs
-are summed over a sliding window. The cell's map is called miswired (`lost`, naming the swap) when its cost
-is beyond its chi-square bound and a swap explains the ranges `min_improvement` times better. This works
-from the first second of data (start-up) and at any time after.
+At every tick the newest ranges (at most `max_range_age_s` old) get a least-squares fix (at the fused height
+when there is one) under the cell's map; its robust (Huber) cost is summed over a sliding window. While that
+sum is beyond its chi-square bound, each tick's ranges are also fitted under every pairwise swap of two
+anchors (each swapped range corrected with the offset of the anchor it is then assumed to come from). Once
+`min_epochs` ticks have been fitted both ways, the map is called miswired (`lost`, naming the swap) when a
+swap explains the ranges `min_improvement` times better. Swaps within `ambiguity_ratio` of the best are named
+too: in a symmetric layout two swaps can be mirror images of each other. The swaps are fitted only while the
+cell's map is in doubt, so a consistent cell pays one fix per tick. This runs from the first ranges
+(start-up) and at any time after.
 
-What it cannot see: a swap that maps the anchor layout onto itself. In the paper's square cell, swapping
-the diagonal anchors A and C reflects the whole problem about the B-D diagonal: the swapped ranges fit the
-mirrored hand position exactly, and only the two anchors' different range offsets (and the innovation
-check, as the filter follows a mirrored trajectory) give it away. docs/integrity.md has the numbers.
+What no range test can see: a swap that maps the anchor layout onto itself. In the paper's square cell,
+swapping the diagonal anchors A and C (or B and D) reflects the whole problem about the other diagonal: the
+swapped ranges fit the mirrored hand position, and the two anchors' different range offsets are absorbed by
+moving the fix along the diagonal. Only the motion's handedness seen by the IMU could tell (not built:
+docs/integrity.md).
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ import functools
 import itertools
 import math
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,13 +33,13 @@ from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import AnchorMapParams, InnovationParams
 from hrc_localizer.integrity.report import CheckResult
 
-Swap = tuple[str, str] | None  # None: the cell's own map
+Swap = tuple[str, str]
 
 
 @functools.lru_cache(maxsize=4096)
 def chi2_bound(dof: int, alpha: float) -> float:
-    from scipy import stats
-    return float(stats.chi2.isf(alpha, dof))
+    from scipy import special
+    return 2.0 * float(special.gammainccinv(dof / 2.0, alpha))  # the chi-square (1 - alpha) quantile
 
 
 def huber(e: np.ndarray, k: float) -> np.ndarray:
@@ -43,8 +48,12 @@ def huber(e: np.ndarray, k: float) -> np.ndarray:
     return np.where(a <= k, e * e, 2.0 * k * a - k * k)
 
 
-def _describe(swap: Swap) -> str:
-    return "the cell's map" if swap is None else f"{swap[0]} <-> {swap[1]}"
+@dataclass(frozen=True, eq=False)
+class _Epoch:
+    t_ns: int
+    dof: int
+    cost: float                   # under the cell's map
+    swap_costs: np.ndarray | None  # per swap, when the map was in doubt at this tick
 
 
 class AnchorMapCheck:
@@ -56,14 +65,29 @@ class AnchorMapCheck:
         self.u2 = unmodelled_sd_m ** 2
         self.anchor_m = {a.id: np.array(a.position_m, float) for a in cell.anchors}
         self.offset_m = {a.id: a.range_offset_m for a in cell.anchors}
-        self.hypotheses: tuple[Swap, ...] = (None, *itertools.combinations(cell.anchor_ids, 2))
-        self._window: deque[tuple[int, int, np.ndarray]] = deque()  # (t_ns, dof, cost per hypothesis)
+        self.swaps: tuple[Swap, ...] = tuple(itertools.combinations(cell.anchor_ids, 2))
+        self._window: deque[_Epoch] = deque()
         self._held: tuple[int, CheckResult] | None = None
+        self._last_fix: dict[Swap | None, np.ndarray] = {}  # warm starts: each hypothesis' previous fix
 
     def observe(self, record) -> None:
         pass
 
-    def _epoch(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> tuple[int, np.ndarray] | None:
+    def _cost(self, swap: Swap | None, labels: list[str], raw: np.ndarray, sd: np.ndarray, z: float | None) -> float:
+        """Robust cost of a fix of the raw ranges measured under `labels`, under the cell's map (None) or
+        with the two anchors of `swap` exchanged."""
+        source = labels if swap is None else [swap[1] if x == swap[0] else swap[0] if x == swap[1] else x for x in labels]
+        anchors = np.array([self.anchor_m[a] for a in source])
+        ranges = raw - np.array([self.offset_m[a] for a in source])
+        p0 = self._last_fix.get(swap)
+        fit = gauss_newton(anchors, ranges, sd, start_point(anchors, ranges, z) if p0 is None else p0, z_fixed_m=z)
+        if not np.all(np.isfinite(fit.p_m)):
+            self._last_fix.pop(swap, None)
+            return math.inf
+        self._last_fix[swap] = fit.p_m
+        return float(np.sum(huber(fit.residuals_m / sd, self.p.huber_k)))
+
+    def _epoch(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> _Epoch | None:
         t = inputs.t_ns
         obs = [o for o in inputs.latest.values() if (t - o.t_ns) * 1e-9 <= self.p.max_range_age_s]
         z = inputs.height.z_m if inputs.height is not None and math.isfinite(inputs.height.z_m) else None
@@ -77,23 +101,22 @@ class AnchorMapCheck:
         labels = [o.anchor_id for o in obs]
         raw = np.array([o.range_m + self.offset_m[o.anchor_id] for o in obs])
         sd = np.sqrt(np.array([o.sd_m ** 2 + self.u2 + (speed * (t - o.t_ns) * 1e-9) ** 2 for o in obs]))
-        costs = np.empty(len(self.hypotheses))
-        for i, swap in enumerate(self.hypotheses):
-            source = labels if swap is None else [swap[1] if a == swap[0] else swap[0] if a == swap[1] else a for a in labels]
-            anchors = np.array([self.anchor_m[a] for a in source])
-            ranges = raw - np.array([self.offset_m[a] for a in source])
-            fit = gauss_newton(anchors, ranges, sd, start_point(anchors, ranges, z), z_fixed_m=z)
-            costs[i] = float(np.sum(huber(fit.residuals_m / sd, self.p.huber_k))) if np.all(np.isfinite(fit.p_m)) else math.inf
-        return len(obs) - n_free, costs
+        dof = len(obs) - n_free
+        cost = self._cost(None, labels, raw, sd, z)
+        window_cost = cost + sum(e.cost for e in self._window)
+        window_dof = dof + sum(e.dof for e in self._window)
+        if window_cost <= chi2_bound(window_dof, self.p.alpha):
+            return _Epoch(t, dof, cost, None)
+        return _Epoch(t, dof, cost, np.array([self._cost(swap, labels, raw, sd, z) for swap in self.swaps]))
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
         p = self.p
+        horizon = inputs.t_ns - int(p.window_s * 1e9)
+        while self._window and self._window[0].t_ns <= horizon:
+            self._window.popleft()
         epoch = self._epoch(inputs, estimate, previous)
         if epoch is not None:
-            self._window.append((inputs.t_ns, *epoch))
-        horizon = inputs.t_ns - int(p.window_s * 1e9)
-        while self._window and self._window[0][0] <= horizon:
-            self._window.popleft()
+            self._window.append(epoch)
         result = self._judge()
         if result.failed:
             self._held = (inputs.t_ns, result)
@@ -107,13 +130,19 @@ class AnchorMapCheck:
         p = self.p
         if len(self._window) < p.min_epochs:
             return CheckResult.idle(self.name, math.nan, "cost")
-        dof = sum(d for _, d, _ in self._window)
-        total = np.sum([c for *_, c in self._window], axis=0)
-        bound = chi2_bound(dof, p.alpha)
-        best = 1 + int(np.argmin(total[1:]))
-        if total[0] <= bound or total[0] < p.min_improvement * total[best]:
-            return CheckResult.passed(self.name, float(total[0]), bound, "cost")
-        swap = self.hypotheses[best]
-        return CheckResult(self.name, Status.LOST, float(total[0]), bound, "cost",
-                           f"anchor map miswired? {_describe(swap)} looks swapped (range cost {total[0]:.0f} under "
-                           f"the cell's map, {total[best]:.0f} with {_describe(swap)}, over {len(self._window)} fixes)")
+        cost = sum(e.cost for e in self._window)
+        bound = chi2_bound(sum(e.dof for e in self._window), p.alpha)
+        fitted = [e for e in self._window if e.swap_costs is not None]
+        if cost <= bound or len(fitted) < p.min_epochs:
+            return CheckResult.passed(self.name, cost, bound, "cost")
+        own = sum(e.cost for e in fitted)
+        swapped = np.sum([e.swap_costs for e in fitted], axis=0)
+        best = float(swapped.min())
+        if own < p.min_improvement * best:
+            return CheckResult.passed(self.name, cost, bound, "cost")
+        order = np.argsort(swapped, kind="stable")
+        named = [self.swaps[i] for i in order if swapped[i] <= p.ambiguity_ratio * best]
+        which = " or ".join(f"{a} <-> {b}" for a, b in named)
+        return CheckResult(self.name, Status.LOST, cost, bound, "cost",
+                           f"anchor map miswired? {which} looks swapped (range cost {own:.0f} under the cell's map, "
+                           f"{best:.0f} swapped, over {len(fitted)} fixes)")

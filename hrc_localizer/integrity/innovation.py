@@ -11,6 +11,10 @@ window of n ranges is at most a chi-square variable with B ~ Binomial(n, 1/2) de
 fails (`degraded`, covariance scaled by the excess) above that mixture's (1 - alpha) quantile, and is gross
 (`lost`) when a quarter of its ranges are more than `gross_sigma` short.
 
+The long side gets one test, over the reaction time: half the ranges of the last `long_window_s` more than
+`gross_sigma` longer than predicted is more NLOS at once than any clean run shows (at most 36 % on the
+simulated tasks, 33 % on the real logs): ranges of a tag somewhere else (`degraded`).
+
 The estimate has already used these ranges, so its residuals are smaller than true innovations: the test is
 conservative (fewer false alarms, a little less sensitive), and needs no model of the estimator.
 """
@@ -35,13 +39,13 @@ HALF_NORMAL_MEAN_SQUARE = 0.5  # E[min(e, 0)^2] for a standard normal e
 def short_side_bound(n: int, alpha: float) -> float:
     """The (1 - alpha) quantile of the sum of n values min(e_i, 0)^2, e_i independent standard normals:
     a chi-square with Binomial(n, 1/2) degrees of freedom (0 degrees: exactly 0)."""
-    from scipy import optimize, stats
+    from scipy import optimize, special, stats
 
     dof = np.arange(1, n + 1)
     weight = stats.binom.pmf(dof, n, 0.5)
 
     def excess(x: float) -> float:
-        return float(np.sum(weight * stats.chi2.sf(x, dof))) - alpha
+        return float(np.sum(weight * special.gammaincc(dof / 2.0, x / 2.0))) - alpha  # chi-square survival
 
     return float(optimize.brentq(excess, 1e-9, 50.0 * n + 100.0))
 
@@ -60,7 +64,7 @@ class RangeInnovation:
     def __init__(self, cell: Cell, params: InnovationParams = InnovationParams()) -> None:
         self.p = params
         self.anchor_m = {a.id: np.array(a.position_m, float) for a in cell.anchors}
-        self._window: deque[tuple[int, float, bool]] = deque()  # (range t_ns, clipped short e^2, gross short)
+        self._window: deque[tuple[int, float, bool, bool]] = deque()  # (t_ns, clipped short e^2, gross short, gross long)
 
     def observe(self, record) -> None:
         pass
@@ -76,7 +80,7 @@ class RangeInnovation:
             h = d / dist
             e = (o.range_m - dist) / math.sqrt(float(h @ estimate.cov_m2 @ h) + o.sd_m ** 2 + u2)
             short = min(e, 0.0)
-            self._window.append((o.t_ns, min(short * short, clip2), e < -p.gross_sigma))
+            self._window.append((o.t_ns, min(short * short, clip2), e < -p.gross_sigma, e > p.gross_sigma))
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
         p = self.p
@@ -89,14 +93,19 @@ class RangeInnovation:
         n = len(self._window)
         if not usable or n < p.min_ranges:
             return CheckResult.idle(self.name, math.nan, "short NIS")
-        total = sum(x for _, x, _ in self._window)
+        total = sum(x for _, x, _, _ in self._window)
         bound = short_side_bound(n, p.alpha)
-        gross = sum(1 for *_, g in self._window if g)
+        gross = sum(1 for _, _, g, _ in self._window if g)
         if gross >= p.gross_fraction * n:
             return CheckResult(self.name, Status.LOST, total, bound, "short NIS",
                                f"{gross} of {n} ranges in {p.window_s:g} s more than {p.gross_sigma:g} sd shorter than the estimate predicts")
-        if total <= bound:
-            return CheckResult.passed(self.name, total, bound, "short NIS")
-        return CheckResult(self.name, Status.DEGRADED, total, bound, "short NIS",
-                           f"ranges inconsistent with the estimate (short-side NIS {total:.0f} > {bound:.0f} over {n} ranges)",
-                           cov_scale=total / (HALF_NORMAL_MEAN_SQUARE * n))
+        if total > bound:
+            return CheckResult(self.name, Status.DEGRADED, total, bound, "short NIS",
+                               f"ranges inconsistent with the estimate (short-side NIS {total:.0f} > {bound:.0f} over {n} ranges)",
+                               cov_scale=total / (HALF_NORMAL_MEAN_SQUARE * n))
+        recent = [g for t, _, _, g in self._window if t > inputs.t_ns - int(p.long_window_s * 1e9)]
+        if len(recent) >= p.long_min_ranges and sum(recent) >= p.long_fraction * len(recent):
+            return CheckResult(self.name, Status.DEGRADED, total, bound, "short NIS",
+                               f"{sum(recent)} of {len(recent)} ranges in {p.long_window_s:g} s more than {p.gross_sigma:g} sd "
+                               "longer than the estimate predicts: more NLOS at once than a cell shows")
+        return CheckResult.passed(self.name, total, bound, "short NIS")

@@ -48,8 +48,8 @@ class RangeRejectParams:
     has 0.1-1 % such outliers, alone; most of a window of them means the ranging is broken."""
 
     window_s: float = 0.5
-    min_count: int = 4          # at least this many impossible ranges in the window ...
-    lost_fraction: float = 0.5  # ... and at least this fraction of all ranges in it: lost
+    min_count: int = 4          # this many impossible ranges in a row, or in the window ...
+    lost_fraction: float = 0.5  # ... when they are at least this fraction of its ranges: lost
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,9 @@ class InnovationParams:
     min_ranges: int = 8             # fewer ranges in the window: not judged
     gross_sigma: float = 5.0        # a range this far short of the estimate is gross ...
     gross_fraction: float = 0.25    # ... and this fraction of the window's ranges gross short: lost
+    long_window_s: float = 0.15     # the long side, over the reaction time T_r: NLOS lengthens some ranges,
+    long_fraction: float = 0.5      # not this fraction of them by more than gross_sigma at once (clean
+    long_min_ranges: int = 6        # simulated tasks and real logs: at most 0.36): degraded
 
 
 @dataclass(frozen=True)
@@ -99,8 +102,8 @@ class BaroParams:
 
 @dataclass(frozen=True)
 class AnchorMapParams:
-    """The ranges re-fitted per tick under the cell's anchor map and under every pairwise swap of two
-    anchors (each swapped range corrected with the offset of the anchor it is assumed to come from)."""
+    """The ranges fitted per tick under the cell's anchor map and, while it is in doubt, under every pairwise
+    swap of two anchors (each swapped range corrected with the offset of the anchor it is assumed to come from)."""
 
     window_s: float = 1.0
     min_epochs: int = 8            # fewer fixes in the window: not judged
@@ -108,6 +111,7 @@ class AnchorMapParams:
     huber_k: float = 3.0           # robust cost: NLOS outliers weigh linearly beyond k sigma
     alpha: float = 1e-6            # the cell's map must be inconsistent at this level ...
     min_improvement: float = 4.0   # ... and a swap must explain the ranges this many times better
+    ambiguity_ratio: float = 1.5   # swaps within this factor of the best are named with it
     hold_s: float = 5.0            # a wiring fault does not come and go: a detection is held this long
 
 

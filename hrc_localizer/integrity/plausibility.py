@@ -42,30 +42,39 @@ class FiniteEstimate:
 
 
 class RangeRejects:
-    """Most of the recent ranges dropped by the front end as impossible: the UWB ranging is broken."""
+    """Impossible ranges (dropped by the front end: negative, zero, beyond the cell, NaN) that cannot be the
+    0.1-1 % of gross outliers real UWB has: `min_count` in a row with none accepted in between, or most of
+    a window. Either way the ranging is broken: `lost`."""
 
     name = "impossible_ranges"
 
     def __init__(self, params: RangeRejectParams = RangeRejectParams()) -> None:
         self.p = params
         self._window: deque[tuple[int, int, int]] = deque()  # (tick t_ns, rejected, accepted)
+        self._in_a_row = 0  # impossible ranges since the last tick with an accepted one
 
     def observe(self, record) -> None:
         pass
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
-        self._window.append((inputs.t_ns, inputs.rejected_ranges, len(inputs.new_ranges)))
-        horizon = inputs.t_ns - int(self.p.window_s * 1e9)
+        p = self.p
+        accepted = len(inputs.new_ranges)
+        self._in_a_row = inputs.rejected_ranges if accepted else self._in_a_row + inputs.rejected_ranges
+        self._window.append((inputs.t_ns, inputs.rejected_ranges, accepted))
+        horizon = inputs.t_ns - int(p.window_s * 1e9)
         while self._window[0][0] <= horizon:
             self._window.popleft()
         rejected = sum(r for _, r, _ in self._window)
         total = rejected + sum(a for _, _, a in self._window)
         fraction = rejected / total if total else 0.0
-        if rejected < self.p.min_count or fraction < self.p.lost_fraction:
-            return CheckResult.passed(self.name, fraction, self.p.lost_fraction, "fraction")
-        return CheckResult(self.name, Status.LOST, fraction, self.p.lost_fraction, "fraction",
-                           f"{rejected} of {total} ranges in the last {self.p.window_s:g} s impossible "
-                           "(negative, zero, beyond the cell or not a number)")
+        if self._in_a_row >= p.min_count and not accepted:
+            why = f"the last {self._in_a_row} ranges impossible"
+        elif rejected >= p.min_count and fraction >= p.lost_fraction:
+            why = f"{rejected} of {total} ranges in the last {p.window_s:g} s impossible"
+        else:
+            return CheckResult.passed(self.name, fraction, p.lost_fraction, "fraction")
+        return CheckResult(self.name, Status.LOST, fraction, p.lost_fraction, "fraction",
+                           f"{why} (negative, zero, beyond the cell or not a number)")
 
 
 def _norm(v) -> float:
@@ -81,6 +90,7 @@ class ImuPlausibility:
     def __init__(self, params: ImuParams = ImuParams()) -> None:
         self.p = params
         self._acc: deque[tuple[int, float]] = deque()  # (t_ns, |specific force|)
+        self._newest_problem = ""  # the newest sample's problem: it stands until the next sample
 
     def observe(self, record) -> None:
         pass
@@ -102,6 +112,10 @@ class ImuPlausibility:
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
         p = self.p
         problems = [x for x in (self._sample_problem(s) for s in inputs.new_imu) if x]
+        if inputs.new_imu:
+            self._newest_problem = self._sample_problem(inputs.new_imu[-1])
+        elif self._newest_problem:
+            problems.append(self._newest_problem)
         for s in inputs.new_imu:
             if all(math.isfinite(a) for a in s.acc_mps2):
                 self._acc.append((s.t_ns, _norm(s.acc_mps2)))
@@ -129,15 +143,18 @@ class BaroPlausibility:
         self.z_lo_m = z_range_m[0] - params.height_allowance_m
         self.z_hi_m = z_range_m[1] + params.height_allowance_m
         self._last: dict[str, tuple[int, float]] = {}  # location -> (t_ns, barometric height m)
-        self._problems: list[str] = []
+        self._jumps: list[str] = []                    # jumps since the last tick (events)
+        self._out_of_range: dict[str, str] = {}        # location -> the newest pressure's problem
+        self._newest_z_m: float | None = None          # the newest raw tag height
 
     def observe(self, record) -> None:
         if not isinstance(record, BaroSample):
             return
         p, loc, pa = self.p, record.location, record.pressure_pa
         if not (p.pressure_min_pa <= pa <= p.pressure_max_pa):  # NaN fails too
-            self._problems.append(f"{loc} pressure {pa:.6g} Pa outside {p.pressure_min_pa:.0f}-{p.pressure_max_pa:.0f}")
+            self._out_of_range[loc] = f"{loc} pressure {pa:.6g} Pa outside {p.pressure_min_pa:.0f}-{p.pressure_max_pa:.0f}"
             return
+        self._out_of_range.pop(loc, None)
         h = pressure_to_height_m(pa)
         last = self._last.get(loc)
         self._last[loc] = (record.t_ns, h)
@@ -147,16 +164,19 @@ class BaroPlausibility:
         speed = p.tag_speed_mps if loc == "tag" else 0.0
         step, allowed = abs(h - last[1]), speed * dt_s + p.step_allowance_m
         if step > allowed:
-            self._problems.append(f"{loc} barometer jumped {h - last[1]:+.2f} m in {dt_s * 1e3:.0f} ms")
+            self._jumps.append(f"{loc} barometer jumped {h - last[1]:+.2f} m in {dt_s * 1e3:.0f} ms")
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
-        problems, self._problems = self._problems, []
+        problems = list(self._out_of_range.values()) + self._jumps
+        self._jumps = []
+        if inputs.new_heights:
+            self._newest_z_m = inputs.new_heights[-1].z_m
         excess = 0.0
-        for raw in inputs.new_heights:
-            out = max(self.z_lo_m - raw.z_m, raw.z_m - self.z_hi_m, 0.0) if math.isfinite(raw.z_m) else math.inf
-            if out > 0.0:
-                excess = max(excess, out)
-                problems.append(f"tag height {raw.z_m:.2f} m outside the cell's {self.z_lo_m:.2f}-{self.z_hi_m:.2f} m")
+        z = self._newest_z_m
+        if z is not None:
+            excess = max(self.z_lo_m - z, z - self.z_hi_m, 0.0) if math.isfinite(z) else math.inf
+            if excess > 0.0:
+                problems.append(f"tag height {z:.2f} m outside the cell's {self.z_lo_m:.2f}-{self.z_hi_m:.2f} m")
         if not problems:
             return CheckResult.passed(self.name, excess, 0.0, "m")
         return CheckResult(self.name, Status.DEGRADED, excess, 0.0, "m",
