@@ -6,10 +6,10 @@ identical readings in a row is then at most p1^(k-1) / sqrt(k) (the integral of 
 motion only makes repeats rarer. Streams that are independent (the ranges of different anchors, the axes of
 an IMU) multiply. A run is called stuck when its probability falls below 10^`log10_p_max`:
 
-- UWB range, q = 1 cm, sigma = 5 cm: p1 = 0.080 (1.1 decades a repeat): one anchor after 9 repeats,
-  four anchors repeating together after 2 frames each (9.7 decades);
-- JY901 acceleration, three axes (16 g in int16, MPU-9250 noise over 20 Hz): 2.5 decades a repeat, 4 repeats;
-- MS5611, q = 1 Pa, sigma = 1.2 Pa: 0.48 decades a repeat, 18 repeats.
+- UWB range, q = 1 cm, sigma = 5 cm: p1 = 0.080 (1.1 decades a repeat): one anchor after 9 identical
+  reports, four anchors repeating together after 3 identical frames (9.7 decades);
+- JY901 acceleration, three axes (16 g in int16, MPU-9250 noise over 20 Hz): 2.5 decades a repeat, 5 identical samples;
+- MS5611, q = 1 Pa, sigma = 1.2 Pa: 0.48 decades a repeat, 19 identical samples.
 
 The measured repeat rates on real logs match: the RCV ranges (1 cm steps) repeat 5-6 % of the time, never
 more than 3 times; the UTIL IMU never repeats all three acceleration axes.
