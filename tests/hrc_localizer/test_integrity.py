@@ -395,12 +395,14 @@ def test_anchor_map_detection_is_held():
                     for o in ranges(t, IRREGULAR, p=moving_hand(t), rng=rng))
         return check.step(tick(t, obs, z_m=HAND[2]), estimate(t, p=moving_hand(t)), None)
 
-    swapped = [step(k, {"A": "D", "D": "A"}) for k in range(1, 41)]
-    last_detection = max(k for k, r in enumerate(swapped, 1) if r.failed)
-    fixed = {k: step(k, {}) for k in range(41, 41 + 200)}
+    results = {k: step(k, {"A": "D", "D": "A"}) for k in range(1, 41)}
+    results.update({k: step(k, {}) for k in range(41, 41 + 200)})   # rewired at tick 41
+    last_detection = max(k for k, r in results.items() if r.failed and "held" not in r.reason)
     hold_ticks = int(AnchorMapCheck(IRREGULAR).p.hold_s / (TICK_NS * 1e-9))
-    assert fixed[70].status is Status.LOST and "held" in fixed[70].reason   # the window (1 s) is clean by now
-    assert not fixed[last_detection + hold_ticks + 1].failed
+    assert 41 <= last_detection <= 41 + 20                                  # until the 1 s window is clean
+    assert results[last_detection + 1].status is Status.LOST and "held" in results[last_detection + 1].reason
+    assert results[last_detection + hold_ticks - 1].failed
+    assert not results[last_detection + hold_ticks + 1].failed
 
 
 def test_anchor_map_square_diagonal_swap_is_a_mirror_image():
