@@ -2,8 +2,8 @@
 
 At every tick the newest ranges (at most `max_range_age_s` old) get a least-squares fix (at the fused height
 when there is one) under the cell's map; its robust (Huber) cost is summed over a sliding window. While that
-sum is beyond its chi-square bound, each tick's ranges are also fitted under every pairwise swap of two
-anchors (each swapped range corrected with the offset of the anchor it is then assumed to come from). Once
+sum is beyond its chi-square bound, and during the first `startup_s` of fixes, each tick's ranges are also
+fitted under every pairwise swap of two anchors (each swapped range corrected with the offset of the anchor it is then assumed to come from). Once
 `min_epochs` ticks have been fitted both ways, the map is called miswired (`lost`, naming the swap) when a
 swap explains the ranges `min_improvement` times better. Swaps within `ambiguity_ratio` of the best are named
 too: in a symmetric layout two swaps can be mirror images of each other. The swaps are fitted only while the
@@ -69,6 +69,7 @@ class AnchorMapCheck:
         self._window: deque[_Epoch] = deque()
         self._held: tuple[int, CheckResult] | None = None
         self._last_fix: dict[Swap | None, np.ndarray] = {}  # warm starts: each hypothesis' previous fix
+        self._first_ns: int | None = None                   # the first tick with a fix (start-up)
 
     def observe(self, record) -> None:
         pass
@@ -105,7 +106,9 @@ class AnchorMapCheck:
         cost = self._cost(None, labels, raw, sd, z)
         window_cost = cost + sum(e.cost for e in self._window)
         window_dof = dof + sum(e.dof for e in self._window)
-        if window_cost <= chi2_bound(window_dof, self.p.alpha):
+        self._first_ns = t if self._first_ns is None else self._first_ns
+        starting = (t - self._first_ns) * 1e-9 < self.p.startup_s
+        if not starting and window_cost <= chi2_bound(window_dof, self.p.alpha):
             return _Epoch(t, dof, cost, None)
         return _Epoch(t, dof, cost, np.array([self._cost(swap, labels, raw, sd, z) for swap in self.swaps]))
 

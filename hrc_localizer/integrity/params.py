@@ -109,10 +109,11 @@ class AnchorMapParams:
     min_epochs: int = 8            # fewer fixes in the window: not judged
     max_range_age_s: float = 0.2   # ranges older than this at a tick are left out of its fix
     huber_k: float = 3.0           # robust cost: NLOS outliers weigh linearly beyond k sigma
-    alpha: float = 1e-6            # the cell's map must be inconsistent at this level ...
-    min_improvement: float = 4.0   # ... and a swap must explain the ranges this many times better
+    alpha: float = 1e-3            # the cell's map must be inconsistent at this level (a mild bound: the
+    min_improvement: float = 4.0   # real test is that a swap explains the ranges this many times better)
     ambiguity_ratio: float = 1.5   # swaps within this factor of the best are named with it
     hold_s: float = 5.0            # a wiring fault does not come and go: a detection is held this long
+    startup_s: float = 2.0         # the swaps are fitted at every tick this long after the first fix
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,229 @@
+"""End to end at the localizer level: simulated drill tasks and real logs -> front end -> robust-ekf ->
+integrity monitor, with faults injected into the record stream at a known time.
+
+Measured: the detection time (first tick whose status is not `ok` after the first faulty record) against a
+stated budget, the ok ticks after detection while the fault lasts, and the false-alarm rate (ticks the
+estimator called `ok` that the monitor did not) on clean runs. `pytest -s` prints every number.
+"""
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import scenarios
+from firmware_io.records import TruthSample
+from hrc_localizer import faults as F
+from hrc_localizer.calibrate import calibrate
+from hrc_localizer.cell import load_cell, parse_cell
+from hrc_localizer.estimate import Estimate, Status
+from hrc_localizer.estimators import make_estimator
+from hrc_localizer.frontend import Frontend
+from hrc_localizer.integrity import IntegrityMonitor, IntegrityReport
+from hrc_localizer.pipeline import ticks
+from hrc_localizer.scenario_bridge import to_cell_spec
+from hrc_localizer.sensor_log import read_sensor_log
+
+T_R_S = 0.15           # the runtime's reaction time: the budget for gross faults
+ANCHOR_MAP_S = 2.0     # the budget for a miswired anchor map
+INJECT_S = 20.0        # faults start here (the hand is moving in both tasks)
+ATTACK_RUN_S = 24.0    # simulated seconds of an attacked run
+FALSE_ALARM_MAX = 1e-3  # of the ticks the estimator calls ok
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "datasets"
+METHOD = "robust-ekf"
+
+
+@dataclass(frozen=True, eq=False)
+class Tick:
+    raw: Estimate       # the estimator's
+    out: Estimate       # after the monitor
+    report: IntegrityReport
+
+
+def monitored(cell, records) -> list[Tick]:
+    estimator, monitor = make_estimator(METHOD, cell), IntegrityMonitor(cell)
+    out = []
+    for inputs in ticks(records, Frontend(cell), observe=monitor.observe):
+        raw = estimator.step(inputs)
+        checked, report = monitor.check(inputs, raw)
+        out.append(Tick(raw, checked, report))
+    return out
+
+
+# A layout without symmetry (the paper's square maps onto itself under the diagonal swaps A <-> C, B <-> D).
+IRREGULAR_TOML = """name = "irregular"
+[anchors.A]
+position_m = [-2.5, -2.0, 0.3]
+[anchors.B]
+position_m = [3.0, -2.5, 2.4]
+[anchors.C]
+position_m = [2.0, 3.0, 0.8]
+[anchors.D]
+position_m = [-3.2, 1.2, 2.6]
+[barometer]
+base_height_m = 1.5
+"""
+
+
+@functools.lru_cache(maxsize=None)
+def simulated(task: str, seed: int, duration_s: float | None = None, irregular: bool = False):
+    base = parse_cell(IRREGULAR_TOML) if irregular else load_cell(scenarios.default_cell_path())
+    overrides = {} if duration_s is None else {"duration_s": duration_s}
+    run = scenarios.simulate(task, seed, to_cell_spec(base), **overrides)
+    cell = base.with_offsets({a: (o, run.calibration_sd_m, run.range_sd_m) for a, o in run.calibrated_offsets_m.items()})
+    return cell, tuple(run.records)
+
+
+@functools.lru_cache(maxsize=None)
+def clean_run(task: str, seed: int, duration_s: float | None = None) -> tuple[Tick, ...]:
+    return tuple(monitored(*simulated(task, seed, duration_s)))
+
+
+# --- attacks ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Attack:
+    fault: object            # cell -> Fault
+    budget_s: float
+    status: Status           # the least severe status that counts as the right answer
+
+
+PAPER_ROOM_WALL_Y_M, PAPER_ROOM_WALL_X_M = 2.5, 3.5
+ATTACKS = {
+    "ranges 1e9": Attack(lambda c: F.RangeValue(1e9), T_R_S, Status.LOST),
+    "ranges negative": Attack(lambda c: F.RangeValue(-1.0), T_R_S, Status.LOST),
+    "ranges 0": Attack(lambda c: F.RangeValue(0.0), T_R_S, Status.LOST),
+    "ranges 62 m": Attack(lambda c: F.RangeValue(62.0), T_R_S, Status.LOST),
+    "ranges NaN": Attack(lambda c: F.NanValues(["ranges"]), T_R_S, Status.LOST),
+    "ranges frozen": Attack(lambda c: F.FrozenRanges(), T_R_S, Status.LOST),
+    "ranges 4.5 m beyond the y wall": Attack(lambda c: F.RangesFromPoint(c, (0.0, PAPER_ROOM_WALL_Y_M + 4.5, 1.0)), T_R_S, Status.DEGRADED),
+    "ranges 4.5 m beyond the x wall": Attack(lambda c: F.RangesFromPoint(c, (PAPER_ROOM_WALL_X_M + 4.5, 0.0, 1.0)), T_R_S, Status.DEGRADED),
+    "anchors A and B swapped": Attack(lambda c: F.SwappedAnchors("A", "B"), ANCHOR_MAP_S, Status.LOST),
+    "IMU 1e4 m/s^2": Attack(lambda c: F.ImuValue((1e4, 1e4, 1e4)), T_R_S, Status.DEGRADED),
+    "IMU NaN": Attack(lambda c: F.NanValues(["imu"]), T_R_S, Status.DEGRADED),
+    "tag barometer +83 m": Attack(lambda c: F.BaroStep(83.0, "tag"), T_R_S, Status.DEGRADED),
+    "base barometer +83 m": Attack(lambda c: F.BaroStep(83.0, "base"), T_R_S, Status.DEGRADED),
+    "barometers NaN": Attack(lambda c: F.NanValues(["baro"]), T_R_S, Status.DEGRADED),
+    # not gross (the IMU only shapes the filter's process noise; a frozen barometer only ages the height):
+    # the budget is what their noise needs to tell (5 and 19 identical samples at 20 Hz) plus a tick
+    "IMU frozen": Attack(lambda c: F.FrozenImu(), 0.30, Status.DEGRADED),
+    "tag barometer frozen": Attack(lambda c: F.FrozenBaro("tag"), 1.00, Status.DEGRADED),
+}
+_SEVERITY = {Status.OK: 0, Status.DEGRADED: 1, Status.LOST: 2}
+
+
+@dataclass(frozen=True)
+class Detection:
+    delay_s: float           # inf: never
+    status: Status           # the worst status within the budget after injection
+    reason: str
+    ok_after: int            # ok ticks after the first detection while the fault lasts
+    estimator_delay_s: float  # when the estimator alone said so
+
+
+def detect(run: list[Tick], t0_ns: int, budget_s: float) -> Detection:
+    after = [k for k in run if k.out.t_ns >= t0_ns]
+    first = next((k for k in after if k.out.status is not Status.OK), None)
+    raw_first = next((k for k in after if k.raw.status is not Status.OK), None)
+    if first is None:
+        return Detection(math.inf, Status.OK, "", len(after), math.inf)
+    within = [k for k in after if k.out.t_ns <= first.out.t_ns + budget_s * 1e9]
+    worst = max((k.out.status for k in within), key=_SEVERITY.__getitem__)
+    ok_after = sum(1 for k in after if k.out.t_ns > first.out.t_ns and k.out.status is Status.OK)
+    return Detection((first.out.t_ns - t0_ns) * 1e-9, worst, first.out.reason, ok_after,
+                     math.inf if raw_first is None else (raw_first.raw.t_ns - t0_ns) * 1e-9)
+
+
+def first_faulty_ns(records, start_s: float) -> int:
+    return min(r.t_ns for r in records if r.t_ns >= start_s * 1e9 and not isinstance(r, TruthSample))
+
+
+@pytest.mark.parametrize("task", ["task1", "task2"])
+@pytest.mark.parametrize("name", list(ATTACKS))
+def test_attack_detected_within_budget(name, task):
+    attack = ATTACKS[name]
+    cell, records = simulated(task, 1, ATTACK_RUN_S)
+    before = [k for k in clean_run(task, 1, ATTACK_RUN_S) if k.out.t_ns < INJECT_S * 1e9][-1]
+    assert before.out.status is Status.OK, "the attack must start while the system says ok"
+    attacked = F.inject(records, attack.fault(cell), INJECT_S)
+    d = detect(monitored(cell, attacked), first_faulty_ns(attacked, INJECT_S), attack.budget_s)
+    print(f"\n{task} {name}: detected after {d.delay_s * 1e3:.0f} ms (budget {attack.budget_s * 1e3:.0f} ms; "
+          f"estimator alone {d.estimator_delay_s * 1e3:.0f} ms), {d.status}, ok ticks after: {d.ok_after} | {d.reason}")
+    assert d.delay_s <= attack.budget_s
+    assert _SEVERITY[d.status] >= _SEVERITY[attack.status]
+    assert d.ok_after == 0
+
+
+def test_anchor_map_names_the_swap_within_2_s():
+    cell, records = simulated("task2", 1, ATTACK_RUN_S)
+    t0 = first_faulty_ns(records, INJECT_S)
+    run = monitored(cell, F.inject(records, F.SwappedAnchors("A", "B"), INJECT_S))
+    named = next(k for k in run if k.out.t_ns >= t0 and k.report.check("anchor_map").failed)
+    print(f"\nanchor map: {(named.out.t_ns - t0) * 1e-9:.2f} s | {named.report.check('anchor_map').reason}")
+    assert (named.out.t_ns - t0) * 1e-9 <= ANCHOR_MAP_S
+    # in the paper's square A <-> B and C <-> D are mirror images of each other: both are named
+    assert "A <-> B" in named.report.check("anchor_map").reason
+
+
+def test_every_swap_detected_from_start_up_in_an_irregular_cell():
+    """A cell miswired from the start, in a layout without symmetry: every pairwise swap, task1 and task2
+    (6 s runs, seed 1). Measured here: all 12 lost by the anchor-map check within 0.95 s, 11 named right (the
+    other named a swap that explains the ranges better over the first 0.4 s). Over seeds 1-3 (36 cases):
+    34 detected, 32 within 2 s, 27 named right (docs/integrity.md)."""
+    delays, right = {}, 0
+    for task in ("task1", "task2"):
+        cell, records = simulated(task, 1, 6.0, irregular=True)
+        for swap in itertools.combinations(cell.anchor_ids, 2):
+            run = monitored(cell, F.inject(records, F.SwappedAnchors(*swap), 0.0))
+            named = next((k for k in run if k.report.check("anchor_map").failed), None)
+            delays[task, swap] = math.inf if named is None else (named.out.t_ns - records[0].t_ns) * 1e-9
+            right += named is not None and f"{swap[0]} <-> {swap[1]}" in named.report.check("anchor_map").reason
+    print("\nirregular cell, anchor map lost after (s): " + ", ".join(f"{t} {a}<->{b} {d:.2f}" for (t, (a, b)), d in delays.items())
+          + f"; named right: {right} of {len(delays)}")
+    assert max(delays.values()) <= ANCHOR_MAP_S
+    assert right >= len(delays) - 2
+
+
+# --- false alarms on clean data --------------------------------------------------------------------------
+
+def false_alarms(run: list[Tick]) -> tuple[int, int, dict]:
+    ok = [k for k in run if k.raw.status is Status.OK]
+    alarms = [k for k in ok if k.out.status is not Status.OK]
+    by_check: dict[str, int] = {}
+    for k in alarms:
+        for c in k.report.failed:
+            by_check[c.name] = by_check.get(c.name, 0) + 1
+    return len(alarms), len(ok), by_check
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("task", ["task1", "task2", "task3"])
+def test_no_false_alarms_on_clean_simulated_tasks(task, seed):
+    n, ok, by_check = false_alarms(clean_run(task, seed))
+    print(f"\n{task} seed {seed}: {n} of {ok} ok ticks flagged ({n / ok:.3%}) {by_check}")
+    assert n <= FALSE_ALARM_MAX * ok
+
+
+def _real(log_dir: str, cell_name: str):
+    path = DATA / log_dir
+    if not (path / "log.csv").exists():
+        pytest.skip(f"the shared dataset is not available at {path.resolve()}")
+    cell = load_cell(path / cell_name)
+    log = read_sensor_log(path / "log.csv", cell)
+    cals = calibrate(log, cell)
+    cell = cell.with_offsets({c.anchor_id: (c.offset_m, c.offset_sd_m, c.range_sd_m) for c in cals})
+    return cell, list(log.sensor_records())
+
+
+@pytest.mark.parametrize("log_dir, cell_name", [("util-twr-obs-log1", "cell-8.toml"), ("util-twr-obs-log1", "cell-low4.toml"),
+                                                ("rcv-uwb/seq1", "cell.toml")])
+def test_no_false_alarms_on_real_logs(log_dir, cell_name):
+    cell, records = _real(log_dir, cell_name)
+    n, ok, by_check = false_alarms(monitored(cell, records))
+    print(f"\n{log_dir} {cell_name}: {n} of {ok} ok ticks flagged ({n / ok:.3%}) {by_check}")
+    assert n <= FALSE_ALARM_MAX * ok
