@@ -172,21 +172,21 @@ def test_anchor_map_names_the_swap_within_2_s():
 
 def test_every_swap_detected_from_start_up_in_an_irregular_cell():
     """A cell miswired from the start, in a layout without symmetry: every pairwise swap, task1 and task2
-    (6 s runs, seed 1). Measured here: all 12 lost by the anchor-map check within 0.95 s, 11 named right (the
-    other named a swap that explains the ranges better over the first 0.4 s). Over seeds 1-3 (36 cases):
-    34 detected, 32 within 2 s, 27 named right (docs/integrity.md)."""
-    delays, right = {}, 0
+    (6 s runs, seed 1): lost within 2 s, and the swap named right by then (the first judgement, after 0.4 s
+    of fixes, can name another swap that fits those few fixes better)."""
+    delays, named_right = {}, {}
     for task in ("task1", "task2"):
         cell, records = simulated(task, 1, 6.0, irregular=True)
         for swap in itertools.combinations(cell.anchor_ids, 2):
             run = monitored(cell, F.inject(records, F.SwappedAnchors(*swap), 0.0))
-            named = next((k for k in run if k.report.check("anchor_map").failed), None)
-            delays[task, swap] = math.inf if named is None else (named.out.t_ns - records[0].t_ns) * 1e-9
-            right += named is not None and f"{swap[0]} <-> {swap[1]}" in named.report.check("anchor_map").reason
+            first = next((k for k in run if k.report.check("anchor_map").failed), None)
+            delays[task, swap] = math.inf if first is None else (first.out.t_ns - records[0].t_ns) * 1e-9
+            at_budget = next(k for k in run if k.out.t_ns - records[0].t_ns >= ANCHOR_MAP_S * 1e9)
+            named_right[task, swap] = f"{swap[0]} <-> {swap[1]}" in at_budget.report.check("anchor_map").reason
     print("\nirregular cell, anchor map lost after (s): " + ", ".join(f"{t} {a}<->{b} {d:.2f}" for (t, (a, b)), d in delays.items())
-          + f"; named right: {right} of {len(delays)}")
+          + f"; named right at {ANCHOR_MAP_S:g} s: {sum(named_right.values())} of {len(delays)}")
     assert max(delays.values()) <= ANCHOR_MAP_S
-    assert right >= len(delays) - 2
+    assert all(named_right.values()), [k for k, v in named_right.items() if not v]
 
 
 # --- false alarms on clean data --------------------------------------------------------------------------
