@@ -408,3 +408,20 @@ def test_anchor_map_detection_is_held():
 def test_anchor_map_square_diagonal_swap_is_a_mirror_image():
     """The documented limit: in the paper's square, A <-> C fits the mirrored position as well as the truth."""
     assert not any(r.failed for r in _map_run(CELL, ("A", "C")))
+
+
+# --- the offline pipeline ------------------------------------------------------------------------------
+
+def test_localize_shows_every_record_to_the_monitor():
+    """A frozen base barometer is visible only in the raw records: `localize(..., monitor=...)` passes them."""
+    from hrc_localizer import faults as F
+    from hrc_localizer.estimators import make_estimator
+    from hrc_localizer.pipeline import localize
+
+    cell = S.make_cell(S.PAPER_ANCHORS)
+    recs = S.sensor_records(S.generate(S.PAPER_ANCHORS, S.static(HAND), S.SynthConfig(duration_s=6.0, range_sd_m=0.05,
+                                                                                        baro_sd_pa=1.2, imu_acc_sd_mps2=0.1)))
+    clean = localize(recs, cell, make_estimator("wls", cell), monitor=IntegrityMonitor(cell))
+    assert not any("integrity" in e.reason for e in clean)
+    frozen = localize(F.inject(recs, F.FrozenBaro("base"), 3.0), cell, make_estimator("wls", cell), monitor=IntegrityMonitor(cell))
+    assert any("base barometer frozen" in e.reason for e in frozen)
