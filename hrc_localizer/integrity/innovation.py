@@ -11,9 +11,10 @@ window of n ranges is at most a chi-square variable with B ~ Binomial(n, 1/2) de
 fails (`degraded`, covariance scaled by the excess) above that mixture's (1 - alpha) quantile, and is gross
 (`lost`) when a quarter of its ranges are more than `gross_sigma` short.
 
-The long side gets one test, over the reaction time: half the ranges of the last `long_window_s` more than
-`gross_sigma` longer than predicted is more NLOS at once than any clean run shows (at most 36 % on the
-simulated tasks, 33 % on the real logs): ranges of a tag somewhere else (`degraded`).
+The long side gets one test: half the ranges of the last `long_window_s` (the reaction time), or 35 % of the
+window's, more than `gross_sigma` longer than predicted is more NLOS at once than any clean run shows (at
+most 36 % over 0.15 s and 19 % over 1 s on the simulated tasks and the real logs): ranges of a tag somewhere
+else (`degraded`, held `long_hold_s`: the short window of a few ranges dips below half now and then).
 
 The estimate has already used these ranges, so its residuals are smaller than true innovations: the test is
 conservative (fewer false alarms, a little less sensitive), and needs no model of the estimator.
@@ -65,6 +66,7 @@ class RangeInnovation:
         self.p = params
         self.anchor_m = {a.id: np.array(a.position_m, float) for a in cell.anchors}
         self._window: deque[tuple[int, float, bool, bool]] = deque()  # (t_ns, clipped short e^2, gross short, gross long)
+        self._long: tuple[int, CheckResult] | None = None  # the newest long-side detection (tick t_ns, result)
 
     def observe(self, record) -> None:
         pass
@@ -104,8 +106,14 @@ class RangeInnovation:
                                f"ranges inconsistent with the estimate (short-side NIS {total:.0f} > {bound:.0f} over {n} ranges)",
                                cov_scale=total / (HALF_NORMAL_MEAN_SQUARE * n))
         recent = [g for t, _, _, g in self._window if t > inputs.t_ns - int(p.long_window_s * 1e9)]
-        if len(recent) >= p.long_min_ranges and sum(recent) >= p.long_fraction * len(recent):
-            return CheckResult(self.name, Status.DEGRADED, total, bound, "short NIS",
-                               f"{sum(recent)} of {len(recent)} ranges in {p.long_window_s:g} s more than {p.gross_sigma:g} sd "
-                               "longer than the estimate predicts: more NLOS at once than a cell shows")
+        long_all = [g for *_, g in self._window]
+        for span_s, flags, fraction in ((p.long_window_s, recent, p.long_fraction), (p.window_s, long_all, p.long_fraction_window)):
+            if len(flags) >= p.long_min_ranges and sum(flags) >= fraction * len(flags):
+                result = CheckResult(self.name, Status.DEGRADED, total, bound, "short NIS",
+                                     f"{sum(flags)} of {len(flags)} ranges in {span_s:g} s more than {p.gross_sigma:g} sd "
+                                     "longer than the estimate predicts: more NLOS at once than a cell shows")
+                self._long = (inputs.t_ns, result)
+                return result
+        if self._long is not None and (inputs.t_ns - self._long[0]) * 1e-9 < p.long_hold_s:
+            return self._long[1]
         return CheckResult.passed(self.name, total, bound, "short NIS")

@@ -72,7 +72,9 @@ class InnovationParams:
     gross_fraction: float = 0.25    # ... and this fraction of the window's ranges gross short: lost
     long_window_s: float = 0.15     # the long side, over the reaction time T_r: NLOS lengthens some ranges,
     long_fraction: float = 0.5      # not this fraction of them by more than gross_sigma at once (clean
-    long_min_ranges: int = 6        # simulated tasks and real logs: at most 0.36): degraded
+    long_min_ranges: int = 6        # simulated tasks and real logs: at most 0.36): degraded ...
+    long_fraction_window: float = 0.35  # ... and this fraction over the whole window (clean: at most 0.19)
+    long_hold_s: float = 0.5        # a long-side detection stands this long (until the window can take over)
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,10 @@ from hrc_localizer.sensor_log import read_sensor_log
 
 T_R_S = 0.15           # the runtime's reaction time: the budget for gross faults
 ANCHOR_MAP_S = 2.0     # the budget for a miswired anchor map
-INJECT_S = 20.0        # faults start here (the hand is moving in both tasks)
-ATTACK_RUN_S = 24.0    # simulated seconds of an attacked run
+# faults start while the hand moves (task1: 0.5 m/s pulling the drill out; task2: 0.5 m/s reaching) and
+# last until the run ends this much later
+INJECT_S = {"task1": 10.8, "task2": 13.2}
+FAULT_S = 3.0
 FALSE_ALARM_MAX = 1e-3  # of the ticks the estimator calls ok
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "datasets"
 METHOD = "robust-ekf"
@@ -147,11 +149,12 @@ def first_faulty_ns(records, start_s: float) -> int:
 @pytest.mark.parametrize("name", list(ATTACKS))
 def test_attack_detected_within_budget(name, task):
     attack = ATTACKS[name]
-    cell, records = simulated(task, 1, ATTACK_RUN_S)
-    before = [k for k in clean_run(task, 1, ATTACK_RUN_S) if k.out.t_ns < INJECT_S * 1e9][-1]
+    start_s = INJECT_S[task]
+    cell, records = simulated(task, 1, start_s + FAULT_S)
+    before = [k for k in clean_run(task, 1, start_s + FAULT_S) if k.out.t_ns < start_s * 1e9][-1]
     assert before.out.status is Status.OK, "the attack must start while the system says ok"
-    attacked = F.inject(records, attack.fault(cell), INJECT_S)
-    d = detect(monitored(cell, attacked), first_faulty_ns(attacked, INJECT_S), attack.budget_s)
+    attacked = F.inject(records, attack.fault(cell), start_s)
+    d = detect(monitored(cell, attacked), first_faulty_ns(attacked, start_s), attack.budget_s)
     print(f"\n{task} {name}: detected after {d.delay_s * 1e3:.0f} ms (budget {attack.budget_s * 1e3:.0f} ms; "
           f"estimator alone {d.estimator_delay_s * 1e3:.0f} ms), {d.status}, ok ticks after: {d.ok_after} | {d.reason}")
     assert d.delay_s <= attack.budget_s
@@ -160,9 +163,10 @@ def test_attack_detected_within_budget(name, task):
 
 
 def test_anchor_map_names_the_swap_within_2_s():
-    cell, records = simulated("task2", 1, ATTACK_RUN_S)
-    t0 = first_faulty_ns(records, INJECT_S)
-    run = monitored(cell, F.inject(records, F.SwappedAnchors("A", "B"), INJECT_S))
+    start_s = INJECT_S["task2"]
+    cell, records = simulated("task2", 1, start_s + FAULT_S)
+    t0 = first_faulty_ns(records, start_s)
+    run = monitored(cell, F.inject(records, F.SwappedAnchors("A", "B"), start_s))
     named = next(k for k in run if k.out.t_ns >= t0 and k.report.check("anchor_map").failed)
     print(f"\nanchor map: {(named.out.t_ns - t0) * 1e-9:.2f} s | {named.report.check('anchor_map').reason}")
     assert (named.out.t_ns - t0) * 1e-9 <= ANCHOR_MAP_S
