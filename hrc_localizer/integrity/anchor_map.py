@@ -4,8 +4,9 @@ At every tick the newest ranges (at most `max_range_age_s` old) get a least-squa
 when there is one) under the cell's map; its robust (Huber) cost is summed over a sliding window. While that
 sum is beyond its chi-square bound, and during the first `startup_s` of fixes, each tick's ranges are also
 fitted under every pairwise swap of two anchors (each swapped range corrected with the offset of the anchor it is then assumed to come from). Once
-`min_epochs` ticks have been fitted both ways, the map is called miswired (`lost`, naming the swap) when a
-swap explains the ranges `min_improvement` times better. Swaps within `ambiguity_ratio` of the best are named
+`min_swap_epochs` ticks have been fitted both ways, the map is called miswired (`lost`, naming the swap)
+when a swap explains the ranges `min_improvement` times better. At most `max_swaps_per_tick` swaps are fitted
+per tick, in turn (28 swaps with 8 anchors: each every 2nd tick), so a tick costs at most that many fixes. Swaps within `ambiguity_ratio` of the best are named
 too: in a symmetric layout two swaps can be mirror images of each other. The swaps are fitted only while the
 cell's map is in doubt, so a consistent cell pays one fix per tick. This runs from the first ranges
 (start-up) and at any time after.
@@ -53,7 +54,7 @@ class _Epoch:
     t_ns: int
     dof: int
     cost: float                   # under the cell's map
-    swap_costs: np.ndarray | None  # per swap, when the map was in doubt at this tick
+    swap_costs: np.ndarray | None  # per swap (NaN: not fitted at this tick), when the map was in doubt
 
 
 class AnchorMapCheck:
@@ -70,6 +71,7 @@ class AnchorMapCheck:
         self._held: tuple[int, CheckResult] | None = None
         self._last_fix: dict[Swap | None, np.ndarray] = {}  # warm starts: each hypothesis' previous fix
         self._first_ns: int | None = None                   # the first tick with a fix (start-up)
+        self._next_swap = 0                                 # the swaps are fitted in turn, a slice per tick
 
     def observe(self, record) -> None:
         pass
@@ -110,7 +112,12 @@ class AnchorMapCheck:
         starting = (t - self._first_ns) * 1e-9 < self.p.startup_s
         if not starting and window_cost <= chi2_bound(window_dof, self.p.alpha):
             return _Epoch(t, dof, cost, None)
-        return _Epoch(t, dof, cost, np.array([self._cost(swap, labels, raw, sd, z) for swap in self.swaps]))
+        swap_costs = np.full(len(self.swaps), math.nan)
+        for _ in range(min(self.p.max_swaps_per_tick, len(self.swaps))):
+            i = self._next_swap
+            swap_costs[i] = self._cost(self.swaps[i], labels, raw, sd, z)
+            self._next_swap = (i + 1) % len(self.swaps)
+        return _Epoch(t, dof, cost, swap_costs)
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
         p = self.p
@@ -136,16 +143,21 @@ class AnchorMapCheck:
         cost = sum(e.cost for e in self._window)
         bound = chi2_bound(sum(e.dof for e in self._window), p.alpha)
         fitted = [e for e in self._window if e.swap_costs is not None]
-        if cost <= bound or len(fitted) < p.min_epochs:
+        if cost <= bound or not fitted:
             return CheckResult.passed(self.name, cost, bound, "cost")
-        own = sum(e.cost for e in fitted)
-        swapped = np.sum([e.swap_costs for e in fitted], axis=0)
-        best = float(swapped.min())
-        if own < p.min_improvement * best:
+        # each swap against the cell's map over the ticks at which that swap was fitted
+        swap_costs = np.array([e.swap_costs for e in fitted])
+        done = ~np.isnan(swap_costs)
+        n = done.sum(axis=0)
+        own = np.array([sum(e.cost for e, d in zip(fitted, done[:, i]) if d) for i in range(len(self.swaps))])
+        swapped = np.where(done, swap_costs, 0.0).sum(axis=0)
+        gain = np.where(n >= p.min_swap_epochs, own / np.maximum(swapped, 1e-9), 0.0)
+        best = int(np.argmax(gain))
+        if gain[best] < p.min_improvement:
             return CheckResult.passed(self.name, cost, bound, "cost")
-        order = np.argsort(swapped, kind="stable")
-        named = [self.swaps[i] for i in order if swapped[i] <= p.ambiguity_ratio * best]
+        order = np.argsort(-gain, kind="stable")
+        named = [self.swaps[i] for i in order if gain[i] * p.ambiguity_ratio >= gain[best]]
         which = " or ".join(f"{a} <-> {b}" for a, b in named)
         return CheckResult(self.name, Status.LOST, cost, bound, "cost",
-                           f"anchor map miswired? {which} looks swapped (range cost {own:.0f} under the cell's map, "
-                           f"{best:.0f} swapped, over {len(fitted)} fixes)")
+                           f"anchor map miswired? {which} looks swapped (range cost {own[best]:.0f} under the cell's map, "
+                           f"{swapped[best]:.0f} swapped, over {n[best]} fixes)")

@@ -26,8 +26,8 @@ SD_M = 0.10
 CELL = S.make_cell(S.PAPER_ANCHORS, range_sd_m=SD_M)
 MIXED = S.make_cell(S.MIXED_ANCHORS, range_sd_m=SD_M)
 # no symmetry maps this layout onto itself (MIXED is nearly a square: A <-> C is nearly a mirror image there)
-IRREGULAR = S.make_cell({"A": (-2.5, -2.0, 0.3), "B": (3.0, -2.5, 2.4), "C": (2.0, 3.0, 0.8), "D": (-3.2, 1.2, 2.6)},
-                        range_sd_m=SD_M)
+IRREGULAR_ANCHORS = {"A": (-2.5, -2.0, 0.3), "B": (3.0, -2.5, 2.4), "C": (2.0, 3.0, 0.8), "D": (-3.2, 1.2, 2.6)}
+IRREGULAR = S.make_cell(IRREGULAR_ANCHORS, range_sd_m=SD_M)
 HAND = np.array([0.4, -0.7, 1.0])
 COV = np.eye(3) * 0.05 ** 2
 

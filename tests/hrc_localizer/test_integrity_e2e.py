@@ -20,7 +20,7 @@ import scenarios
 from firmware_io.records import TruthSample
 from hrc_localizer import faults as F
 from hrc_localizer.calibrate import calibrate
-from hrc_localizer.cell import load_cell, parse_cell
+from hrc_localizer.cell import load_cell
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.estimators import make_estimator
 from hrc_localizer.frontend import Frontend
@@ -28,6 +28,8 @@ from hrc_localizer.integrity import IntegrityMonitor, IntegrityReport
 from hrc_localizer.pipeline import ticks
 from hrc_localizer.scenario_bridge import to_cell_spec
 from hrc_localizer.sensor_log import read_sensor_log
+from tests.hrc_localizer import synth as S
+from tests.hrc_localizer.test_integrity import IRREGULAR_ANCHORS
 
 T_R_S = 0.15           # the runtime's reaction time: the budget for gross faults
 ANCHOR_MAP_S = 2.0     # the budget for a miswired anchor map
@@ -58,23 +60,13 @@ def monitored(cell, records) -> list[Tick]:
 
 
 # A layout without symmetry (the paper's square maps onto itself under the diagonal swaps A <-> C, B <-> D).
-IRREGULAR_TOML = """name = "irregular"
-[anchors.A]
-position_m = [-2.5, -2.0, 0.3]
-[anchors.B]
-position_m = [3.0, -2.5, 2.4]
-[anchors.C]
-position_m = [2.0, 3.0, 0.8]
-[anchors.D]
-position_m = [-3.2, 1.2, 2.6]
-[barometer]
-base_height_m = 1.5
-"""
+IRREGULAR_BASE_HEIGHT_M = 1.5
 
 
 @functools.lru_cache(maxsize=None)
 def simulated(task: str, seed: int, duration_s: float | None = None, irregular: bool = False):
-    base = parse_cell(IRREGULAR_TOML) if irregular else load_cell(scenarios.default_cell_path())
+    base = (S.make_cell(IRREGULAR_ANCHORS, base_height_m=IRREGULAR_BASE_HEIGHT_M, name="irregular") if irregular
+            else load_cell(scenarios.default_cell_path()))
     overrides = {} if duration_s is None else {"duration_s": duration_s}
     run = scenarios.simulate(task, seed, to_cell_spec(base), **overrides)
     cell = base.with_offsets({a: (o, run.calibration_sd_m, run.range_sd_m) for a, o in run.calibrated_offsets_m.items()})
