@@ -29,7 +29,7 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators.wls import gauss_newton, start_point
+from hrc_localizer.estimators.wls import start_point
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import AnchorMapParams, InnovationParams
 from hrc_localizer.integrity.report import CheckResult
@@ -41,6 +41,38 @@ Swap = tuple[str, str]
 def chi2_bound(dof: int, alpha: float) -> float:
     from scipy import special
     return 2.0 * float(special.gammainccinv(dof / 2.0, alpha))  # the chi-square (1 - alpha) quantile
+
+
+GN_ITERATIONS = 10     # Gauss-Newton steps at most (warm-started fixes converge in 2-3)
+GN_TOLERANCE_M = 1e-4  # ... stopping once every step is below this
+
+
+def batched_fit(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
+                z_fixed_m: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares fix of `wls.gauss_newton` (same cost, same steps) for H hypotheses at once:
+    anchors (H, n, 3), ranges (H, n), sd (n,), starts (H, 3); returns the fixes (H, 3) and the residuals
+    (H, n), measured - fitted."""
+    p = np.array(p0_m, dtype=float)
+    if z_fixed_m is not None:
+        p[:, 2] = z_fixed_m
+    free = slice(0, 2) if z_fixed_m is not None else slice(0, 3)
+    w = 1.0 / np.square(sd_m)
+    eye = 1e-9 * np.eye(2 if z_fixed_m is not None else 3)
+    for _ in range(GN_ITERATIONS):
+        diff = p[:, None, :] - anchors_m
+        dist = np.maximum(np.sqrt(np.einsum("hij,hij->hi", diff, diff)), 1e-6)
+        jac = (diff / dist[..., None])[..., free]
+        info = np.einsum("hij,hik->hjk", jac * w[None, :, None], jac) + eye
+        grad = np.einsum("hij,hi->hj", jac, w * (ranges_m - dist))
+        try:
+            step = np.linalg.solve(info, grad[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        p[:, free] += step
+        if float(np.max(np.abs(step), initial=0.0)) < GN_TOLERANCE_M:
+            break
+    diff = p[:, None, :] - anchors_m
+    return p, ranges_m - np.sqrt(np.einsum("hij,hij->hi", diff, diff))
 
 
 def huber(e: np.ndarray, k: float) -> np.ndarray:
@@ -76,19 +108,23 @@ class AnchorMapCheck:
     def observe(self, record) -> None:
         pass
 
-    def _cost(self, swap: Swap | None, labels: list[str], raw: np.ndarray, sd: np.ndarray, z: float | None) -> float:
-        """Robust cost of a fix of the raw ranges measured under `labels`, under the cell's map (None) or
-        with the two anchors of `swap` exchanged."""
-        source = labels if swap is None else [swap[1] if x == swap[0] else swap[0] if x == swap[1] else x for x in labels]
-        anchors = np.array([self.anchor_m[a] for a in source])
-        ranges = raw - np.array([self.offset_m[a] for a in source])
-        p0 = self._last_fix.get(swap)
-        fit = gauss_newton(anchors, ranges, sd, start_point(anchors, ranges, z) if p0 is None else p0, z_fixed_m=z)
-        if not np.all(np.isfinite(fit.p_m)):
-            self._last_fix.pop(swap, None)
-            return math.inf
-        self._last_fix[swap] = fit.p_m
-        return float(np.sum(huber(fit.residuals_m / sd, self.p.huber_k)))
+    def _costs(self, hypotheses: list[Swap | None], labels: list[str], raw: np.ndarray, sd: np.ndarray,
+               z: float | None) -> np.ndarray:
+        """Robust cost of a fix of the raw ranges measured under `labels`, per hypothesis: the cell's map (None)
+        or the two anchors of a swap exchanged."""
+        sources = [labels if h is None else [h[1] if x == h[0] else h[0] if x == h[1] else x for x in labels] for h in hypotheses]
+        anchors = np.array([[self.anchor_m[a] for a in src] for src in sources])
+        ranges = raw[None, :] - np.array([[self.offset_m[a] for a in src] for src in sources])
+        starts = np.array([self._last_fix[h] if h in self._last_fix else start_point(a, r, z)
+                           for h, a, r in zip(hypotheses, anchors, ranges)])
+        fixes, residuals = batched_fit(anchors, ranges, sd, starts, z)
+        costs = np.sum(huber(residuals / sd, self.p.huber_k), axis=1)
+        for h, fix, cost in zip(hypotheses, fixes, costs):
+            if np.isfinite(cost) and np.all(np.isfinite(fix)):
+                self._last_fix[h] = fix
+            else:
+                self._last_fix.pop(h, None)
+        return np.where(np.isfinite(costs), costs, math.inf)
 
     def _epoch(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> _Epoch | None:
         t = inputs.t_ns
@@ -105,18 +141,17 @@ class AnchorMapCheck:
         raw = np.array([o.range_m + self.offset_m[o.anchor_id] for o in obs])
         sd = np.sqrt(np.array([o.sd_m ** 2 + self.u2 + (speed * (t - o.t_ns) * 1e-9) ** 2 for o in obs]))
         dof = len(obs) - n_free
-        cost = self._cost(None, labels, raw, sd, z)
+        cost = float(self._costs([None], labels, raw, sd, z)[0])
         window_cost = cost + sum(e.cost for e in self._window)
         window_dof = dof + sum(e.dof for e in self._window)
         self._first_ns = t if self._first_ns is None else self._first_ns
         starting = (t - self._first_ns) * 1e-9 < self.p.startup_s
         if not starting and window_cost <= chi2_bound(window_dof, self.p.alpha):
             return _Epoch(t, dof, cost, None)
+        turn = [(self._next_swap + k) % len(self.swaps) for k in range(min(self.p.max_swaps_per_tick, len(self.swaps)))]
+        self._next_swap = (turn[-1] + 1) % len(self.swaps)
         swap_costs = np.full(len(self.swaps), math.nan)
-        for _ in range(min(self.p.max_swaps_per_tick, len(self.swaps))):
-            i = self._next_swap
-            swap_costs[i] = self._cost(self.swaps[i], labels, raw, sd, z)
-            self._next_swap = (i + 1) % len(self.swaps)
+        swap_costs[turn] = self._costs([self.swaps[i] for i in turn], labels, raw, sd, z)
         return _Epoch(t, dof, cost, swap_costs)
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:

@@ -425,3 +425,21 @@ def test_localize_shows_every_record_to_the_monitor():
     assert not any("integrity" in e.reason for e in clean)
     frozen = localize(F.inject(recs, F.FrozenBaro("base"), 3.0), cell, make_estimator("wls", cell), monitor=IntegrityMonitor(cell))
     assert any("base barometer frozen" in e.reason for e in frozen)
+
+
+def test_batched_fit_matches_wls_gauss_newton():
+    from hrc_localizer.estimators.wls import gauss_newton, start_point
+    from hrc_localizer.integrity.anchor_map import batched_fit
+
+    rng = np.random.default_rng(4)
+    anchors = np.array([a.position_m for a in IRREGULAR.anchors])
+    hyps = np.array([anchors, anchors[[2, 1, 0, 3]], anchors[[0, 3, 2, 1]]])
+    ranges = np.linalg.norm(anchors - HAND, axis=1) + rng.normal(0, 0.05, 4)
+    sd = np.full(4, 0.1)
+    for z in (HAND[2], None):
+        starts = np.array([start_point(h, ranges, z) for h in hyps])
+        fixes, residuals = batched_fit(hyps, np.tile(ranges, (3, 1)), sd, starts, z)
+        for h, s0, fix, res in zip(hyps, starts, fixes, residuals):
+            one = gauss_newton(h, ranges, sd, s0, z_fixed_m=z)
+            np.testing.assert_allclose(fix, one.p_m, atol=1e-6)
+            np.testing.assert_allclose(res, one.residuals_m, atol=1e-6)
