@@ -2,20 +2,18 @@
 
 At every tick the newest ranges (at most `max_range_age_s` old) get a least-squares fix (at the fused height
 when there is one) under the cell's map; its robust (Huber) cost is summed over a sliding window. While that
-sum is beyond its chi-square bound, and during the first `startup_s` of fixes, each tick's ranges are also
-fitted under every pairwise swap of two anchors (each swapped range corrected with the offset of the anchor it is then assumed to come from). Once
-`min_swap_epochs` ticks have been fitted both ways, the map is called miswired (`lost`, naming the swap)
-when a swap explains the ranges `min_improvement` times better. At most `max_swaps_per_tick` swaps are fitted
-per tick, in turn (28 swaps with 8 anchors: each every 2nd tick), so a tick costs at most that many fixes. Swaps within `ambiguity_ratio` of the best are named
-too: in a symmetric layout two swaps can be mirror images of each other. The swaps are fitted only while the
-cell's map is in doubt, so a consistent cell pays one fix per tick. This runs from the first ranges
-(start-up) and at any time after.
+sum is beyond its chi-square bound, and through the first `startup_s` of fixes, the ranges are also fitted
+under the pairwise swaps of two anchors (each swapped range corrected with the offset of the anchor it is then
+assumed to come from), at most `max_swaps_per_tick` of them per tick in turn, all in one vectorised
+Gauss-Newton. A swap judged on at least `min_swap_epochs` ticks that explains the ranges `min_improvement`
+times better than the cell's map makes it miswired (`lost`, naming the swap and every swap within
+`ambiguity_ratio` of it: in a symmetric layout two swaps can be mirror images of each other). A consistent
+cell pays one fix per tick. This runs from the first ranges (start-up) and at any time after.
 
 What no range test can see: a swap that maps the anchor layout onto itself. In the paper's square cell,
 swapping the diagonal anchors A and C (or B and D) reflects the whole problem about the other diagonal: the
 swapped ranges fit the mirrored hand position, and the two anchors' different range offsets are absorbed by
-moving the fix along the diagonal. Only the motion's handedness seen by the IMU could tell (not built:
-docs/integrity.md).
+moving the fix along the diagonal (docs/integrity.md: what was tried).
 """
 from __future__ import annotations
 
