@@ -4,7 +4,7 @@ Each accepted range is compared with the distance from its anchor to the estimat
 (linear between the previous and the current tick's estimate): e = (r - |p - a|) / sqrt(h P h^T + sd^2 + u^2),
 h the unit vector from the anchor, sd the anchor's range noise, u an unmodelled-error allowance.
 
-NLOS makes ranges longer, by up to metres and often (FACTS: positive, heavy-tailed), so only the short side
+NLOS makes ranges longer, by up to metres and often (docs/facts.md: positive, heavy-tailed), so only the short side
 is evidence against the estimate: each range adds min(e, 0)^2, clipped at `clip_sigma`^2 so that one gross
 short outlier (the RCV log has a 2.2 m one) cannot fail a window by itself. Without a fault the sum over a
 window of n ranges is at most a chi-square variable with B ~ Binomial(n, 1/2) degrees of freedom; the window

@@ -40,11 +40,14 @@ def worsened(estimate: Estimate, report: IntegrityReport, params: IntegrityParam
 
 
 class IntegrityMonitor:
-    """`volume` is the cell's room box ((min_m, max_m) corners); None: the anchors' hull plus a margin."""
+    """`volume`: where the hand can be, (min_m, max_m) corners of a box; None: the cell's `[room]` box, or
+    without one the anchors' hull plus a margin."""
 
     def __init__(self, cell: Cell, params: IntegrityParams = IntegrityParams(), volume: Box | None = None,
                  frontend_params: FrontendParams = FrontendParams()) -> None:
         self.params = params
+        if volume is None and cell.room is not None:
+            volume = (cell.room.min_m, cell.room.max_m)
         cell_volume = CellVolume(cell, params.volume, volume)
         self.checks = (
             FiniteEstimate(),

@@ -13,7 +13,7 @@ ISO_13855_HAND_SPEED_MPS = 2.0  # K = 2000 mm/s for a hand or arm approaching
 
 @dataclass(frozen=True)
 class VolumeParams:
-    """Where a hand can be. With an explicit box (the cell's room) only `gate_sigma` applies; by default the
+    """Where a hand can be. With a box (the cell's `[room]`) only `gate_sigma` applies; without one the
     volume is the anchors' horizontal convex hull grown by `hull_margin_m`, between the lowest anchor minus
     and the highest anchor plus `vertical_margin_m`."""
 

@@ -1,7 +1,7 @@
 """Position outside the cell volume: an estimate where no hand can be is wrong, whatever its covariance says.
 
-The volume is the cell's room box when one is given; by default the anchors' horizontal convex hull grown
-by a margin, between heights derived from the anchors (`VolumeParams`). An estimate counts as outside when
+The volume is a box when one is given (the cell's `[room]`); without one, the anchors' horizontal convex hull
+grown by a margin, between heights derived from the anchors (`VolumeParams`). An estimate counts as outside when
 its distance to the volume exceeds `gate_sigma` times its largest standard deviation: status `lost`.
 """
 from __future__ import annotations
@@ -42,7 +42,7 @@ class CellVolume:
 
     def describe(self) -> str:
         if self.box_m is not None:
-            return "the cell's room box"
+            return "the cell's room"
         return f"the anchors' hull + {self.margin_m:g} m"
 
     def _outside_hull_m(self, xy: np.ndarray) -> float:

@@ -149,6 +149,17 @@ def test_volume_check_flags_outside_as_lost_with_inflated_covariance():
     assert np.all(np.linalg.eigvalsh(out.cov_m2) >= LOST_VARIANCE_M2)
 
 
+def test_monitor_takes_the_cells_room_as_its_volume():
+    from dataclasses import replace
+
+    from hrc_localizer.cell import RoomBox
+    roomed = replace(CELL, room=RoomBox((-3.5, -2.5, 0.0), (3.5, 2.5, 2.6)))
+    below_floor = estimate(TICK_NS, p=(0.0, 0.0, -0.5))
+    out, _ = IntegrityMonitor(roomed).check(tick(TICK_NS), below_floor)
+    assert out.status is Status.LOST and "0.50 m outside the cell's room" in out.reason
+    assert IntegrityMonitor(CELL).check(tick(TICK_NS), below_floor)[0] is below_floor  # the hull's volume reaches lower
+
+
 def test_volume_check_allows_an_uncertain_estimate_near_the_edge():
     check = VolumeCheck(CellVolume(CELL))
     near = estimate(0, p=(0.0, 2.485 + 1.5 + 0.5, 1.0), cov=np.eye(3) * 0.25 ** 2)  # 0.5 m out, sd 0.25 m
@@ -415,7 +426,7 @@ def test_anchor_map_square_diagonal_swap_is_a_mirror_image():
 def test_localize_shows_every_record_to_the_monitor():
     """A frozen base barometer is visible only in the raw records: `localize(..., monitor=...)` passes them."""
     from hrc_localizer import faults as F
-    from hrc_localizer.estimators import make_estimator
+    from hrc_localizer.methods import make_estimator
     from hrc_localizer.pipeline import localize
 
     cell = S.make_cell(S.PAPER_ANCHORS)

@@ -22,7 +22,7 @@ from hrc_localizer import faults as F
 from hrc_localizer.calibrate import calibrate
 from hrc_localizer.cell import load_cell
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators import make_estimator
+from hrc_localizer.methods import make_estimator
 from hrc_localizer.frontend import Frontend
 from hrc_localizer.integrity import IntegrityMonitor, IntegrityReport
 from hrc_localizer.pipeline import ticks
