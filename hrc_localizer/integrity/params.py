@@ -100,6 +100,7 @@ class BaroParams:
     step_allowance_m: float = 1.0       # one sample may jump by this beyond what the motion allows (6 sigma
                                         # of the difference of two raw heights, plus door/ventilation steps)
     tag_speed_mps: float = ISO_13855_HAND_SPEED_MPS  # the tag barometer moves with the hand; the base stays
+    jump_hold_s: float = 0.5            # a jump stands this long: until the referenced heights show it
 
 
 @dataclass(frozen=True)

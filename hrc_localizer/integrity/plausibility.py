@@ -143,7 +143,7 @@ class BaroPlausibility:
         self.z_lo_m = z_range_m[0] - params.height_allowance_m
         self.z_hi_m = z_range_m[1] + params.height_allowance_m
         self._last: dict[str, tuple[int, float]] = {}  # location -> (t_ns, barometric height m)
-        self._jumps: list[str] = []                    # jumps since the last tick (events)
+        self._jump: tuple[int, str] | None = None      # the newest jump (t_ns, what): held `jump_hold_s`
         self._out_of_range: dict[str, str] = {}        # location -> the newest pressure's problem
         self._newest_z_m: float | None = None          # the newest raw tag height
 
@@ -164,11 +164,12 @@ class BaroPlausibility:
         speed = p.tag_speed_mps if loc == "tag" else 0.0
         step, allowed = abs(h - last[1]), speed * dt_s + p.step_allowance_m
         if step > allowed:
-            self._jumps.append(f"{loc} barometer jumped {h - last[1]:+.2f} m in {dt_s * 1e3:.0f} ms")
+            self._jump = (record.t_ns, f"{loc} barometer jumped {h - last[1]:+.2f} m in {dt_s * 1e3:.0f} ms")
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
-        problems = list(self._out_of_range.values()) + self._jumps
-        self._jumps = []
+        problems = list(self._out_of_range.values())
+        if self._jump is not None and (inputs.t_ns - self._jump[0]) * 1e-9 < self.p.jump_hold_s:
+            problems.append(self._jump[1])
         if inputs.new_heights:
             self._newest_z_m = inputs.new_heights[-1].z_m
         excess = 0.0

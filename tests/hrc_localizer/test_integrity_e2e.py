@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,10 +34,11 @@ from tests.hrc_localizer.test_integrity import IRREGULAR_ANCHORS
 
 T_R_S = 0.15           # the runtime's reaction time: the budget for gross faults
 ANCHOR_MAP_S = 2.0     # the budget for a miswired anchor map
-# faults start while the hand moves (task1: 0.5 m/s pulling the drill out; task2: 0.5 m/s reaching) and
-# last until the run ends this much later
-INJECT_S = {"task1": 10.8, "task2": 13.2}
-FAULT_S = 3.0
+FAULT_S = 3.0             # faults last until the run ends this much after they start
+MOVING_MPS = 0.4          # ... which is the first time after SETTLED_S that the hand moves this fast
+SETTLED_S = 10.0          #     and the system says ok (task1 seed 1: 10.8 s, task2 seed 1: 13.2 s)
+# seeds of the attack runs: 1 by default; HRC_INTEGRITY_SEEDS=1,2,3 for the worst case of docs/integrity.md
+ATTACK_SEEDS = [int(s) for s in os.environ.get("HRC_INTEGRITY_SEEDS", "1").split(",")]
 FALSE_ALARM_MAX = 1e-3  # of the ticks the estimator calls ok
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "datasets"
 METHOD = "robust-ekf"
@@ -76,6 +78,27 @@ def simulated(task: str, seed: int, duration_s: float | None = None, irregular: 
 @functools.lru_cache(maxsize=None)
 def clean_run(task: str, seed: int, duration_s: float | None = None) -> tuple[Tick, ...]:
     return tuple(monitored(*simulated(task, seed, duration_s)))
+
+
+@functools.lru_cache(maxsize=None)
+def attack_start_s(task: str, seed: int) -> float:
+    """The first truth time after SETTLED_S with the hand faster than MOVING_MPS and the tick before ok."""
+    _, records = simulated(task, seed)
+    truth = [r for r in records if isinstance(r, TruthSample)]
+    t_s = np.array([r.t_ns for r in truth]) * 1e-9
+    speed = np.linalg.norm(np.gradient(np.array([r.p_m for r in truth]), t_s, axis=0), axis=1)
+    run = clean_run(task, seed)
+    for t in t_s[(t_s > SETTLED_S) & (speed > MOVING_MPS)]:
+        if [k for k in run if k.out.t_ns < t * 1e9][-1].out.status is Status.OK:
+            return float(t)
+    raise AssertionError(f"{task} seed {seed}: the hand never moves while the system says ok")
+
+
+def attack_records(task: str, seed: int, start_s: float):
+    """The clean run's records up to FAULT_S after `start_s` (the estimates up to a time depend only on the
+    records before it)."""
+    cell, records = simulated(task, seed)
+    return cell, tuple(r for r in records if r.t_ns <= (start_s + FAULT_S) * 1e9)
 
 
 # --- attacks ---------------------------------------------------------------------------------------------
@@ -137,17 +160,16 @@ def first_faulty_ns(records, start_s: float) -> int:
     return min(r.t_ns for r in records if r.t_ns >= start_s * 1e9 and not isinstance(r, TruthSample))
 
 
+@pytest.mark.parametrize("seed", ATTACK_SEEDS)
 @pytest.mark.parametrize("task", ["task1", "task2"])
 @pytest.mark.parametrize("name", list(ATTACKS))
-def test_attack_detected_within_budget(name, task):
+def test_attack_detected_within_budget(name, task, seed):
     attack = ATTACKS[name]
-    start_s = INJECT_S[task]
-    cell, records = simulated(task, 1, start_s + FAULT_S)
-    before = [k for k in clean_run(task, 1, start_s + FAULT_S) if k.out.t_ns < start_s * 1e9][-1]
-    assert before.out.status is Status.OK, "the attack must start while the system says ok"
+    start_s = attack_start_s(task, seed)
+    cell, records = attack_records(task, seed, start_s)
     attacked = F.inject(records, attack.fault(cell), start_s)
     d = detect(monitored(cell, attacked), first_faulty_ns(attacked, start_s), attack.budget_s)
-    print(f"\n{task} {name}: detected after {d.delay_s * 1e3:.0f} ms (budget {attack.budget_s * 1e3:.0f} ms; "
+    print(f"\n{task} seed {seed} (from {start_s:.2f} s) {name}: detected after {d.delay_s * 1e3:.0f} ms (budget {attack.budget_s * 1e3:.0f} ms; "
           f"estimator alone {d.estimator_delay_s * 1e3:.0f} ms), {d.status}, ok ticks after: {d.ok_after} | {d.reason}")
     assert d.delay_s <= attack.budget_s
     assert _SEVERITY[d.status] >= _SEVERITY[attack.status]
@@ -155,8 +177,8 @@ def test_attack_detected_within_budget(name, task):
 
 
 def test_anchor_map_names_the_swap_within_2_s():
-    start_s = INJECT_S["task2"]
-    cell, records = simulated("task2", 1, start_s + FAULT_S)
+    start_s = attack_start_s("task2", 1)
+    cell, records = attack_records("task2", 1, start_s)
     t0 = first_faulty_ns(records, start_s)
     run = monitored(cell, F.inject(records, F.SwappedAnchors("A", "B"), start_s))
     named = next(k for k in run if k.out.t_ns >= t0 and k.report.check("anchor_map").failed)
