@@ -81,6 +81,12 @@ def _norm(v) -> float:
     return math.sqrt(sum(x * x for x in v))
 
 
+def _summary(what: str, problems: list[str]) -> str:
+    """The first problem in words, and how many more there were."""
+    more = f" (+{len(problems) - 1} more)" if len(problems) > 1 else ""
+    return f"{what} impossible: {problems[0]}{more}"
+
+
 class ImuPlausibility:
     """IMU samples the sensor cannot produce (beyond full scale, not finite, a non-unit quaternion) or a hand
     cannot (more than ~5 g sustained)."""
@@ -127,8 +133,7 @@ class ImuPlausibility:
             problems.append(f"mean specific force {mean_acc:.4g} m/s^2 over {p.hand_acc_window_s:g} s: no hand sustains that")
         if not problems:
             return CheckResult.passed(self.name, mean_acc, p.hand_acc_max_mps2, "m/s^2")
-        return CheckResult(self.name, Status.DEGRADED, mean_acc, p.hand_acc_max_mps2, "m/s^2",
-                           f"IMU impossible: {problems[0]}" + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else ""))
+        return CheckResult(self.name, Status.DEGRADED, mean_acc, p.hand_acc_max_mps2, "m/s^2", _summary("IMU", problems))
 
 
 class BaroPlausibility:
@@ -180,5 +185,4 @@ class BaroPlausibility:
                 problems.append(f"tag height {z:.2f} m outside the cell's {self.z_lo_m:.2f}-{self.z_hi_m:.2f} m")
         if not problems:
             return CheckResult.passed(self.name, excess, 0.0, "m")
-        return CheckResult(self.name, Status.DEGRADED, excess, 0.0, "m",
-                           f"barometer impossible: {problems[0]}" + (f" (+{len(problems) - 1} more)" if len(problems) > 1 else ""))
+        return CheckResult(self.name, Status.DEGRADED, excess, 0.0, "m", _summary("barometer", problems))

@@ -15,6 +15,7 @@ from hrc_localizer.height import HeightEstimate, RawHeight, height_to_pressure_p
 from hrc_localizer.integrity import IntegrityMonitor, IntegrityParams, worsened
 from hrc_localizer.integrity.anchor_map import AnchorMapCheck
 from hrc_localizer.integrity.innovation import RangeInnovation, short_side_bound
+from hrc_localizer.integrity.params import BaroParams
 from hrc_localizer.integrity.plausibility import BaroPlausibility, FiniteEstimate, ImuPlausibility, RangeRejects
 from hrc_localizer.integrity.report import CheckResult, IntegrityReport
 from hrc_localizer.integrity.stuck import StuckBaro, StuckImu, StuckRanges, log10_run_probability
@@ -282,6 +283,9 @@ def test_barometer_out_of_range_and_jump_and_impossible_height():
     check.observe(BaroSample(TICK_NS, "tag", height_to_pressure_pa(84.0)))
     r = check.step(tick(TICK_NS), estimate(TICK_NS), None)
     assert r.status is Status.DEGRADED and "jumped +83.00 m" in r.reason
+    held_ticks = int(BaroParams().jump_hold_s / (TICK_NS * 1e-9))
+    assert check.step(tick(held_ticks * TICK_NS), estimate(held_ticks * TICK_NS), None).failed   # held ...
+    assert not check.step(tick((held_ticks + 2) * TICK_NS), estimate((held_ticks + 2) * TICK_NS), None).failed
     check = BaroPlausibility(vol.z_range_m)
     r = check.step(tick(TICK_NS, heights=[RawHeight(TICK_NS, 84.0, 0.1)]), estimate(TICK_NS), None)
     assert r.status is Status.DEGRADED and "tag height 84.00 m outside" in r.reason
