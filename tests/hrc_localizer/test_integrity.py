@@ -59,6 +59,13 @@ def tick(t_ns: int, new_ranges=(), imu_samples=(), heights=(), rejected=0, z_m=N
                       height=height, new_heights=tuple(heights), new_imu=tuple(imu_samples), rejected_ranges=rejected)
 
 
+def run_ranges(check, n_ticks: int, ranges_at, seed: int = 0) -> list[CheckResult]:
+    """`check` over ticks 1..n_ticks whose ranges are `ranges_at(k, t_ns, rng)`, the estimate at HAND."""
+    rng = np.random.default_rng(seed)
+    return [check.step(tick(k * TICK_NS, ranges_at(k, k * TICK_NS, rng)), estimate(k * TICK_NS), None)
+            for k in range(1, n_ticks + 1)]
+
+
 def clean_stream(n_ticks: int, seed: int = 0, cell=CELL):
     """(inputs, estimate, baro records) of a tag at rest with noisy ranges, IMU and barometers."""
     rng = np.random.default_rng(seed)
@@ -195,13 +202,9 @@ def test_frozen_ranges_of_every_anchor_are_lost_after_two_repeats():
 
 
 def test_one_frozen_anchor_is_degraded_after_its_noise_allows():
-    check = StuckRanges(CELL)
-    rng = np.random.default_rng(0)
-    statuses = []
-    for k in range(1, 16):
-        t = k * TICK_NS
-        obs = [RangeObs(t, "A", 3.0, SD_M)] + [o for o in ranges(t, rng=rng) if o.anchor_id != "A"]
-        statuses.append(check.step(tick(t, obs), estimate(t), None).status)
+    def a_frozen(k, t, rng):
+        return [RangeObs(t, "A", 3.0, SD_M)] + [o for o in ranges(t, rng=rng) if o.anchor_id != "A"]
+    statuses = [r.status for r in run_ranges(StuckRanges(CELL), 15, a_frozen)]
     # (q / sqrt(2 pi) 5 cm)^(k-1) / sqrt(k) < 1e-9 first at k = 9 identical reports
     assert statuses.index(Status.DEGRADED) == 8
     assert set(statuses[8:]) == {Status.DEGRADED}
@@ -336,16 +339,12 @@ def test_innovation_passes_consistent_ranges_and_nlos():
 
 
 def test_innovation_one_gross_short_outlier_is_not_a_fault():
-    check = RangeInnovation(CELL)
-    rng = np.random.default_rng(0)
-    results = []
-    for k in range(1, 60):
-        t = k * TICK_NS
+    def one_outlier(k, t, rng):
         obs = list(ranges(t, rng=rng))
         if k == 30:
             obs[0] = RangeObs(t, obs[0].anchor_id, obs[0].range_m - 2.2, SD_M)
-        results.append(check.step(tick(t, obs), estimate(t), None))
-    assert not any(r.failed for r in results)
+        return obs
+    assert not any(r.failed for r in run_ranges(RangeInnovation(CELL), 59, one_outlier))
 
 
 def test_innovation_flags_an_estimate_away_from_its_ranges():
