@@ -19,9 +19,11 @@ def build_estimator(spec: RunSpec, cell=None):
 
 
 def build_localizer(spec: RunSpec, emit: Emit) -> LocalizerStage:
-    """Parsers, watchdog, front end and estimator of the spec's cell and devices."""
+    """Parsers, watchdog, front end, estimator and integrity monitor of the spec's cell and devices."""
+    from hrc_localizer.integrity import IntegrityMonitor
     cell = spec.cell()
-    return LocalizerStage(cell, build_estimator(spec, cell), spec.devices, spec.runtime, emit, spec.record_streams)
+    return LocalizerStage(cell, build_estimator(spec, cell), spec.devices, spec.runtime, emit, spec.record_streams,
+                          IntegrityMonitor(cell, spec.integrity))
 
 
 def build_panda(spec: RunSpec):

@@ -18,8 +18,9 @@ class _NoRecording:
         pass
 
 
-def run_headless(inputs: RunInputs) -> dict:
-    """Run `inputs` (a simulated or log-driven run) as fast as possible; returns its summary."""
+def run_headless(inputs: RunInputs, trace_out: list | None = None) -> dict:
+    """Run `inputs` (a simulated or log-driven run) as fast as possible; returns its summary (and appends
+    the loop trace to `trace_out`)."""
     from firmware_io.clock import ManualClock
     from hrc_localizer.runtime import compose
     from hrc_localizer.runtime.localizer_process import InlineLocalizer
@@ -42,4 +43,6 @@ def run_headless(inputs: RunInputs) -> dict:
         trace = loop.run()
     finally:
         localizer.close()
+    if trace_out is not None:
+        trace_out.append(trace)
     return run_summary(spec, trace, parts, robot, {"recording": None, "headless": True})

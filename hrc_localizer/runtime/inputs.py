@@ -109,25 +109,33 @@ def _cell_with_robot(opts: RunOptions, what: str):
 def log_inputs(opts: RunOptions) -> RunInputs:
     """A CSV sensor log (truth columns optional) as the run's input: its records arrive at their own times
     (first record at loop time 0); the robot does the default program."""
+    from hrc_localizer.sensor_log import read_sensor_log
+    cell = _cell_with_robot(opts, "a log-driven run")
+    log = read_sensor_log(opts.log, cell)
+    return records_inputs(opts, cell, log.records, f"log {Path(opts.log).name}")
+
+
+def records_inputs(opts: RunOptions, cell, records, name: str) -> RunInputs:
+    """Time-ordered sensor records (truth included) of `cell` as a run's input, as `log_inputs` makes of a
+    CSV log; `name` says where they came from. Any values a record can hold go in (a CSV log cannot hold a
+    NaN, an in-process attack can)."""
     from firmware_io.records import BaroSample, ImuSample, RangeFrame
     from hrc_localizer.errors import InputError
     from hrc_localizer.runtime.devices import LogDevices
     from hrc_localizer.runtime.programs import program_for
-    from hrc_localizer.sensor_log import read_sensor_log
 
-    cell = _cell_with_robot(opts, "a log-driven run")
-    log = read_sensor_log(opts.log, cell)
-    if not log.records:
-        raise InputError("the log has no records", file=opts.log)
-    devices = LogDevices(log.records, origin_ns=log.records[0].t_ns)
+    if not records:
+        raise InputError(f"{name}: no records")
+    devices = LogDevices(records, origin_ns=records[0].t_ns)
     span_ns = devices.end_ns + opts.params.localizer_period_ns
     duration_ns = span_ns if opts.duration_s is None else min(span_ns, int(round(opts.duration_s * 1e9)))
-    present = {type(r) for r in log.records}
+    present = {type(r) for r in records}
+    bases = {r.location for r in records if isinstance(r, BaroSample)}
     streams = tuple(s for s, there in (("uwb", RangeFrame in present), ("imu", ImuSample in present),
-                                       ("baro_tag", log.has_tag_baro), ("baro_base", log.has_base_baro)) if there)
+                                       ("baro_tag", "tag" in bases), ("baro_base", "base" in bases)) if there)
     spec = _spec(opts, cell, (), program_for("log"), duration_ns)
-    return RunInputs(dataclasses.replace(spec, scenario=f"log {Path(opts.log).name}", seed=None,
-                                         record_streams=streams), devices, duration_ns)
+    return RunInputs(dataclasses.replace(spec, scenario=name, seed=None, record_streams=streams), devices,
+                     duration_ns)
 
 
 def live_inputs(opts: RunOptions) -> RunInputs:

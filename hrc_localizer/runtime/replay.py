@@ -31,7 +31,7 @@ from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.recording import RecordingInfo, iter_recording
 
 TIMING_FIELDS = ("deadline_misses", "late_ticks")
-COMPARED = {T.ESTIMATE, T.STATUS, T.SEPARATION, T.SCALE, T.JOINT_STATE, *T.SENSOR_TOPICS}
+COMPARED = {T.ESTIMATE, T.INTEGRITY, T.STATUS, T.SEPARATION, T.SCALE, T.JOINT_STATE, *T.SENSOR_TOPICS}
 
 
 @dataclass
@@ -172,7 +172,7 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
             localizer.tick(log_time)
             res.ticks["localizer"] += 1
             compare(topic, m)
-        elif topic == T.STATUS:
+        elif topic in (T.INTEGRITY, T.STATUS):
             compare(topic, m)
         elif topic == T.JOINT_STATE:
             dd = m.get("ddq_radps2")

@@ -7,6 +7,7 @@ metadata the recording holds).
       estimator        `methods.EstimatorSpec`: method asked for, estimator, model file and sha256
       devices          the devices' `DeviceConfig`s (port, protocol, anchor_map, ...); none for a run fed
                        parsed records (`run --log`), whose `record_streams` say what the watchdog watches
+      integrity        `IntegrityParams` of the integrity monitor after the estimator
       monitor, ssm     robot_bridge's `MonitorParams` and ISO/TS 15066 `SsmParams`
       program          the robot program (`programs.Program`: a waypoint cycle or the scenario's script)
       runtime          `RuntimeParams` (rates, phases, staleness limits, recording)
@@ -27,6 +28,7 @@ import numpy as np
 
 from firmware_io.config import DeviceConfig
 from hrc_localizer.errors import InputError
+from hrc_localizer.integrity import IntegrityParams
 from hrc_localizer.methods import EstimatorSpec
 from hrc_localizer.runtime.params import RuntimeParams
 from hrc_localizer.runtime.programs import Program
@@ -55,6 +57,17 @@ def _fields(cls, d: Mapping[str, Any], what: str) -> dict[str, Any]:
     return dict(d)
 
 
+def _nested(cls, d: Mapping[str, Any], what: str):
+    """A (possibly nested) frozen params dataclass from its `dataclasses.asdict` form."""
+    import typing
+    hints = typing.get_type_hints(cls)
+    kwargs = _fields(cls, d, what)
+    for name, value in kwargs.items():
+        if dataclasses.is_dataclass(hints[name]) and isinstance(value, Mapping):
+            kwargs[name] = _nested(hints[name], value, f"{what}.{name}")
+    return cls(**kwargs)
+
+
 def _device_dict(c: DeviceConfig) -> dict[str, Any]:
     return {f.name: (dict(c.anchor_map) if f.name == "anchor_map" else getattr(c, f.name))
             for f in dataclasses.fields(c)}
@@ -79,6 +92,7 @@ class RunSpec:
     estimator: EstimatorSpec
     devices: tuple[DeviceConfig, ...]
     program: Program
+    integrity: IntegrityParams = IntegrityParams()
     monitor: MonitorParams = MonitorParams()
     ssm: SsmParams = SsmParams()
     runtime: RuntimeParams = RuntimeParams()
@@ -111,6 +125,7 @@ class RunSpec:
         return canonical_json({
             "version": self.version, "estimator": dataclasses.asdict(self.estimator),
             "devices": [_device_dict(c) for c in self.devices], "program": _program_dict(self.program),
+            "integrity": dataclasses.asdict(self.integrity),
             "monitor": dataclasses.asdict(self.monitor), "ssm": dataclasses.asdict(self.ssm),
             "runtime": self.runtime.to_dict(), "scenario": self.scenario, "seed": self.seed, "mode": self.mode,
             "duration_s": self.duration_s, "faults": list(self.faults), "overrides_json": self.overrides_json, "command": list(self.command),
@@ -140,6 +155,7 @@ class RunSpec:
                 estimator=EstimatorSpec(**_fields(EstimatorSpec, d["estimator"], "estimator")),
                 devices=tuple(DeviceConfig(**_fields(DeviceConfig, c, "device")) for c in d["devices"]),
                 program=_program(d["program"]),
+                integrity=_nested(IntegrityParams, d["integrity"], "integrity"),
                 monitor=MonitorParams(**_fields(MonitorParams, d["monitor"], "monitor")),
                 ssm=SsmParams(**_fields(SsmParams, d["ssm"], "ssm")),
                 runtime=RuntimeParams(**_fields(RuntimeParams, d["runtime"], "runtime")),

@@ -52,12 +52,13 @@ class LocalizerStage:
     """Parsing, health and localisation. `hand` is the latest `HandObservation` (None before the first tick)."""
 
     def __init__(self, cell, estimator, device_configs: Sequence[DeviceConfig], params, emit: Emit,
-                 record_streams: Sequence[str] = ()) -> None:
+                 record_streams: Sequence[str] = (), integrity=None) -> None:
         from firmware_io.sources import DeviceDecoder
         from hrc_localizer.frontend import Frontend
 
         self.cell = cell
         self.estimator = estimator
+        self.integrity = integrity  # an `IntegrityMonitor` after the estimator (None: the estimate as it is)
         self.configs = {c.name: c for c in device_configs}
         self.decoder = DeviceDecoder(device_configs)
         self.frontend = Frontend(cell)
@@ -90,6 +91,8 @@ class LocalizerStage:
         key = sensor_key(rec)
         if key in self.watchdog.params:
             self.watchdog.observe_record(rec, key)
+        if self.integrity is not None:
+            self.integrity.observe(rec)  # raw values, also those the front end will drop
         self.frontend.feed(rec)
 
     def source_status(self, t_ns: int, st: SensorStatus) -> None:
@@ -116,12 +119,17 @@ class LocalizerStage:
             if self._last_range_ns is None or obs.t_ns > self._last_range_ns:
                 self._last_range_ns = obs.t_ns
         est = self.estimator.step(inputs)
+        report = None
+        if self.integrity is not None:
+            est, report = self.integrity.check(inputs, est)
         self.estimate = est
         self.hand, self._last_finite_p = hand_observation(t_ns, est, {s.sensor: s.state for s in statuses},
                                                           self._last_range_ns, self._last_finite_p,
                                                           self._anchor_centroid)
         age_ns, status = self.hand.age_ns, self.hand.status
         self.emit(T.ESTIMATE, t_ns, t_ns, T.estimate_msg(est, age_ns))
+        if report is not None:
+            self.emit(T.INTEGRITY, t_ns, t_ns, T.integrity_msg(report))
         self.emit(T.STATUS, t_ns, t_ns, {
             "t_ns": t_ns, "hand_status": status, "parse_errors": self.parse_errors,
             "sensors": {s.sensor: {"state": s.state, "detail": s.detail, "age_ms": T.num(s.age_ms)} for s in statuses},

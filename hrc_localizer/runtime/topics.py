@@ -42,6 +42,7 @@ SEPARATION = "/safety/separation"
 SCALE = "/safety/scale"
 TRUTH = "/truth/hand"
 STATUS = "/runtime/status"
+INTEGRITY = "/localizer/integrity"
 SOURCE_STATUS = "/sensors/source_status"
 RAW_PREFIX = "/raw/"
 SCENE = "/viz/scene"
@@ -226,6 +227,13 @@ def truth_msg(t) -> dict:
     return {"t_ns": t.t_ns, "p_m": nums(t.p_m)}
 
 
+def integrity_msg(report) -> dict:
+    """/localizer/integrity of an `integrity.IntegrityReport`: every check's status, statistic and limit."""
+    return {"t_ns": report.t_ns, "status": str(report.status), "reason": report.reason,
+            "checks": {c.name: {"status": str(c.status), "value": num(c.value), "limit": num(c.limit), "unit": c.unit}
+                       for c in report.checks}}
+
+
 def source_status_msg(st) -> dict:
     return {"t_ns": st.t_ns, "sensor": st.sensor, "state": st.state, "detail": st.detail}
 
@@ -333,6 +341,9 @@ SCHEMAS: dict[str, tuple[str, dict]] = {
 SCHEMAS[BARO_BASE] = SCHEMAS[BARO_TAG]
 SCHEMAS[SCENE] = ("foxglove.SceneUpdate", SCENE_SCHEMA)
 SCHEMAS[TF] = ("foxglove.FrameTransform", TF_SCHEMA)
+SCHEMAS[INTEGRITY] = ("hrc.Integrity", _obj("hrc.Integrity", {
+    "t_ns": _I, "status": _S, "reason": _S, "checks": {"type": "object"}}, ("t_ns", "status", "checks"),
+    "the integrity monitor's checks at a localizer tick: per check status, statistic (value), limit, unit"))
 SCHEMAS[SOURCE_STATUS] = ("hrc.SourceStatus", _obj("hrc.SourceStatus", {
     "t_ns": _I, "sensor": _S, "state": _S, "detail": _S}, ("t_ns", "sensor", "state"),
     "a serial source's word about a device (connected / disconnected), as the localizer consumed it"))

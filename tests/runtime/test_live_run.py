@@ -22,17 +22,23 @@ from tests.runtime.conftest import run_cli
 HAND_M = np.array([-2.0, -1.8, 1.2])  # where the simulated tag sits (world frame, m): ~3 m from the robot
 
 
+RANGE_NOISE_SD_M = 0.02  # a real UWB module never repeats a range to the millimetre (the integrity monitor
+PRESSURE_NOISE_SD_PA = 1.5  # flags frozen values), nor an MS5611 its pressure
+
+
 def _feed(tag_fd: int, base_fd: int, anchors: dict, base_height_m: float, stop: threading.Event) -> None:
-    """20 Hz tag frames (ranges to every anchor, tag barometer) and base-barometer frames, as bytes."""
+    """20 Hz tag frames (noisy ranges to every anchor, tag barometer) and base-barometer frames, as bytes."""
     amap = {str(i): a for i, a in enumerate(anchors)}
     tag, base = TagEncoder(anchor_map=amap), BaseEncoder()
-    ranges = {a: float(np.linalg.norm(HAND_M - p)) for a, p in anchors.items()}
+    true_ranges = {a: float(np.linalg.norm(HAND_M - p)) for a, p in anchors.items()}
+    rng = np.random.default_rng(5)
     k = 0
     while not stop.is_set():
         t_us = k * 50_000
-        os.write(tag_fd, tag.encode(t_us, ranges=RangeFrame(0, ranges),
-                                    baro=BaroSample(0, "tag", height_to_pressure_pa(HAND_M[2]), 21.0)))
-        os.write(base_fd, base.encode(t_us, baro=BaroSample(0, "base", height_to_pressure_pa(base_height_m), 21.0)))
+        ranges = {a: r + rng.normal(0.0, RANGE_NOISE_SD_M) for a, r in true_ranges.items()}
+        p_tag, p_base = (height_to_pressure_pa(h) + rng.normal(0.0, PRESSURE_NOISE_SD_PA) for h in (HAND_M[2], base_height_m))
+        os.write(tag_fd, tag.encode(t_us, ranges=RangeFrame(0, ranges), baro=BaroSample(0, "tag", p_tag, 21.0)))
+        os.write(base_fd, base.encode(t_us, baro=BaroSample(0, "base", p_base, 21.0)))
         k += 1
         stop.wait(0.05)
 
