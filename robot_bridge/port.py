@@ -3,8 +3,10 @@
 ``RobotPort`` is the protocol the 1 kHz loop uses: ``read_state() -> JointState`` and ``command(JointCommand)``.
 ``SimulatedPanda`` is a perfect-tracking Panda in simulated time: each command is reached one cycle later,
 time advances by ``cycle_ns`` per command, and like libfranka it refuses a command whose finite-difference
-velocity, acceleration or jerk exceeds the limits (strict mode raises, otherwise the fault is recorded and
-the arm holds).
+velocity, acceleration or jerk exceeds the limits. Strict mode raises at once; otherwise the refusal is a
+reflex, as on the real robot: the arm holds, later commands are ignored, and the next ``read_state`` raises
+``RobotFault`` (libfranka's ``readOnce`` raises its ``ControlException`` the same way), so nothing goes on
+reading a frozen arm as a healthy one.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .errors import RobotBridgeError
+from .errors import RobotBridgeError, RobotFault
 from .panda_model import PandaModel
 from .records import JointCommand, JointState, frozen, read_only
 
@@ -44,26 +46,34 @@ class SimulatedPanda:
         self._lo = np.concatenate((panda.q_min - 1e-9, -self._lim_tol))
         self._hi = np.concatenate((panda.q_max + 1e-9, self._lim_tol))
         self.faults: list[str] = []
+        self.reflex: RobotFault | None = None  # the reflex the arm is in (non-strict mode), None while it follows
 
-    def _fault(self, q: np.ndarray, x: np.ndarray) -> str:
-        """Why a command failed the combined test; x = (dq, ddq, dddq) side by side (21,)."""
+    def _fault(self, q: np.ndarray, x: np.ndarray) -> tuple[str, str]:
+        """(why a command failed the combined test, libfranka's name of that error); x = (dq, ddq, dddq)
+        side by side (21,)."""
         if not np.isfinite(q).all():
-            return "command not a finite (7,) joint position"
+            return "command not a finite (7,) joint position", _POSITION_ERROR
         if not (np.abs(x) <= self._lim_tol).all():
             i = int(np.argmax(np.abs(x) / self._lim))
             name = ("velocity", "acceleration", "jerk")[i // 7]
-            return f"joint {i % 7 + 1} {name} {x[i]:.4g} exceeds {self._lim[i]:.4g} at t_ns={self._t_ns}"
-        return f"joint position outside limits at t_ns={self._t_ns}"
+            return (f"joint {i % 7 + 1} {name} {x[i]:.4g} exceeds {self._lim[i]:.4g} at t_ns={self._t_ns}",
+                    _LIBFRANKA_ERRORS[name])
+        return f"joint position outside limits at t_ns={self._t_ns}", _POSITION_ERROR
 
     def read_state(self) -> JointState:
+        if self.reflex is not None:
+            raise self.reflex
         # the state arrays are frozen (read-only, never written after creation): JointState shares them
         return JointState(self._t_ns, self._q, self._dq, self._ddq)
 
     def command(self, cmd: JointCommand) -> None:
+        if self.reflex is not None:  # in reflex the robot takes no commands (read_state reports it)
+            self._t_ns += self.cycle_ns
+            return
         q = np.asarray(cmd.q_rad, dtype=float)
         fault = None
         if q.shape != (7,):
-            fault = "command not a finite (7,) joint position"
+            fault = "command not a finite (7,) joint position", _POSITION_ERROR
         else:
             dt = self._dt_s
             dq = (q - self._q) / dt
@@ -75,12 +85,19 @@ class SimulatedPanda:
                 fault = self._fault(q, x[7:])
         self._t_ns += self.cycle_ns
         if fault is not None:
-            self.faults.append(fault)
+            why, flag = fault
+            self.faults.append(why)
             if self.strict:
-                raise RobotBridgeError(f"simulated Panda refused the command: {fault}")
+                raise RobotBridgeError(f"simulated Panda refused the command: {why}")
+            self.reflex = RobotFault(f"the simulated Panda refused a command and stopped (reflex): {why}", (flag,))
             self._dq, self._ddq = _ZERO7, _ZERO7  # libfranka-style reflex: hold
             return
         self._q, self._dq, self._ddq = read_only(q), frozen(dq), frozen(ddq)
 
 
 _ZERO7 = frozen(np.zeros(7))
+# libfranka's names (franka::Errors) of the joint motion generator errors the limit test stands for
+_POSITION_ERROR = "joint_motion_generator_position_limits_violation"
+_LIBFRANKA_ERRORS = {"velocity": "joint_motion_generator_velocity_limits_violation",
+                     "acceleration": "joint_motion_generator_velocity_discontinuity",
+                     "jerk": "joint_motion_generator_acceleration_discontinuity"}

@@ -18,6 +18,7 @@ followed by the payload.
     PICKLED  payload: a pickled message dict (plain types); written as `topics.encode` of it
     FLUSH    flush the MCAP writer (then rotate when the part reached max_bytes; log_time = the loop time)
     CLOSE    finish the file and exit 0
+    METADATA payload: JSON {"name", "metadata"}: a metadata record, written now and into every later part
 
 End of input without CLOSE (the runtime process died, e.g. SIGKILL): the data received so far is flushed
 and the file is left unfinished, as a killed in-process writer would leave it: readable up to there
@@ -35,7 +36,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 FRAME = struct.Struct("<BHqqI")
-OPEN, TOPIC, MESSAGE, FLUSH, CLOSE, PACKED, PICKLED = range(7)
+OPEN, TOPIC, MESSAGE, FLUSH, CLOSE, PACKED, PICKLED, METADATA = range(8)
 
 
 def part_path(first: Path, index: int) -> Path:
@@ -77,6 +78,11 @@ class McapParts:
                 sid = self._schemas[schema_name] = self._w.register_schema(schema_name, "jsonschema", schema.encode())
             ch = self._channels[index] = self._w.register_channel(topic, "json", sid)
         return ch
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record in this part now, and in every part opened after it."""
+        self.metadata[name] = data
+        self._w.add_metadata(name, data)
 
     def message(self, index: int, log_time_ns: int, publish_time_ns: int, data: bytes) -> None:
         self._w.add_message(self._channel(index), log_time_ns, data, publish_time_ns)
@@ -126,6 +132,9 @@ def serve(inp: BinaryIO) -> int:
             parts.topics.append((t["topic"], t["schema_name"], t["schema"]))
         elif kind == FLUSH:
             parts.flush(log_time)
+        elif kind == METADATA:
+            m = json.loads(payload)
+            parts.add_metadata(m["name"], m["metadata"])
         elif kind == OPEN:
             o = json.loads(payload)
             parts = McapParts(o["path"], o["metadata"], o["chunk_bytes"], o["max_bytes"])

@@ -27,6 +27,10 @@ class RuntimeParams:
     spin_ns: realtime mode sleeps until this long before a deadline and spins the rest.
     max_bytes: rotate the recording into a new part once a part exceeds this many bytes (0: never).
     chunk_bytes: MCAP chunk size (smaller chunks: cheaper finalisation, spread over the run).
+    record_buffer_bytes: how far the recording may fall behind the loop (bytes queued for the writer process,
+        beyond the pipe's own 64 KiB) before a realtime or live run drops log records (`recording.Recorder`).
+        4 MiB absorbs ~9 s of a stalled writer at the ~0.45 MB/s a run sends it (task1, task3, arm1 with the
+        scene); a simulated run waits for the writer instead.
     uwb_stale_ns / baro_stale_ns / imu_stale_ns: watchdog staleness limits per sensor stream.
     """
 
@@ -39,6 +43,7 @@ class RuntimeParams:
     spin_ns: int = 250_000
     max_bytes: int = 0
     chunk_bytes: int = 256 * 1024
+    record_buffer_bytes: int = 4 * 1024 * 1024
     uwb_stale_ns: int = 150_000_000
     baro_stale_ns: int = 250_000_000
     imu_stale_ns: int = 250_000_000
@@ -50,6 +55,8 @@ class RuntimeParams:
             raise ValueError("RuntimeParams: the localizer period must be a multiple of the monitor period")
         if not 0 <= self.localizer_phase_ns < self.localizer_period_ns or self.localizer_phase_ns % self.monitor_period_ns:
             raise ValueError("RuntimeParams: the localizer phase must be a multiple of the monitor period below the localizer period")
+        if self.record_buffer_bytes <= 0:
+            raise ValueError("RuntimeParams: record_buffer_bytes must be positive")
         if self.scene_period_ns and self.scene_period_ns % self.monitor_period_ns:
             raise ValueError("RuntimeParams: the scene period must be a multiple of the monitor period")
 

@@ -23,6 +23,7 @@ import json
 import os
 import pickle
 import re
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
@@ -46,7 +47,12 @@ def part_paths(first: str | os.PathLike[str]) -> list[Path]:
 
 
 class RecordingError(RuntimeError):
-    """The writer process failed (its message says why)."""
+    """The writer process failed or did not finish (the message says why)."""
+
+
+# The writer's queue beyond the pipe: bounded, drained without waiting in lossy mode.
+DRAIN_PERIOD_NS = 5_000_000    # loop time between two attempts to move queued bytes into the pipe
+CLOSE_TIMEOUT_S = 30.0         # longest wait for the writer to take the rest and finish the file
 
 
 class Recorder:
@@ -54,18 +60,34 @@ class Recorder:
 
     `write(topic, log_time_ns, publish_time_ns, msg)` with msg a dict (JSON-encoded here) or bytes already
     encoded; `tick(t_ns)` flushes (and rotates) when due, call it at tick boundaries; `close()` finishes.
+    `add_metadata(name, record)` adds a metadata record (e.g. once the loop's clock is known).
     `sinks`: extra callables `(topic, log_time_ns, data)` (the live Foxglove view).
 
     The loop thread only buffers: the 1 kHz records packed in binary, dicts pickled (the writer encodes
-    both to JSON), bytes as they are; every `send_bytes` (and at every flush) the buffer goes into
-    the pipe, whose capacity bounds how far the writer can lag (a full pipe blocks the loop: back-pressure,
-    never unbounded memory).
+    both to JSON), bytes as they are, appended as frames to a chunk; every `send_bytes` the chunk joins a
+    queue, which goes into the pipe (non-blocking) as far as the pipe takes it then, and again at most every
+    `DRAIN_PERIOD_NS` of log time while anything is queued. The queue is bounded by `buffer_bytes`:
+
+    * `drop_when_full=True` (realtime and live runs: a deadline is at stake): the loop never waits for the
+      writer. Once the queue holds more than `buffer_bytes`, log records are dropped, counted per topic,
+      until it has drained to half the bound; then a `/runtime/log_gap` message (`topics.log_gap_msg`)
+      says what is missing, and recording resumes. Control frames are never dropped: topic registration
+      (so a topic whose first messages were dropped is still registered before its first kept one),
+      flushes, metadata, gap markers and close. A writer that failed ends the run at the next `tick` (a
+      tick boundary) with its message.
+    * otherwise (simulated runs, `replay --out`): a full queue waits for the writer (back-pressure): there
+      is no deadline to miss, and a recording must not depend on the machine's load.
+
+    Memory: at most `buffer_bytes` + one chunk + the pipe's 64 KiB, plus ~29 bytes per flush (one a
+    second) while a writer is stalled. `dropped` counts every dropped record per topic, `gaps` lists the
+    gap markers written.
     """
 
     send_bytes = 32 * 1024
 
     def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, Mapping[str, str]], *,
                  flush_period_ns: int = 1_000_000_000, max_bytes: int = 0, chunk_bytes: int = 256 * 1024,
+                 buffer_bytes: int = 4 * 1024 * 1024, drop_when_full: bool = False,
                  sinks: tuple[Callable[..., None], ...] = ()) -> None:
         import subprocess
         import sys
@@ -75,17 +97,30 @@ class Recorder:
             old.unlink()
         open(self.first, "wb").close()  # an unwritable path fails here, with the OSError, not in the writer
         self.flush_period_ns = int(flush_period_ns)
+        self.buffer_bytes = int(buffer_bytes)
+        self.drop_when_full = bool(drop_when_full)
         self.sinks = sinks
+        self.dropped: Counter = Counter()
+        self.gaps: list[dict] = []
         self._last_flush_ns: int | None = None
         self._topics: dict[str, int] = {}
         self._buf = bytearray()
+        self._queue: deque[bytearray] = deque()
+        self._queued = 0        # bytes in the queue not yet in the pipe
+        self._head_sent = 0     # bytes of the queue's first chunk already in the pipe
+        self._drained_ns = 0    # log time of the last drain attempt
+        self._gap: dict | None = None  # the gap being dropped: first_ns, last_ns, counts
+        self._broken = False    # the pipe broke (the writer is gone): everything is dropped
+        self._error: str | None = None
         self._closed = False
         self._proc = subprocess.Popen([sys.executable, "-m", "hrc_localizer.runtime.mcap_writer"],
                                       stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        self._fd = self._proc.stdin.fileno()
+        os.set_blocking(self._fd, False)
         opening = {"path": str(self.first), "metadata": {k: dict(v) for k, v in metadata.items()},
                    "chunk_bytes": int(chunk_bytes), "max_bytes": int(max_bytes)}
         self._frame(W.OPEN, 0, 0, 0, json.dumps(opening).encode())  # the writer flushes the metadata at once
-        self._send()
+        self._push()
 
     @property
     def pid(self) -> int:
@@ -96,24 +131,109 @@ class Recorder:
     def parts(self) -> list[Path]:
         return part_paths(self.first)
 
-    # -- writing ------------------------------------------------------------------------------------------
+    # -- the queue to the writer ---------------------------------------------------------------------------
     def _frame(self, kind: int, index: int, log_time_ns: int, publish_time_ns: int, payload: bytes = b"") -> None:
         self._buf += W.FRAME.pack(kind, index, log_time_ns, publish_time_ns, len(payload))
         self._buf += payload
 
-    def _send(self) -> None:
+    def _push(self) -> None:
+        """The current chunk joins the queue, the queue goes into the pipe as far as it takes it; then the
+        bound: drop from now on (lossy) or wait for the writer."""
+        if self._buf:
+            self._queue.append(self._buf)
+            self._queued += len(self._buf)
+            self._buf = bytearray()
+        self._drain()
+        if self._queued > self.buffer_bytes and self._gap is None:
+            if self.drop_when_full:
+                self._gap = {"first_ns": None, "last_ns": None, "counts": Counter()}
+            else:
+                self._wait_for_writer(self.buffer_bytes, None)
+
+    def _drain(self) -> None:
+        """Move queued bytes into the pipe without waiting (a full pipe takes nothing more)."""
+        q = self._queue
         try:
-            self._proc.stdin.write(self._buf)
-            self._proc.stdin.flush()
-        except (BrokenPipeError, OSError):
-            raise RecordingError(self._failure()) from None
-        self._buf.clear()
+            while q:
+                head = q[0]
+                n = os.write(self._fd, memoryview(head)[self._head_sent:])
+                self._head_sent += n
+                self._queued -= n
+                if self._head_sent < len(head):
+                    return
+                q.popleft()
+                self._head_sent = 0
+        except BlockingIOError:
+            return
+        except OSError:  # the writer is gone (broken pipe)
+            if not self.drop_when_full:
+                raise RecordingError(self._failure()) from None
+            self._broken = True
+            q.clear()
+            self._queued = self._head_sent = 0
+
+    def _wait_for_writer(self, limit: int, deadline: float | None) -> bool:
+        """Drain until at most `limit` bytes are queued, waiting for the pipe; False when `deadline`
+        (time.monotonic) passed first."""
+        import select
+        import time
+        poll = select.poll()
+        poll.register(self._fd, select.POLLOUT)
+        while True:
+            self._drain()
+            if self._broken:
+                raise RecordingError(self._failure())
+            if self._queued <= limit:
+                return True
+            wait_ms = None if deadline is None else max(0, int((deadline - time.monotonic()) * 1000))
+            if deadline is not None and wait_ms == 0:
+                return False
+            poll.poll(wait_ms)
 
     def _failure(self) -> str:
-        self._proc.wait()
-        err = self._proc.stderr.read().decode(errors="replace").strip()
-        return f"the MCAP writer process stopped (exit {self._proc.returncode}): {err or 'no message'}"
+        """The writer's own account of its failure (read once: a later call says the same)."""
+        if self._error is None:
+            self._proc.wait()
+            err = self._proc.stderr.read().decode(errors="replace").strip()
+            self._error = f"the MCAP writer process stopped (exit {self._proc.returncode}): {err or 'no message'}"
+        return self._error
 
+    # -- dropping --------------------------------------------------------------------------------------------
+    def _drop(self, topic: str, log_time_ns: int) -> None:
+        g = self._gap
+        if g is None:  # the writer is gone: nothing reaches the file any more
+            self.dropped[topic] += 1
+            return
+        if g["first_ns"] is None:
+            g["first_ns"] = log_time_ns
+        g["last_ns"] = log_time_ns
+        g["counts"][topic] += 1
+        self.dropped[topic] += 1
+        if log_time_ns - self._drained_ns >= DRAIN_PERIOD_NS:
+            self._drained_ns = log_time_ns
+            self._drain()
+            self._resume(log_time_ns)
+
+    def _resume(self, t_ns: int, force: bool = False) -> None:
+        """The writer caught up (half the bound drained), or `force` (closing): write the gap marker, keep
+        what follows."""
+        g = self._gap
+        if g is None or self._broken or (not force and self._queued > self.buffer_bytes // 2):
+            return
+        self._gap = None
+        if g["first_ns"] is None:  # the bound was crossed but nothing had to be dropped
+            return
+        msg = T.log_gap_msg(max(t_ns, g["last_ns"]), g["first_ns"], g["last_ns"], g["counts"], self.buffer_bytes)
+        self.gaps.append(msg)
+        index = self._topics.get(T.LOG_GAP)
+        if index is None:
+            index = self._topic(T.LOG_GAP)
+        data = T.encode(msg)
+        self._frame(W.MESSAGE, index, msg["t_ns"], msg["t_ns"], data)
+        for sink in self.sinks:
+            sink(T.LOG_GAP, msg["t_ns"], data)
+
+    # -- writing ---------------------------------------------------------------------------------------------
     def _topic(self, topic: str) -> int:
         index = self._topics[topic] = len(self._topics)
         name, schema = T.schema_for(topic)
@@ -126,6 +246,13 @@ class Recorder:
         index = self._topics.get(topic)
         if index is None:
             index = self._topic(topic)
+        if self._gap is not None or self._broken:
+            self._drop(topic, log_time_ns)
+            if self.sinks:  # the live view still sees everything
+                payload = T.message_bytes(topic, msg)
+                for sink in self.sinks:
+                    sink(topic, int(log_time_ns), payload)
+            return
         kind = W.MESSAGE
         if isinstance(msg, bytes):
             payload = msg
@@ -143,11 +270,30 @@ class Recorder:
         for sink in self.sinks:
             sink(topic, int(log_time_ns), payload)
         if len(buf) >= self.send_bytes:
-            self._send()
+            self._push()
+        elif self._queue and log_time_ns - self._drained_ns >= DRAIN_PERIOD_NS:
+            self._drained_ns = log_time_ns
+            self._drain()
+
+    def gap_summary(self) -> dict:
+        """For the run summary: gap markers written, log records dropped (per topic and in all)."""
+        return {"gaps": len(self.gaps), "dropped": dict(sorted(self.dropped.items())),
+                "dropped_total": sum(self.dropped.values())}
+
+    def add_metadata(self, name: str, record: Mapping[str, str]) -> None:
+        """A metadata record written now (and into every later part); never dropped."""
+        self._frame(W.METADATA, 0, 0, 0, json.dumps({"name": name, "metadata": dict(record)}).encode())
+        self._push()
 
     def tick(self, t_ns: int) -> bool:
         """At a tick boundary: flush if `flush_period_ns` of loop time passed (the writer rotates the part
-        when it is too big). Returns True when it flushed."""
+        when it is too big). Returns True when it flushed. Raises `RecordingError` once the writer failed."""
+        if self._broken:
+            raise RecordingError(self._failure())
+        if self._queue:
+            self._drained_ns = t_ns
+            self._drain()
+            self._resume(t_ns)
         if self._last_flush_ns is None:
             self._last_flush_ns = t_ns
             return False
@@ -159,17 +305,41 @@ class Recorder:
 
     def flush(self, t_ns: int = 0) -> None:
         self._frame(W.FLUSH, 0, int(t_ns), 0)
-        self._send()
+        self._push()
 
-    def close(self) -> None:
-        """Finish the recording and wait for the writer; raises RecordingError when it failed."""
+    def close(self, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
+        """Finish the recording: wait (at most `timeout_s`) for the writer to take the rest and finish the
+        file. Raises `RecordingError` when it failed, or did not finish in time (it is then stopped and the
+        file left unfinished: readable up to its last flush)."""
+        import subprocess
+        import time
         if self._closed:
             return
         self._closed = True
+        if self._broken:
+            raise RecordingError(self._failure())
+        deadline = time.monotonic() + timeout_s
+        if self._gap is not None:  # still dropping: the recording says so before it ends
+            self._resume(self._gap["last_ns"] or 0, force=True)
         self._frame(W.CLOSE, 0, 0, 0)
-        self._send()
-        self._proc.stdin.close()
-        if self._proc.wait() != 0:
+        self._queue.append(self._buf)
+        self._queued += len(self._buf)
+        self._buf = bytearray()
+        done = self._wait_for_writer(0, deadline)
+        if done:
+            self._proc.stdin.close()
+            try:
+                self._proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                done = False
+        if not done:
+            self._proc.kill()
+            self._proc.wait()
+            self._queue.clear()
+            self._proc.stdin.close()
+            raise RecordingError(f"the MCAP writer did not finish within {timeout_s:g} s ({self._queued} bytes "
+                                 f"still queued): {self.first} is unfinished, readable up to its last flush")
+        if self._proc.returncode != 0:
             raise RecordingError(self._failure())
         self._proc.stderr.close()
 

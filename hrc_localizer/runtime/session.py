@@ -37,7 +37,8 @@ def _recorder(opts: RunOptions, spec: RunSpec, note: Callable[[str], None]):
         note(f"foxglove: serving the recording's topics on ws://{live.host}:{live.port} (localhost only)")
     p = spec.runtime
     recorder = Recorder(opts.out, build_metadata(spec), flush_period_ns=p.flush_period_ns, max_bytes=p.max_bytes,
-                        chunk_bytes=p.chunk_bytes, sinks=sinks)
+                        chunk_bytes=p.chunk_bytes, buffer_bytes=p.record_buffer_bytes,
+                        drop_when_full=spec.mode != "simulated", sinks=sinks)
     return recorder, live
 
 
@@ -57,6 +58,7 @@ def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress):
     from hrc_localizer.runtime import compose
     from hrc_localizer.runtime.localizer_process import LocalizerProcess
     from hrc_localizer.runtime.loop import CellLoop
+    from hrc_localizer.runtime.provenance import CLOCK_RECORD, clock_record
     from hrc_localizer.runtime.scene import SceneBuilder
     from hrc_localizer.runtime.timing import SimulatedPacer, realtime_setup, realtime_teardown
 
@@ -75,6 +77,7 @@ def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress):
         if realtime:  # after every start-up allocation (gc.freeze) and once the helper processes run
             setup = realtime_setup((localizer.pid, recorder.pid))
         clock, pacer = _clock_and_pacer(realtime, params)
+        recorder.add_metadata(CLOCK_RECORD, clock_record(clock, spec.mode))  # what log time 0 is
         robot = compose.build_robot(spec, parts, clock, inputs.joints)
         loop = CellLoop(clock=clock, pacer=pacer, localizer=localizer, monitor=parts.stage, robot=robot,
                         recorder=recorder, params=params, duration_ns=inputs.duration_ns, scene=scene,
@@ -113,7 +116,7 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
         trace_out.append(trace)
     if not summarize_run:
         return {}, recorder.parts
-    extra = {"recording": [str(p) for p in recorder.parts]}
+    extra = {"recording": [str(p) for p in recorder.parts], "recording_gaps": recorder.gap_summary()}
     if setup is not None:
         extra["realtime_setup"] = setup
     summary = run_summary(spec, trace, parts, robot, extra)

@@ -17,7 +17,9 @@ Contract topics (fields in INTERFACES.md; extra fields are additions, never rena
 
 Runtime topics: `/runtime/status` (sensor health from the watchdog, hand status given to the monitor, parse
 errors, missed deadlines), `/sensors/source_status` (a serial source's connect/disconnect word about a
-device, as consumed: an input of the pipeline, like the bytes), `/raw/<port>` (every chunk of device bytes as read: t_ns, port, seq, data_b64).
+device, as consumed: an input of the pipeline, like the bytes), `/raw/<port>` (every chunk of device bytes as
+read: t_ns, port, seq, data_b64), `/runtime/log_gap` (log records the recorder dropped while its writer was
+behind: when, and how many of each topic; see `recording.Recorder`).
 Display topics (Foxglove): `/viz/scene` (`foxglove.SceneUpdate`), `/viz/tf` (`foxglove.FrameTransform`).
 """
 from __future__ import annotations
@@ -45,6 +47,7 @@ STATUS = "/runtime/status"
 INTEGRITY = "/localizer/integrity"
 SOURCE_STATUS = "/sensors/source_status"
 RAW_PREFIX = "/raw/"
+LOG_GAP = "/runtime/log_gap"
 SCENE = "/viz/scene"
 TF = "/viz/tf"
 
@@ -223,6 +226,15 @@ def packed_json(topic: str, payload: bytes) -> bytes:
     raise KeyError(f"no packed form for topic {topic!r}")
 
 
+def log_gap_msg(t_ns: int, first_ns: int, last_ns: int, dropped: Mapping[str, int], buffer_bytes: int) -> dict:
+    """`/runtime/log_gap`: at t_ns the recorder resumed after dropping the log records logged from first_ns
+    to last_ns (loop time, ns; both included), `dropped` of each topic; buffer_bytes is the bound that
+    filled up."""
+    return {"t_ns": int(t_ns), "first_dropped_ns": int(first_ns), "last_dropped_ns": int(last_ns),
+            "dropped": {k: int(v) for k, v in sorted(dropped.items())}, "dropped_total": int(sum(dropped.values())),
+            "buffer_bytes": int(buffer_bytes)}
+
+
 def truth_msg(t) -> dict:
     return {"t_ns": t.t_ns, "p_m": nums(t.p_m)}
 
@@ -337,6 +349,12 @@ SCHEMAS: dict[str, tuple[str, dict]] = {
         "t_ns": _I, "sensors": {"type": "object"}, "hand_status": _S, "parse_errors": _I,
         "deadline_misses": {"type": "object"}, "late_ticks": {"type": "object"}},
         ("t_ns", "sensors", "hand_status"), "health: watchdog states, hand status given to the monitor, misses")),
+    LOG_GAP: ("hrc.LogGap", _obj("hrc.LogGap", {
+        "t_ns": _I, "first_dropped_ns": _I, "last_dropped_ns": _I,
+        "dropped": {"type": "object", "additionalProperties": _I}, "dropped_total": _I, "buffer_bytes": _I},
+        ("t_ns", "first_dropped_ns", "last_dropped_ns", "dropped", "dropped_total"),
+        "log records missing from the recording: dropped (per topic) between first and last_dropped_ns "
+        "(loop time) while the writer was behind; written at t_ns, when the recorder caught up")),
 }
 SCHEMAS[BARO_BASE] = SCHEMAS[BARO_TAG]
 SCHEMAS[SCENE] = ("foxglove.SceneUpdate", SCENE_SCHEMA)
