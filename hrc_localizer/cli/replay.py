@@ -13,9 +13,15 @@ HELP = "re-run an MCAP recording through the pipeline (--check: outputs must mat
 DESCRIPTION = HELP + """
 
 --check exits 1 when any output differs from the recorded one (exactly for deterministic stages, within a
-stated tolerance for learned models) and works on a recording cut short by a crash (read up to its last
-flush). --at T prints the inputs and their ages, the estimate and covariance, the separation, S_p and the
-speed scale with its reason at loop time T (seconds), and writes a PNG plot around T.
+stated tolerance for learned models) or the recording is damaged (a CRC mismatch: compared up to the
+damage), and works on a recording cut short by a crash (read up to its last flush). A recording gap (log
+records the recorder dropped while its writer was behind, /runtime/log_gap) is reported with what was
+dropped; the check covers everything before the first gap and says how much after it was not checked
+(exit 0 when what was compared matched). Progress goes to stderr every 10 s of log time.
+--at T prints the inputs and their ages, the estimate and covariance, the separation, S_p and the
+speed scale with its reason at loop time T (seconds), and writes a PNG plot around T; a T outside the
+recording is an error, a T inside a recording gap says that the data there was not recorded.
+--out may not name the recording itself.
 """
 
 
@@ -44,7 +50,7 @@ def run(args) -> int:
     if args.check or args.out or args.at is None:
         from hrc_localizer.runtime.replay import replay
         try:
-            res = replay(path, args.out)
+            res = replay(path, args.out, note=note)
         except ValueError as exc:
             raise InputError(str(exc), file=path) from None
         print(res.report())

@@ -4,6 +4,11 @@ Everything comes from the recording as it was logged (nothing is re-computed): t
 consumed by T and their ages, the estimate and covariance, the watchdog states, the separation, S_p and
 the speed scale with its reason. The plot around T (matplotlib, imported lazily) shows distance vs S_p,
 the scale, the estimate's error against truth (simulation) and the input age.
+
+A T outside the recording (before its first or after its last log time, or after the point where a damaged
+recording became unreadable) is a `ValueError` naming the span that was read. A T inside a recording gap
+(`/runtime/log_gap`) says so first: the data there was not recorded, and what follows is the last state
+recorded before T.
 """
 from __future__ import annotations
 
@@ -15,7 +20,7 @@ import numpy as np
 from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.recording import read_messages
 
-_SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU}
+_SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU, T.LOG_GAP}
 
 
 def load_series(path, topics=_SERIES):
@@ -44,7 +49,15 @@ def report_at(path, t_s: float) -> tuple[str, dict]:
     """A text report of the system state at loop time t_s (seconds) and the loaded series."""
     info, s = load_series(path)
     t = int(round(t_s * 1e9))
+    _check_inside(info, t_s, t)
     lines = [f"{path} at t = {t_s:.3f} s" + (" (recording truncated: read up to the last flush)" if info.truncated else "")]
+    if info.corrupt:
+        lines.append(f"recording DAMAGED, read only up to the damage: {info.corrupt}")
+    for _lt, g in s[T.LOG_GAP]:
+        if g["first_dropped_ns"] <= t <= g["last_dropped_ns"]:
+            lines.append(f"NOT RECORDED: t = {t_s:.3f} s is inside a recording gap ({g['first_dropped_ns'] / 1e9:.3f} "
+                         f"to {g['last_dropped_ns'] / 1e9:.3f} s: {g['dropped_total']} log records dropped while the "
+                         "writer was behind); below is the last state recorded before it")
     lines.append("inputs consumed by then (value, age at T):")
     for tp in (T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU):
         last = _latest(s[tp], t)
@@ -89,6 +102,16 @@ def report_at(path, t_s: float) -> tuple[str, dict]:
     if sc:
         lines.append(f"speed scale: {sc[1]['scale']:.3f}, reason {sc[1]['reason']}")
     return "\n".join(lines), s
+
+
+def _check_inside(info, t_s: float, t_ns: int) -> None:
+    """A T the recording cannot speak about is an error, not a report of stale values."""
+    if info.first_log_time_ns is None:
+        raise ValueError("the recording has no messages (metadata only): nothing to show at any time")
+    if not info.first_log_time_ns <= t_ns <= info.last_log_time_ns:
+        where = "before the recording starts" if t_ns < info.first_log_time_ns else "after the last data read"
+        why = " (the rest is damaged)" if info.corrupt and t_ns > info.last_log_time_ns else ""
+        raise ValueError(f"t = {t_s:g} s is {where}{why}: the recording holds {info.span()}")
 
 
 def _arr(series, *keys):
@@ -138,6 +161,10 @@ def plot(series, png, t_lo: float | None = None, t_hi: float | None = None, mark
     ax[2].set_xlabel("loop time (s)")
     if t_lo is not None:
         ax[2].set_xlim(t_lo, t_hi)
+    for i, (_lt, g) in enumerate(series.get(T.LOG_GAP, ())):
+        for a in ax:  # what the recorder dropped: no data, not a flat line
+            a.axvspan(g["first_dropped_ns"] / 1e9, g["last_dropped_ns"] / 1e9, color="0.85",
+                      label="not recorded" if (a is ax[0] and i == 0) else None)
     if mark is not None:
         for a in ax:
             a.axvline(mark, color="r", lw=0.8)

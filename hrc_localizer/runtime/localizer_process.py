@@ -196,7 +196,7 @@ class LocalizerProcess:
                                        str(theirs.fileno())], pass_fds=(theirs.fileno(),))
         theirs.close()
         self._conn = Connection(mine.detach())
-        self._conn.send((spec.to_metadata(), devices))
+        self._post((spec.to_metadata(), devices))
         self._schedule = schedule
         self._sent: deque[list] = deque()    # [j, t_ns, (misses, late) once requested]: results not yet taken
         self._next_ahead = 0                 # simulated mode: the next tick index not yet sent
@@ -228,10 +228,19 @@ class LocalizerProcess:
 
     def start(self, origin_ns: int = 0) -> None:
         """The loop starts now: loop time 0 is CLOCK_MONOTONIC `origin_ns` (live devices open on it)."""
-        self._conn.send(("start", int(origin_ns)))
+        self._post(("start", int(origin_ns)))
+
+    def _post(self, message) -> None:
+        """Send to the child; a child that is gone (killed, crashed) is an internal failure, not bad input."""
+        try:
+            self._conn.send(message)
+        except OSError as exc:  # BrokenPipeError, ConnectionResetError: the child's end is closed
+            self._wait(1.0)
+            raise LocalizerError(f"the localizer process is gone (exit code {self._proc.returncode}; sending to "
+                                 f"it: {type(exc).__name__}): an internal failure of the run") from None
 
     def _send(self, j: int, now: int) -> None:
-        self._conn.send(("tick", j, now))
+        self._post(("tick", j, now))
         self._sent.append([j, now, None])
 
     def _send_ahead(self, j: int) -> None:

@@ -1,20 +1,22 @@
-"""MCAP recording of a cell run: the writer (`Recorder`) and a crash-tolerant reader (`read_recording`).
+"""MCAP recording of a cell run: the writer (`Recorder`) and a crash-tolerant reader (`iter_recording`).
 
 Writer. One channel per topic (JSON + JSON Schema, see `topics`), registered on first use. Messages are
 written in the order the pipeline consumed them (ARCHITECTURE.md: log where data is consumed), with
 `log_time` = consumption time on the loop clock and `publish_time` = the source's own time (rosbag2
 convention). Metadata records: `cell` (key `toml`: the cell file text the run used), `run_spec` (keys
 `version`, `json`: everything replay needs to rebuild the run, `spec.RunSpec`), `build` (package version,
-model sha256s, source sha256).
+model sha256s, source sha256), `session` and `clock` (`provenance`).
 The MCAP writing itself runs in a child process (`mcap_writer`), fed in order through a pipe, so the loop
-thread only encodes. It uses LZ4 chunks of `chunk_bytes` and `flush()` (mcap >= 1.5) at least every
+thread only encodes; in realtime and live runs it never waits for the writer (`Recorder`: a bounded queue,
+log records dropped and a gap marker written when the writer falls too far behind). It uses LZ4 chunks of `chunk_bytes` and `flush()` (mcap >= 1.5) at least every
 `flush_period_ns` of loop time: a run killed with SIGKILL leaves a file readable up to its last flush
 (the writer sees its input end and keeps what arrived).
 With `max_bytes` the recording rotates at a flush into parts `RUN.mcap`, `RUN-001.mcap`, ... each a
 complete MCAP with its own metadata (plus `part`: index and first log time).
 
-Reader. `iter_recording(path)` walks the records linearly (mcap's `StreamReader`, no index needed), in
-file order, across rotated parts; a truncated tail ends the iteration and sets `truncated`. Plain
+Reader. `iter_recording(path)` walks the records linearly (mcap's `StreamReader`, no index needed, CRCs
+checked), in file order, across rotated parts; a truncated tail ends the iteration and sets `truncated`,
+damaged data ends it and sets `corrupt` (where, what was read, what was lost). Plain
 `mcap.reader.make_reader` also reads finished files; nothing here is needed to read a recording.
 """
 from __future__ import annotations
@@ -22,7 +24,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
-import re
+import signal
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,8 +33,6 @@ from typing import Any, Callable, Iterator, Mapping
 from hrc_localizer.runtime import mcap_writer as W
 from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.mcap_writer import part_path
-
-PART_RE = re.compile(r"-(\d{3})$")
 
 
 def part_paths(first: str | os.PathLike[str]) -> list[Path]:
@@ -70,8 +70,8 @@ class Recorder:
 
     * `drop_when_full=True` (realtime and live runs: a deadline is at stake): the loop never waits for the
       writer. Once the queue holds more than `buffer_bytes`, log records are dropped, counted per topic,
-      until it has drained to half the bound; then a `/runtime/log_gap` message (`topics.log_gap_msg`)
-      says what is missing, and recording resumes. Control frames are never dropped: topic registration
+      until, at a `tick` (a tick boundary), it has drained to half the bound; then a `/runtime/log_gap`
+      message (`topics.log_gap_msg`) says what is missing, and recording resumes. Control frames are never dropped: topic registration
       (so a topic whose first messages were dropped is still registered before its first kept one),
       flushes, metadata, gap markers and close. A writer that failed ends the run at the next `tick` (a
       tick boundary) with its message.
@@ -156,7 +156,7 @@ class Recorder:
         try:
             while q:
                 head = q[0]
-                n = os.write(self._fd, memoryview(head)[self._head_sent:])
+                n = self._pipe_write(memoryview(head)[self._head_sent:])
                 self._head_sent += n
                 self._queued -= n
                 if self._head_sent < len(head):
@@ -171,6 +171,10 @@ class Recorder:
             self._broken = True
             q.clear()
             self._queued = self._head_sent = 0
+
+    def _pipe_write(self, data: memoryview) -> int:
+        """Write what the pipe takes now (non-blocking fd); BlockingIOError when it takes nothing."""
+        return os.write(self._fd, data)
 
     def _wait_for_writer(self, limit: int, deadline: float | None) -> bool:
         """Drain until at most `limit` bytes are queued, waiting for the pipe; False when `deadline`
@@ -193,9 +197,10 @@ class Recorder:
     def _failure(self) -> str:
         """The writer's own account of its failure (read once: a later call says the same)."""
         if self._error is None:
-            self._proc.wait()
+            rc = self._proc.wait()
             err = self._proc.stderr.read().decode(errors="replace").strip()
-            self._error = f"the MCAP writer process stopped (exit {self._proc.returncode}): {err or 'no message'}"
+            how = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exit {rc}"
+            self._error = f"the MCAP writer process stopped ({how}): {err or 'no message'}"
         return self._error
 
     # -- dropping --------------------------------------------------------------------------------------------
@@ -212,7 +217,6 @@ class Recorder:
         if log_time_ns - self._drained_ns >= DRAIN_PERIOD_NS:
             self._drained_ns = log_time_ns
             self._drain()
-            self._resume(log_time_ns)
 
     def _resume(self, t_ns: int, force: bool = False) -> None:
         """The writer caught up (half the bound drained), or `force` (closing): write the gap marker, keep
@@ -293,6 +297,7 @@ class Recorder:
         if self._queue:
             self._drained_ns = t_ns
             self._drain()
+        if self._gap is not None:
             self._resume(t_ns)
         if self._last_flush_ns is None:
             self._last_flush_ns = t_ns
@@ -314,6 +319,8 @@ class Recorder:
         import subprocess
         import time
         if self._closed:
+            if self._error is not None:  # closing again says the same as the first time
+                raise RecordingError(self._error)
             return
         self._closed = True
         if self._broken:
@@ -337,8 +344,9 @@ class Recorder:
             self._proc.wait()
             self._queue.clear()
             self._proc.stdin.close()
-            raise RecordingError(f"the MCAP writer did not finish within {timeout_s:g} s ({self._queued} bytes "
-                                 f"still queued): {self.first} is unfinished, readable up to its last flush")
+            self._error = (f"the MCAP writer did not finish within {timeout_s:g} s ({self._queued} bytes still "
+                           f"queued): {self.first} is unfinished, readable up to its last flush")
+            raise RecordingError(self._error)
         if self._proc.returncode != 0:
             raise RecordingError(self._failure())
         self._proc.stderr.close()
@@ -355,13 +363,20 @@ class Recorder:
 @dataclass
 class RecordingInfo:
     """What a linear read found: metadata (of the first part), parts read, whether it ended early, and the
-    log time of the last message it read (ns)."""
+    span of log times read (over every message, whatever the topic filter).
+
+    truncated: the file ends before its footer (a killed run): everything up to the last flush was read.
+    corrupt: why reading stopped at damaged data (a chunk failing its CRC, an undecodable record), where,
+    and what was lost; "" when nothing was damaged. Data after damage is never used.
+    """
 
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     parts: list[Path] = field(default_factory=list)
     truncated: bool = False
     truncation_detail: str = ""
+    corrupt: str = ""
     messages: int = 0
+    first_log_time_ns: int | None = None
     last_log_time_ns: int | None = None
 
     def cell_toml(self) -> str:
@@ -375,37 +390,67 @@ class RecordingInfo:
         from hrc_localizer.runtime.spec import RunSpec
         return RunSpec.from_metadata(self.metadata, source=str(self.parts[0]) if self.parts else "<recording>")
 
+    def span(self) -> str:
+        """The log times read, as text."""
+        if self.first_log_time_ns is None:
+            return "no messages"
+        return f"log time {self.first_log_time_ns / 1e9:.3f} to {self.last_log_time_ns / 1e9:.3f} s"
+
 
 def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = None,
-                   topics: set[str] | None = None, validate_crcs: bool = False) -> Iterator[tuple[str, int, int, bytes]]:
+                   topics: set[str] | None = None, validate_crcs: bool = True) -> Iterator[tuple[str, int, int, bytes]]:
     """(topic, log_time_ns, publish_time_ns, data) of every message, in file order, across parts.
-    `info` (optional) is filled with metadata, parts and truncation. Stops quietly at a truncated tail
-    (with `validate_crcs`, also at the first chunk whose CRC fails; `recording_loss` says what was lost)."""
+    `info` (optional) is filled with metadata, parts, truncation, corruption and the span read.
+
+    CRCs are checked (chunks and the data section; `validate_crcs=False` skips that). A truncated tail (end of file before the footer) ends
+    the iteration quietly; damaged data ends it too and is described in `info.corrupt` (callers decide
+    whether a partial read is usable). A file that is empty or not MCAP at all is an `InputError`."""
+    from mcap.exceptions import EndOfFile
     from mcap.records import Channel, Message, Metadata
     from mcap.stream_reader import StreamReader
+    from hrc_localizer.errors import InputError
 
     info = info if info is not None else RecordingInfo()
-    for k, part in enumerate(part_paths(path)):
+    parts = part_paths(path)
+    for k, part in enumerate(parts):
         info.parts.append(part)
         channels: dict[int, str] = {}
+        size = part.stat().st_size
+        if size == 0:
+            raise InputError("empty file (0 bytes): not an MCAP recording", file=part)
         with open(part, "rb") as f:
-            reader = StreamReader(f, validate_crcs=validate_crcs)
-            it = reader.records
+            it = StreamReader(f, validate_crcs=validate_crcs).records
+            started = False  # the magic and a first record were read
             while True:
                 try:
                     rec = next(it)
                 except StopIteration:
                     break
-                except Exception as exc:  # noqa: BLE001 - any decoding failure of the tail is a truncation
-                    info.truncated = True
-                    info.truncation_detail = f"{part.name}: {type(exc).__name__}: {exc}"[:200]
-                    break
+                except Exception as exc:  # noqa: BLE001 - sorted below: no MCAP, a truncated tail, damage
+                    if not started and k == 0:  # (a later part cut at its start is a truncation)
+                        what = "nothing after its start" if isinstance(exc, EndOfFile) else "no readable MCAP start"
+                        raise InputError(f"not an MCAP recording ({what} in its {size} bytes)", file=part) from None
+                    if isinstance(exc, EndOfFile):
+                        info.truncated = True
+                        info.truncation_detail = f"{part.name}: ends at byte {f.tell()} before its footer (unfinished)"
+                        break
+                    later = f" and {len(parts) - k - 1} later part(s)" if k + 1 < len(parts) else ""
+                    info.corrupt = (f"{part.name}: {type(exc).__name__}: {' '.join(str(exc).split())[:160]} "
+                                    f"(reading stopped near byte {f.tell()} of {size}; read {info.span()}; "
+                                    f"lost the rest of this part{later})")
+                    return
+                started = True
                 if isinstance(rec, Message):
-                    info.last_log_time_ns = rec.log_time
                     topic = channels.get(rec.channel_id)
-                    if topic is not None and (topics is None or topic in topics):
+                    if topic is None:
+                        continue
+                    t = rec.log_time
+                    if info.first_log_time_ns is None:
+                        info.first_log_time_ns = t
+                    info.last_log_time_ns = t if info.last_log_time_ns is None else max(info.last_log_time_ns, t)
+                    if topics is None or topic in topics:
                         info.messages += 1
-                        yield topic, rec.log_time, rec.publish_time, rec.data
+                        yield topic, t, rec.publish_time, rec.data
                 elif isinstance(rec, Channel):
                     channels[rec.id] = rec.topic
                 elif isinstance(rec, Metadata) and k == 0:
@@ -414,7 +459,7 @@ def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = No
             return
 
 
-def read_messages(path: str | os.PathLike[str], topics: set[str] | None = None, validate_crcs: bool = False,
+def read_messages(path: str | os.PathLike[str], topics: set[str] | None = None, validate_crcs: bool = True,
                   info: RecordingInfo | None = None) -> tuple[RecordingInfo, list[tuple[str, int, int, dict]]]:
     """All (topic, log_time, publish_time, decoded JSON) messages in file order plus the `RecordingInfo`."""
     info = info if info is not None else RecordingInfo()
@@ -424,8 +469,9 @@ def read_messages(path: str | os.PathLike[str], topics: set[str] | None = None, 
 
 def recording_loss(info: RecordingInfo) -> str | None:
     """One line on what a read that filled `info` did not reach (None: it read everything): how far it got,
-    how long the recording is when its summary says so (a truncated file has none), and why it stopped."""
-    if not info.truncated:
+    how long the recording is when its summary says so (a truncated file has none), and why it stopped
+    (the truncation, or the damage)."""
+    if not (info.truncated or info.corrupt):
         return None
     from mcap.reader import make_reader
     read_s = 0.0 if info.last_log_time_ns is None else info.last_log_time_ns * 1e-9
@@ -436,14 +482,17 @@ def recording_loss(info: RecordingInfo) -> str | None:
         total = f" of {end_s:.3f} s in {info.parts[-1].name}"
     except Exception:  # noqa: BLE001 - no readable summary (a truncated file has none): length unknown
         pass
-    return f"read up to log time {read_s:.3f} s{total}; the rest is lost ({info.truncation_detail.rstrip(': ')})"
+    why = info.corrupt or info.truncation_detail.rstrip(": ")
+    return f"read up to log time {read_s:.3f} s{total}; the rest is lost ({why})"
 
 
 def read_recording_as_log(path: str | os.PathLike[str], cell, info: RecordingInfo | None = None,
-                          validate_crcs: bool = False):
+                          validate_crcs: bool = True):
     """A recording as a `SensorLog` for `locate`/`evaluate`: the parsed sensor records exactly as the
     runtime consumed them (`/sensors/*`, receive times) and `/truth/hand` when present. `info`, when given,
-    is filled (truncation: `recording_loss`)."""
+    is filled: a truncated or damaged recording is read up to its last flush or its damage, and
+    `recording_loss(info)` says what was lost (the caller reports it); a recording gap
+    (`/runtime/log_gap`) is a stretch without data, as an outage would be."""
     from firmware_io.records import BaroSample, ImuSample, RangeFrame, TruthSample
     from hrc_localizer.errors import InputError
     from hrc_localizer.sensor_log import SensorLog
@@ -451,10 +500,10 @@ def read_recording_as_log(path: str | os.PathLike[str], cell, info: RecordingInf
     wanted = set(T.SENSOR_TOPICS) | {T.TRUTH}
     try:
         info, msgs = read_messages(path, wanted, validate_crcs, info)
+    except InputError:
+        raise
     except (OSError, ValueError) as exc:
         raise InputError(f"cannot read MCAP recording: {exc}", file=path) from None
-    except Exception as exc:  # noqa: BLE001 - a file that is not MCAP at all
-        raise InputError(f"not an MCAP recording ({type(exc).__name__}: {exc})", file=path) from None
     records = []
     for topic, _lt, _pt, m in msgs:
         records.append(TruthSample(int(m["t_ns"]), tuple(m["p_m"])) if topic == T.TRUTH else T.record_from_msg(topic, m))

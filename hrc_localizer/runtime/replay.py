@@ -17,6 +17,20 @@ Deterministic estimators are compared exactly (the JSON values, i.e. bit-identic
 (ONNX Runtime: not bit-exact across builds) within the spec's `estimator.tolerance_m` on every number of
 the estimate and everything downstream. `/runtime/status` is compared without its timing fields (deadline
 misses, late ticks), which depend on the machine, not on the data.
+
+What a check covers:
+
+* a recording gap (`/runtime/log_gap`: the recorder dropped log records while its writer was behind): the
+  check compares everything before the first gap and stops there, since the inputs inside it are missing
+  and the pipeline's state after it cannot be rebuilt. The rest is read, not compared; the report gives
+  every gap (when, what was dropped) and how much was not checked. A gap alone does not fail the check:
+  the recording says exactly what it lacks, and what could be compared matched;
+* a truncated recording (a killed run): compared up to its last flush;
+* a damaged one (a CRC mismatch, an undecodable record or message): compared up to the damage, and the
+  check FAILS: the recording is not what was written;
+* a recording without messages is an `InputError` (there is nothing to check).
+
+`--out` may not name the recording itself or one of its parts (the writer would destroy it).
 """
 from __future__ import annotations
 
@@ -31,6 +45,7 @@ from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.recording import RecordingInfo, iter_recording
 
 TIMING_FIELDS = ("deadline_misses", "late_ticks")
+PROGRESS_EVERY_NS = 10_000_000_000  # log time between two progress notes
 COMPARED = {T.ESTIMATE, T.INTEGRITY, T.STATUS, T.SEPARATION, T.SCALE, T.JOINT_STATE, *T.SENSOR_TOPICS}
 
 
@@ -48,10 +63,14 @@ class ReplayResult:
     ticks: Counter = field(default_factory=Counter)
     code_changed: bool = False
     exact: Counter = field(default_factory=Counter)       # bit-identical messages (also under a tolerance)
+    gaps: list[dict] = field(default_factory=list)        # the recording's /runtime/log_gap markers
+    unchecked: Counter = field(default_factory=Counter)   # messages after the first gap: read, not compared
+    damaged: str = ""                                     # why reading stopped at damaged data ("" if not)
 
     @property
     def ok(self) -> bool:
-        return not (sum(self.mismatched.values()) or sum(self.missing.values()) or sum(self.extra.values()))
+        return not (self.damaged or sum(self.mismatched.values()) or sum(self.missing.values())
+                    or sum(self.extra.values()))
 
     def report(self) -> str:
         n = sum(self.compared.values())
@@ -60,6 +79,18 @@ class ReplayResult:
                  f"compared {n} messages on {len(self.compared)} topics {how}"]
         if self.info is not None and self.info.truncated:
             lines.append(f"recording truncated (read up to the last flush): {self.info.truncation_detail}")
+        if self.damaged:
+            lines.append(f"recording DAMAGED: {self.damaged}")
+        for g in self.gaps:
+            lines.append(f"recording gap: log records from {g['first_dropped_ns'] / 1e9:.3f} s to "
+                         f"{g['last_dropped_ns'] / 1e9:.3f} s were not recorded ({g['dropped_total']} dropped: "
+                         + ", ".join(f"{tp} {k}" for tp, k in g["dropped"].items()) + ")")
+        if self.gaps:
+            end = self.info.last_log_time_ns if self.info is not None and self.info.last_log_time_ns is not None else 0
+            start = self.gaps[0]["first_dropped_ns"]
+            lines.append(f"checked up to the first gap ({start / 1e9:.3f} s); the {max(end - start, 0) / 1e9:.3f} s "
+                         f"after it ({sum(self.unchecked.values())} messages) were not checked: the inputs inside "
+                         "the gap are missing, so the pipeline's state after it cannot be rebuilt")
         if self.code_changed:
             lines.append("note: the source code differs from the build that made this recording (build.source_sha256): "
                          "differences can come from code changes, not only from non-reproducibility")
@@ -71,7 +102,10 @@ class ReplayResult:
         for tp, k in sorted(self.extra.items()):
             lines.append(f"  {tp}: {k} replayed messages are not in the recording")
         lines += ["  first differences:"] + [f"    {e}" for e in self.examples[:8]] if self.examples else []
-        lines.append("replay check: " + ("PASS" if self.ok else "FAIL"))
+        verdict = "PASS" if self.ok else "FAIL"
+        if self.ok and self.gaps:
+            verdict += f" up to the first recording gap at {self.gaps[0]['first_dropped_ns'] / 1e9:.3f} s"
+        lines.append("replay check: " + verdict)
         return "\n".join(lines)
 
 
@@ -105,19 +139,38 @@ def _diff(a, b, path="") -> str:
     return f"{path}: recorded {a!r} replayed {b!r}"
 
 
+def _refuse_overwriting(path, out) -> None:
+    """`out` must not be the recording (or a part of it) nor a file whose rotated parts the writer would
+    delete that are parts of it."""
+    from hrc_localizer.errors import InputError
+    from hrc_localizer.runtime.recording import part_paths
+
+    def ids(paths):
+        return {(st.st_dev, st.st_ino) for st in (q.stat() for q in paths if q.exists())}
+    if ids(part_paths(path)) & ids(part_paths(out)):
+        raise InputError(f"--out would overwrite the recording being replayed ({path}); choose another file",
+                         file=out)
+
+
 def replay(path, out: str | None = None, note=None) -> ReplayResult:
-    """Re-run the recording at `path` (first part); optionally write the replayed run to `out`."""
+    """Re-run the recording at `path` (first part); optionally write the replayed run to `out`.
+    `note(text)` receives progress (every `PROGRESS_EVERY_NS` of log time)."""
     from robot_bridge.records import JointState
+    from hrc_localizer.errors import InputError
     from hrc_localizer.runtime import compose
     from hrc_localizer.runtime.recording import Recorder
     from hrc_localizer.runtime.provenance import source_sha256
     from hrc_localizer.runtime.spec import RunSpec
 
+    if out is not None:
+        _refuse_overwriting(path, out)
     info = RecordingInfo()
     msgs = iter_recording(path, info)
     first = next(msgs, None)  # reading the first message also reads the metadata before it
     res = ReplayResult(info=info)
     spec = RunSpec.from_metadata(info.metadata, source=str(path))
+    if first is None and not info.corrupt:
+        raise InputError("the recording has no messages (metadata only): nothing to replay", file=path)
     recorded_src = info.metadata.get("build", {}).get("source_sha256")
     res.code_changed = bool(recorded_src) and recorded_src != source_sha256()
     res.tolerance = spec.estimator.tolerance_m
@@ -158,8 +211,25 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
             yield first
         yield from msgs
 
+    checking, next_note = True, PROGRESS_EVERY_NS
     for topic, log_time, publish_time, data in messages():
-        m = json.loads(data)
+        if note is not None and log_time >= next_note:
+            next_note += PROGRESS_EVERY_NS
+            note(f"replay: {log_time / 1e9:.0f} s of {spec.duration_s:.0f} s")
+        try:
+            m = json.loads(data)
+        except ValueError as exc:  # bytes that passed the CRCs but are no JSON message
+            res.damaged = f"message on {topic} at log time {log_time / 1e9:.3f} s is not JSON ({exc})"
+            break
+        if topic == T.LOG_GAP:
+            res.gaps.append(m)
+            if checking:  # what was produced for inputs just before the gap has no recorded twin
+                checking = False
+                produced.clear()
+            continue
+        if not checking:
+            res.unchecked[topic] += 1
+            continue
         if topic.startswith(T.RAW_PREFIX):
             localizer.capture(log_time, T.raw_from_msg(m))
         elif topic == T.SOURCE_STATUS:
@@ -189,8 +259,9 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
             writer.tick(log_time)
     if writer is not None:
         writer.close()
+    res.damaged = res.damaged or info.corrupt
     for topic, q in produced.items():
-        # a truncated recording may end inside a tick: what that tick produced has no recorded twin
-        if q and not (info.truncated and len(q) <= 2):
+        # a truncated or damaged recording may end inside a tick: what that tick produced has no recorded twin
+        if q and not ((info.truncated or res.damaged) and len(q) <= 2):
             res.extra[topic] += len(q)
     return res
