@@ -58,7 +58,8 @@ class McapParts:
     def _open(self, first_log_time: int | None) -> None:
         from mcap.writer import CompressionType, Writer
         self._f = open(part_path(self.first, self.parts), "wb")
-        self._w = Writer(self._f, chunk_size=self.chunk_bytes, compression=CompressionType.LZ4)
+        # chunk CRCs (the default) and the data section's CRC: a damaged index between chunks is found too
+        self._w = Writer(self._f, chunk_size=self.chunk_bytes, compression=CompressionType.LZ4, enable_data_crcs=True)
         self._w.start(profile="", library="hrc-localizer runtime")
         for name, data in self.metadata.items():
             self._w.add_metadata(name, data)

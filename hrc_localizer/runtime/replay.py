@@ -152,9 +152,9 @@ def _refuse_overwriting(path, out) -> None:
                          file=out)
 
 
-def replay(path, out: str | None = None, note=None) -> ReplayResult:
+def replay(path, out: str | None = None, note=None, progress_every_ns: int = PROGRESS_EVERY_NS) -> ReplayResult:
     """Re-run the recording at `path` (first part); optionally write the replayed run to `out`.
-    `note(text)` receives progress (every `PROGRESS_EVERY_NS` of log time)."""
+    `note(text)` receives progress every `progress_every_ns` of log time."""
     from robot_bridge.records import JointState
     from hrc_localizer.errors import InputError
     from hrc_localizer.runtime import compose
@@ -211,10 +211,10 @@ def replay(path, out: str | None = None, note=None) -> ReplayResult:
             yield first
         yield from msgs
 
-    checking, next_note = True, PROGRESS_EVERY_NS
+    checking, next_note = True, progress_every_ns
     for topic, log_time, publish_time, data in messages():
         if note is not None and log_time >= next_note:
-            next_note += PROGRESS_EVERY_NS
+            next_note += progress_every_ns
             note(f"replay: {log_time / 1e9:.0f} s of {spec.duration_s:.0f} s")
         try:
             m = json.loads(data)

@@ -75,3 +75,16 @@ def test_a_failing_child_reports_its_traceback(spec):
             proc.wait_ready()
     finally:
         proc.close()
+
+
+def test_a_killed_child_is_an_internal_failure_not_bad_input(spec):
+    import os
+    import signal
+    proc = _process(spec)
+    try:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc._proc.wait()
+        with pytest.raises(LocalizerError, match="localizer process is gone .exit code -9.*internal failure"):
+            proc.request(0, PHASE, *ZERO)
+    finally:
+        proc.close()

@@ -107,3 +107,156 @@ def test_the_localizer_process_reproduces_the_inline_stage_exactly(tmp_path):
     assert res.ok and res.tolerance == 0.0, res.report()
     assert res.ticks["localizer"] == 60 and res.ticks["monitor"] == 3000
     assert all(res.exact[t] == n for t, n in res.compared.items()), res.report()
+
+
+# --- what a check covers, and recordings it cannot use -------------------------------------------------
+
+def _copy(src, dst, keep=lambda topic, lt: True, insert=None):
+    """Copy a recording message by message; `insert(topic, lt)` may return messages to write before one."""
+    info = RecordingInfo()
+    msgs = list(iter_recording(src, info))
+    with Recorder(dst, info.metadata) as w:
+        for topic, lt, pt, data in msgs:
+            for extra in (insert(topic, lt) if insert else ()):
+                w.write(*extra)
+            if keep(topic, lt):
+                w.write(topic, lt, pt, data)
+    return msgs
+
+
+def test_a_recording_gap_is_reported_and_checked_up_to(task2_run, tmp_path, capsys):
+    from hrc_localizer.runtime import topics as T
+    rec, _ = task2_run
+    lo, hi = 3_000_000_000, 4_000_000_000
+    cut = tmp_path / "gap.mcap"
+    dropped: dict[str, int] = {}
+
+    def keep(topic, lt):
+        if lo <= lt <= hi:
+            dropped[topic] = dropped.get(topic, 0) + 1
+            return False
+        return True
+    marker_written = []
+
+    def insert(topic, lt):  # the marker goes where the recorder would write it: after the dropped stretch
+        if lt > hi and not marker_written:
+            marker_written.append(T.log_gap_msg(lt, lo, hi, dropped, 1 << 20))
+            return [(T.LOG_GAP, lt, lt, marker_written[0])]
+        return []
+    _copy(rec, cut, keep, insert)
+    res = replay(cut)
+    assert res.ok and res.gaps == marker_written and res.gaps[0]["dropped"] == dropped
+    assert res.ticks["monitor"] == 3000 and res.compared["/safety/scale"] == 3000  # everything before the gap
+    assert res.unchecked["/safety/scale"] == 8000 - 3000 - dropped["/safety/scale"]
+    assert run_cli("replay", cut, "--check") == 0
+    out = capsys.readouterr().out
+    assert "recording gap: log records from 3.000 s to 4.000 s were not recorded" in out
+    assert "the 4.999 s after it" in out and "replay check: PASS up to the first recording gap at 3.000 s" in out
+    assert run_cli("replay", cut, "--at", 3.5, "--plot", tmp_path / "p.png") == 0
+    out = capsys.readouterr().out
+    assert "NOT RECORDED: t = 3.500 s is inside a recording gap (3.000 to 4.000 s" in out
+    assert run_cli("replay", cut, "--at", 2.5, "--plot", tmp_path / "p.png") == 0
+    assert "NOT RECORDED" not in capsys.readouterr().out
+
+
+def _record_spans(path, kind):
+    """(start, end) byte offsets of the top-level records of type `kind` (mcap.records) in a file."""
+    from mcap.stream_reader import StreamReader
+    spans, start = [], 8  # after the magic
+    with open(path, "rb") as f:
+        for record in StreamReader(f, emit_chunks=True).records:
+            if isinstance(record, kind):
+                spans.append((start, f.tell()))
+            start = f.tell()
+    return spans
+
+
+def _flipped(src, dst, kind):
+    """`src` with one bit flipped in the middle of its middle record of type `kind`."""
+    a, b = (spans := _record_spans(src, kind))[len(spans) // 2]
+    data = bytearray(src.read_bytes())
+    data[(a + b) // 2] ^= 0x10
+    dst.write_bytes(data)
+    return dst
+
+
+def test_a_flipped_byte_in_a_chunk_fails_the_check_and_says_what_was_read_and_lost(task2_run, tmp_path, capsys):
+    from mcap.records import Chunk
+    from hrc_localizer.cell import parse_cell
+    from hrc_localizer.errors import InputError
+    from hrc_localizer.runtime.recording import read_recording_as_log
+    rec, _ = task2_run
+    bad = _flipped(rec, tmp_path / "flipped.mcap", Chunk)
+    res = replay(bad)
+    assert not res.ok and "CRCValidationError" in res.damaged and "lost the rest of this part" in res.damaged
+    assert 0 < res.compared["/safety/scale"] < 8000  # what came before the damage was compared
+    assert run_cli("replay", bad, "--check") == 1
+    out = capsys.readouterr().out
+    assert "recording DAMAGED" in out and "read log time 0.000 to" in out and out.rstrip().endswith("FAIL")
+    info = RecordingInfo()
+    list(iter_recording(rec, info))
+    with pytest.raises(InputError, match="damaged recording, not used: .*CRCValidationError"):
+        read_recording_as_log(bad, parse_cell(info.metadata["cell"]["toml"]))
+
+
+def test_a_flipped_byte_between_chunks_is_found_by_the_data_section_crc(task2_run, tmp_path):
+    from mcap.records import MessageIndex
+    rec, _ = task2_run
+    bad = _flipped(rec, tmp_path / "flipped-index.mcap", MessageIndex)
+    res = replay(bad)
+    # every message was intact and compared; the file is still not what was written
+    assert res.compared["/safety/scale"] == 8000 and res.mismatched["/safety/scale"] == 0
+    assert not res.ok and "DataEnd" in res.damaged
+
+
+@pytest.mark.parametrize("at", [100.0, -1.0])
+def test_at_outside_the_recording_is_a_one_line_error(task2_run, at, capsys):
+    rec, _ = task2_run
+    assert run_cli("replay", rec, "--at", at) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err
+    assert ("after the last data read" if at > 0 else "before the recording starts") in err
+    assert "log time 0.000 to 7.999 s" in err
+
+
+@pytest.mark.parametrize("content, needle", [(b"", "empty file (0 bytes)"), (b"not mcap at all\n", "not an MCAP recording")])
+@pytest.mark.parametrize("mode", ["--at", "--check"])
+def test_empty_or_foreign_files_are_one_line_errors(tmp_path, capsys, content, needle, mode):
+    f = tmp_path / "x.mcap"
+    f.write_bytes(content)
+    assert run_cli("replay", f, *([mode, 1.0] if mode == "--at" else [mode])) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and needle in err
+
+
+def test_check_of_a_metadata_only_recording_is_an_error_not_a_pass(task2_run, tmp_path, capsys):
+    rec, _ = task2_run
+    info = RecordingInfo()
+    next(iter_recording(rec, info))
+    empty = tmp_path / "meta.mcap"
+    with Recorder(empty, info.metadata):
+        pass
+    assert run_cli("replay", empty, "--check") == 2
+    captured = capsys.readouterr()
+    assert "PASS" not in captured.out and "no messages (metadata only)" in captured.err
+    assert run_cli("replay", empty, "--at", 1.0) == 2
+    assert "no messages" in capsys.readouterr().err
+
+
+def test_out_over_the_recording_itself_is_refused_and_leaves_it_alone(task2_run, tmp_path, capsys):
+    import shutil
+    rec, _ = task2_run
+    mine = tmp_path / "mine.mcap"
+    shutil.copy(rec, mine)
+    before = mine.read_bytes()
+    assert run_cli("replay", mine, "--out", mine) == 2
+    assert "--out would overwrite the recording being replayed" in capsys.readouterr().err
+    assert run_cli("replay", mine, "--out", tmp_path / "." / "mine.mcap") == 2  # the same file, spelled otherwise
+    assert mine.read_bytes() == before
+
+
+def test_replay_reports_progress(task2_run):
+    rec, _ = task2_run
+    notes: list[str] = []
+    assert replay(rec, note=notes.append, progress_every_ns=2_000_000_000).ok
+    assert notes == [f"replay: {t} s of 8 s" for t in (2, 4, 6)]
