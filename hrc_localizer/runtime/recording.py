@@ -111,6 +111,7 @@ class Recorder:
         self._drained_ns = 0    # log time of the last drain attempt
         self._gap: dict | None = None  # the gap being dropped: first_ns, last_ns, counts
         self._broken = False    # the pipe broke (the writer is gone): everything is dropped
+        self._dropping = False  # either of the two: write() drops
         self._error: str | None = None
         self._closed = False
         self._proc = subprocess.Popen([sys.executable, "-m", "hrc_localizer.runtime.mcap_writer"],
@@ -147,6 +148,7 @@ class Recorder:
         if self._queued > self.buffer_bytes and self._gap is None:
             if self.drop_when_full:
                 self._gap = {"first_ns": None, "last_ns": None, "counts": Counter()}
+                self._dropping = True
             else:
                 self._wait_for_writer(self.buffer_bytes, None)
 
@@ -168,7 +170,7 @@ class Recorder:
         except OSError:  # the writer is gone (broken pipe)
             if not self.drop_when_full:
                 raise RecordingError(self._failure()) from None
-            self._broken = True
+            self._broken = self._dropping = True
             q.clear()
             self._queued = self._head_sent = 0
 
@@ -224,7 +226,7 @@ class Recorder:
         g = self._gap
         if g is None or self._broken or (not force and self._queued > self.buffer_bytes // 2):
             return
-        self._gap = None
+        self._gap, self._dropping = None, False
         if g["first_ns"] is None:  # the bound was crossed but nothing had to be dropped
             return
         msg = T.log_gap_msg(max(t_ns, g["last_ns"]), g["first_ns"], g["last_ns"], g["counts"], self.buffer_bytes)
@@ -250,7 +252,7 @@ class Recorder:
         index = self._topics.get(topic)
         if index is None:
             index = self._topic(topic)
-        if self._gap is not None or self._broken:
+        if self._dropping:
             self._drop(topic, log_time_ns)
             if self.sinks:  # the live view still sees everything
                 payload = T.message_bytes(topic, msg)
