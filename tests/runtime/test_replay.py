@@ -183,8 +183,7 @@ def _flipped(src, dst, kind):
 def test_a_flipped_byte_in_a_chunk_fails_the_check_and_says_what_was_read_and_lost(task2_run, tmp_path, capsys):
     from mcap.records import Chunk
     from hrc_localizer.cell import parse_cell
-    from hrc_localizer.errors import InputError
-    from hrc_localizer.runtime.recording import read_recording_as_log
+    from hrc_localizer.runtime.recording import read_recording_as_log, recording_loss
     rec, _ = task2_run
     bad = _flipped(rec, tmp_path / "flipped.mcap", Chunk)
     res = replay(bad)
@@ -193,10 +192,12 @@ def test_a_flipped_byte_in_a_chunk_fails_the_check_and_says_what_was_read_and_lo
     assert run_cli("replay", bad, "--check") == 1
     out = capsys.readouterr().out
     assert "recording DAMAGED" in out and "read log time 0.000 to" in out and out.rstrip().endswith("FAIL")
+    # reading sensor data (locate, evaluate) uses what precedes the damage and says what was lost
+    cell = parse_cell(res.info.metadata["cell"]["toml"])
     info = RecordingInfo()
-    list(iter_recording(rec, info))
-    with pytest.raises(InputError, match="damaged recording, not used: .*CRCValidationError"):
-        read_recording_as_log(bad, parse_cell(info.metadata["cell"]["toml"]))
+    log = read_recording_as_log(bad, cell, info=info)
+    assert max(r.t_ns for r in log.records) <= info.last_log_time_ns < 8_000_000_000
+    assert "the rest is lost (flipped.mcap: CRCValidationError" in recording_loss(info)
 
 
 def test_a_flipped_byte_between_chunks_is_found_by_the_data_section_crc(task2_run, tmp_path):

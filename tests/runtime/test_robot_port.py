@@ -87,7 +87,7 @@ def test_a_refused_command_stops_the_run_before_the_frozen_arm_is_monitored(tmp_
 
     class JumpingMonitor:  # commands a 0.2 rad jump of joint 1 at jump_at
         decision = SimpleNamespace(scale=1.0, reason="clear")
-        separation = SimpleNamespace(distance_m=1.0, protective_distance_m=0.5)
+        separation = SimpleNamespace(distance_m=1.0, protective_distance_m=0.5, z_d_m=0.1)
 
         def tick(self, t, js, hand):
             ticked.append((t, js))
@@ -95,7 +95,7 @@ def test_a_refused_command_stops_the_run_before_the_frozen_arm_is_monitored(tmp_
             return JointCommand(t, q, np.zeros(7), np.zeros(7), "play")
 
     loc = SimpleNamespace(hand=SimpleNamespace(status="ok"), estimate=SimpleNamespace(p_m=np.zeros(3), cov_m2=np.eye(3)),
-                          source_status=lambda st: None, capture=lambda t, cap: None, tick=lambda t: None)
+                          statuses=(), source_status=lambda t, st: None, capture=lambda t, cap: None, tick=lambda t: None)
     devices = SimpleNamespace(poll=lambda now: ([], []), poll_truth=lambda now: [])
     loop = CellLoop(clock=clock, pacer=SimulatedPacer(clock), localizer=InlineLocalizer(devices, lambda emit: loc),
                     monitor=JumpingMonitor(), robot=robot, recorder=SimpleNamespace(tick=lambda t: None, write=lambda *a: None),
