@@ -26,6 +26,7 @@ from hrc_localizer.runtime.session import RunOptions, run
 from tests.runtime.conftest import run_cli
 
 STALL_S = 2.0
+LONGEST_FOREIGN_SKIP_MS = 250  # a skip this long inside the stall would be the loop waiting for the writer
 BUFFER = 256 * 1024  # ~0.6 s of a run's ~0.45 MB/s: a 2 s stall overflows it (the default 4 MiB would not)
 MS = 1_000_000
 
@@ -80,12 +81,18 @@ def test_a_stopped_writer_neither_stops_nor_delays_the_monitor_and_the_gap_is_re
     stop_ns, cont_ns = window["stop"] - zero, window["cont"] - zero
     assert 0 < stop_ns < cont_ns < ticks[-1]
 
-    # the monitor ticked on schedule through the stall: its deadlines in the stall window are in the trace
-    # (before the fix the loop blocked on the full pipe: 6 % of them ran); the few a loaded machine can
-    # skip are allowed, a blocked loop is not
+    # the monitor ticked on schedule through the stall: its deadlines in the stall window are in the trace.
+    # A loop that waits for the writer skips one stretch as long as the stall minus what the queue absorbs
+    # (~1.3 s here; before the fix 1.88 s, 6 % of the window ran). A loaded shared VM also skips, logging
+    # or not: 1-30 ms, and now and then 101 ms (seen in and out of the window, 3-12 % of a run's
+    # deadlines). So: no skip inside the window near the stall's length, and most deadlines ran.
     due = np.arange(-(-stop_ns // MS), cont_ns // MS + 1) * MS
     ran = np.isin(due, ticks)
-    assert ran.mean() >= 0.9, f"only {ran.sum()} of {len(due)} monitor deadlines ran while the writer was stopped"
+    skips = [(int(a), int(b - a) // MS) for a, b in zip(ticks[:-1], ticks[1:]) if b - a > MS]
+    in_window = [ms for a, ms in skips if stop_ns <= a <= cont_ns]
+    why = f"{ran.sum()} of {len(due)} deadlines ran while the writer was stopped; skips (loop ns, ms): {skips}"
+    assert max(in_window, default=0) < LONGEST_FOREIGN_SKIP_MS, why
+    assert ran.mean() >= 0.75, why
     assert summary["recording_gaps"]["gaps"] == len(gaps) >= 1
 
     # the gap is in the recording with the right counts: recorded + dropped = produced, per topic
