@@ -13,8 +13,11 @@ from __future__ import annotations
 import argparse
 import random
 import sys
+import tempfile
+from pathlib import Path
 
 STALL_MS = (2, 3, 4, 6, 8, 12, 19, 27, 45, 80, 130)
+MS = 1_000_000
 
 
 def main(argv: list[str]) -> int:
@@ -41,14 +44,15 @@ def main(argv: list[str]) -> int:
     timing.SimulatedPacer.lands_on_deadlines = False  # the localizer process must not compute ahead
     rng = random.Random(args.seed)
     faulted = 0
+    tmp = tempfile.mkdtemp(prefix="stall_sweep-")
     for r in range(args.runs):
         scenario = rng.choice(args.scenarios.split(","))
         stalls.clear()
-        stalls.update({rng.randrange(1000, 11000) * 1_000_000: rng.choice(STALL_MS) * 1_000_000 + rng.randrange(1_000_000)
-                       for _ in range(args.stalls)})
+        for _ in range(args.stalls):
+            stalls[rng.randrange(1000, 11000) * MS] = rng.choice(STALL_MS) * MS + rng.randrange(MS)
         try:
-            s, _ = run(RunOptions(scenario=scenario, seed=rng.randrange(1, 5), duration_s=12, out="/tmp/stall_sweep.mcap",
-                                  plot=False), note=lambda *_: None)
+            s, _ = run(RunOptions(scenario=scenario, seed=rng.randrange(1, 5), duration_s=12, plot=False,
+                                  out=str(Path(tmp) / "run.mcap")), note=lambda *_: None)
             print(f"{r} {scenario}: robot faults {s['robot_faults']}, moving {s['moving_fraction']:.3f}, "
                   f"misses {s['deadline_misses_by_loop']}", flush=True)
         except RobotFault as exc:

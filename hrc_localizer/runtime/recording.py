@@ -8,8 +8,8 @@ convention). Metadata records: `cell` (key `toml`: the cell file text the run us
 model sha256s, source sha256), `session` and `clock` (`provenance`).
 The MCAP writing itself runs in a child process (`mcap_writer`), fed in order through a pipe, so the loop
 thread only encodes; in realtime and live runs it never waits for the writer (`Recorder`: a bounded queue,
-log records dropped and a gap marker written when the writer falls too far behind). It uses LZ4 chunks of `chunk_bytes` and `flush()` (mcap >= 1.5) at least every
-`flush_period_ns` of loop time: a run killed with SIGKILL leaves a file readable up to its last flush
+log records dropped and a gap marker written when the writer falls too far behind). It uses LZ4 chunks of
+`chunk_bytes` and `flush()` (mcap >= 1.5) at least every `flush_period_ns` of loop time: a run killed with SIGKILL leaves a file readable up to its last flush
 (the writer sees its input end and keeps what arrived).
 With `max_bytes` the recording rotates at a flush into parts `RUN.mcap`, `RUN-001.mcap`, ... each a
 complete MCAP with its own metadata (plus `part`: index and first log time).
@@ -71,9 +71,9 @@ class Recorder:
     * `drop_when_full=True` (realtime and live runs: a deadline is at stake): the loop never waits for the
       writer. Once the queue holds more than `buffer_bytes`, log records are dropped, counted per topic,
       until, at a `tick` (a tick boundary), it has drained to half the bound; then a `/runtime/log_gap`
-      message (`topics.log_gap_msg`) says what is missing, and recording resumes. Control frames are never dropped: topic registration
-      (so a topic whose first messages were dropped is still registered before its first kept one),
-      flushes, metadata, gap markers and close. A writer that failed ends the run at the next `tick` (a
+      message (`topics.log_gap_msg`) says what is missing, and recording resumes. Control frames are never
+      dropped: topic registration (so a topic whose first messages were dropped is still registered before
+      its first kept one), flushes, metadata, gap markers and close. A writer that failed ends the run at the next `tick` (a
       tick boundary) with its message.
     * otherwise (simulated runs, `replay --out`): a full queue waits for the writer (back-pressure): there
       is no deadline to miss, and a recording must not depend on the machine's load.
@@ -404,8 +404,8 @@ def iter_recording(path: str | os.PathLike[str], info: RecordingInfo | None = No
     """(topic, log_time_ns, publish_time_ns, data) of every message, in file order, across parts.
     `info` (optional) is filled with metadata, parts, truncation, corruption and the span read.
 
-    CRCs are checked (chunks and the data section; `validate_crcs=False` skips that). A truncated tail (end of file before the footer) ends
-    the iteration quietly; damaged data ends it too and is described in `info.corrupt` (callers decide
+    CRCs are checked (chunks and the data section; `validate_crcs=False` skips that). A truncated tail
+    (end of file before the footer) ends the iteration quietly; damaged data ends it too and is described in `info.corrupt` (callers decide
     whether a partial read is usable). A file that is empty or not MCAP at all is an `InputError`."""
     from mcap.exceptions import EndOfFile
     from mcap.records import Channel, Message, Metadata

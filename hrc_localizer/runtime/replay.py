@@ -140,8 +140,8 @@ def _diff(a, b, path="") -> str:
 
 
 def _refuse_overwriting(path, out) -> None:
-    """`out` must not be the recording (or a part of it) nor a file whose rotated parts the writer would
-    delete that are parts of it."""
+    """Neither `out` nor the rotated parts next to it (which the writer deletes) may be a part of the
+    recording at `path`."""
     from hrc_localizer.errors import InputError
     from hrc_localizer.runtime.recording import part_paths
 
@@ -212,10 +212,11 @@ def replay(path, out: str | None = None, note=None, progress_every_ns: int = PRO
         yield from msgs
 
     checking, next_note = True, progress_every_ns
+    of = f" of {spec.duration_s:.0f} s" if spec.mode == "simulated" else ""  # (a live run's length is open)
     for topic, log_time, publish_time, data in messages():
         if note is not None and log_time >= next_note:
-            next_note += progress_every_ns
-            note(f"replay: {log_time / 1e9:.0f} s of {spec.duration_s:.0f} s")
+            next_note = (log_time // progress_every_ns + 1) * progress_every_ns
+            note(f"replay: {log_time / 1e9:.0f} s{of}")
         try:
             m = json.loads(data)
         except ValueError as exc:  # bytes that passed the CRCs but are no JSON message

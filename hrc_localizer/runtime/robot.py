@@ -93,7 +93,8 @@ class _LostCycleBridge:
         self._traj = ruckig.Trajectory(7)
         self._ok = (ruckig.Result.Working, ruckig.Result.Finished)
         inp = self._inp = ruckig.InputParameter(7)
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = (list(x) for x in (panda.v_max, panda.a_max, panda.j_max))
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = (
+            list(x) for x in (panda.v_max, panda.a_max, panda.j_max))
 
     def positions(self, q0, dq0, ddq0, cmd, n: int, stop: tuple | None) -> list[np.ndarray]:
         """Joint positions (7,) at the n - 1 cycles between the previous command (q0, dq0, ddq0) and `cmd`,

@@ -220,7 +220,8 @@ def test_at_outside_the_recording_is_a_one_line_error(task2_run, at, capsys):
     assert "log time 0.000 to 7.999 s" in err
 
 
-@pytest.mark.parametrize("content, needle", [(b"", "empty file (0 bytes)"), (b"not mcap at all\n", "not an MCAP recording")])
+@pytest.mark.parametrize("content, needle", [(b"", "empty file (0 bytes)"),
+                                             (b"not mcap at all\n", "not an MCAP recording")])
 @pytest.mark.parametrize("mode", ["--at", "--check"])
 def test_empty_or_foreign_files_are_one_line_errors(tmp_path, capsys, content, needle, mode):
     f = tmp_path / "x.mcap"

@@ -85,12 +85,14 @@ def test_a_refused_command_stops_the_run_before_the_frozen_arm_is_monitored(tmp_
             q = np.array(js.q_rad) + (np.r_[0.2, np.zeros(6)] if t == jump_at else 0.0)
             return JointCommand(t, q, np.zeros(7), np.zeros(7), "play")
 
-    loc = SimpleNamespace(hand=SimpleNamespace(status="ok"), estimate=SimpleNamespace(p_m=np.zeros(3), cov_m2=np.eye(3)),
-                          statuses=(), source_status=lambda t, st: None, capture=lambda t, cap: None, tick=lambda t: None)
+    loc = SimpleNamespace(hand=SimpleNamespace(status="ok"),
+                          estimate=SimpleNamespace(p_m=np.zeros(3), cov_m2=np.eye(3)), statuses=(),
+                          source_status=lambda t, st: None, capture=lambda t, cap: None, tick=lambda t: None)
     devices = SimpleNamespace(poll=lambda now: ([], []), poll_truth=lambda now: [])
+    nothing = SimpleNamespace(tick=lambda t: None, write=lambda *a: None)
     loop = CellLoop(clock=clock, pacer=SimulatedPacer(clock), localizer=InlineLocalizer(devices, lambda emit: loc),
-                    monitor=JumpingMonitor(), robot=robot, recorder=SimpleNamespace(tick=lambda t: None, write=lambda *a: None),
-                    params=RuntimeParams(), duration_ns=200_000_000)
+                    monitor=JumpingMonitor(), robot=robot, recorder=nothing, params=RuntimeParams(),
+                    duration_ns=200_000_000)
     with pytest.raises(RobotFault, match="refused a command and stopped.*joint 1 jerk") as err:
         loop.run()
     assert err.value.errors == ("joint_motion_generator_acceleration_discontinuity",)  # libfranka's name
