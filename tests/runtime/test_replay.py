@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -187,7 +188,9 @@ def test_a_flipped_byte_in_a_chunk_fails_the_check_and_says_what_was_read_and_lo
     rec, _ = task2_run
     bad = _flipped(rec, tmp_path / "flipped.mcap", Chunk)
     res = replay(bad)
-    assert not res.ok and "CRCValidationError" in res.damaged and "lost the rest of this part" in res.damaged
+    # (a CRC mismatch, or the LZ4 decoder's own error when the bit lands in a frame header)
+    assert not res.ok and re.search("CRCValidationError|LZ4F_decompress", res.damaged)
+    assert "lost the rest of this part" in res.damaged
     assert 0 < res.compared["/safety/scale"] < 8000  # what came before the damage was compared
     assert run_cli("replay", bad, "--check") == 1
     out = capsys.readouterr().out
@@ -197,7 +200,7 @@ def test_a_flipped_byte_in_a_chunk_fails_the_check_and_says_what_was_read_and_lo
     info = RecordingInfo()
     log = read_recording_as_log(bad, cell, info=info)
     assert max(r.t_ns for r in log.records) <= info.last_log_time_ns < 8_000_000_000
-    assert "the rest is lost (flipped.mcap: CRCValidationError" in recording_loss(info)
+    assert "the rest is lost (flipped.mcap: " in recording_loss(info)
 
 
 def test_a_flipped_byte_between_chunks_is_found_by_the_data_section_crc(task2_run, tmp_path):
