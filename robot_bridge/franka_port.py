@@ -81,6 +81,7 @@ class FrankaPort:
         self.robot_ip, self.clock, self.interface = robot_ip, clock, interface
         self.realtime_enforce, self.recover_errors = realtime_enforce, recover_errors
         self.missed_packets = 0
+        self.initial_q_rad: np.ndarray | None = None  # the arm's pose when connect() found it (rad)
         self.stop_error: str | None = None  # what robot.stop() raised in close(), if anything
         self._lib = library
         self._robot = None
@@ -98,6 +99,7 @@ class FrankaPort:
             self._robot = lib.Robot(self.robot_ip, rt)
             if self.recover_errors:
                 self._robot.automatic_error_recovery()
+            self.initial_q_rad = np.asarray(self._robot.read_once().q, dtype=float)  # before control starts
             start = (self._robot.start_joint_position_control if self.interface == "position"
                      else self._robot.start_joint_velocity_control)
             self._control = start(lib.ControllerMode.JointImpedance)

@@ -15,9 +15,11 @@ import sys
 
 from hrc_localizer import __version__
 from hrc_localizer.errors import InputError
+from robot_bridge.errors import RobotFault
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
+EXIT_ROBOT_FAULT = 4  # the robot stopped the motion (reflex, limit, lost connection): not the user's input
 
 
 def _subcommand_modules():
@@ -71,6 +73,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hrc-localizer: interrupted", file=sys.stderr)
         return 130
+    except RobotFault as exc:
+        print(f"hrc-localizer {args.command}: robot fault: {_one_line(exc)} (the run stopped; its recording "
+              "is complete up to the fault)", file=sys.stderr)
+        return EXIT_ROBOT_FAULT
     except _bad_input_types() as exc:
         print(f"hrc-localizer {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -39,6 +39,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=positive,
                    help="seconds to run (default: the whole scenario; live: until Ctrl-C)")
     p.add_argument("--realtime", action="store_true", help="pace the loop on the monotonic clock (wall time)")
+    p.add_argument("--robot", choices=("sim", "franka"), default="sim",
+                   help="sim: the simulated Panda (default); franka: a real Panda through pylibfranka, whose 1 kHz "
+                        "control cycle paces the loop (needs --robot-ip and the franka extra)")
+    p.add_argument("--robot-ip", help="the Panda's FCI address (with --robot franka)")
+    p.add_argument("--robot-interface", choices=("position", "velocity"), default="position",
+                   help="the Franka joint control interface the commands stream to (default position)")
     p.add_argument("--foxglove", action="store_true",
                    help="also serve the topics live over the Foxglove WebSocket on localhost (needs foxglove-sdk)")
     p.add_argument("--out", required=True, help="recording RUN.mcap (rotated parts RUN-001.mcap, ... with --max-bytes)")
@@ -48,6 +54,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="silence a simulated port over a window of seconds, e.g. tag:5-7 (repeatable)")
     p.add_argument("--no-plot", action="store_true", help="do not write the overview plot RUN.png")
     p.add_argument("--no-scene", action="store_true", help="do not record the Foxglove display topics")
+
+
+def _check_franka(args) -> None:
+    """Everything a real-robot run needs, before anything connects or starts."""
+    if not args.robot_ip:
+        raise InputError("--robot franka needs --robot-ip (the Panda's FCI address)")
+    if args.log:
+        raise InputError("--robot franka runs in real time: drive it with --scenario (simulated sensors) or --live")
+    if args.scenario:
+        from hrc_localizer.runtime.programs import program_for
+        if program_for(args.scenario).kind != "cycle":
+            raise InputError(f"scenario {args.scenario!r} scripts the arm itself: a real robot runs a work cycle")
+    try:
+        import pylibfranka  # noqa: F401
+    except ImportError:
+        raise InputError("--robot franka needs pylibfranka: pip install 'hrc-localizer[franka]'") from None
 
 
 def run(args) -> int:
@@ -68,6 +90,10 @@ def run(args) -> int:
         raise InputError(f"unknown scenario {args.scenario!r} (known: {', '.join(scenarios.list_scenarios())})")
     if args.seed < 0:
         raise InputError(f"--seed must be non-negative, got {args.seed}")
+    if args.robot == "franka":
+        _check_franka(args)
+    elif args.robot_ip:
+        raise InputError("--robot-ip is for --robot franka")
     if args.max_bytes < 0:
         raise InputError("--max-bytes must be >= 0")
     if args.foxglove:
@@ -86,14 +112,16 @@ def run(args) -> int:
     opts = RunOptions(scenario=args.scenario, seed=args.seed, method=args.method, duration_s=args.duration,
                       realtime=args.realtime, foxglove=args.foxglove, out=args.out, summary=args.summary,
                       cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params,
-                      live=args.live, log=args.log)
+                      live=args.live, log=args.log, robot=args.robot, robot_ip=args.robot_ip,
+                      robot_interface=args.robot_interface)
     if args.live:
         until = f"for {args.duration:g} s" if args.duration else "until Ctrl-C"
         note(f"run live on the devices of {args.cell} {until}")
     elif args.log:
         note(f"run on the log {args.log} in {args.cell}: simulated (as fast as possible)")
     else:
-        mode = "realtime" if args.realtime else "simulated (as fast as possible)"
+        mode = ("paced by the robot" if args.robot == "franka" else "realtime" if args.realtime
+                else "simulated (as fast as possible)")
         note(f"run {args.scenario} seed {args.seed}: {mode}")
 
     since = [0]

@@ -47,7 +47,7 @@ def build_monitor(spec: RunSpec, emit: Emit) -> MonitorParts:
     from robot_bridge.monitor import SafetyMonitor
     from hrc_localizer.runtime.programs import CyclicProgram
     panda = build_panda(spec)
-    program = CyclicProgram(panda, spec.program.cycle_rad) if spec.apply_scale else None
+    program = CyclicProgram(panda, spec.program.cycle_rad, start_q_rad=spec.robot_start_q_rad) if spec.apply_scale else None
     return MonitorParts(MonitorStage(SafetyMonitor(panda, spec.ssm, spec.monitor), program, emit), program, panda)
 
 
@@ -63,8 +63,9 @@ def build_pipeline(spec: RunSpec, emit: Emit) -> Pipeline:
 
 
 def build_robot(spec: RunSpec, parts: MonitorParts, clock, joints=None):
-    """The robot port of a simulated or realtime run: the simulated Panda following the program's cycle
-    (the scale applied), or, for the arm scenarios, the scripted arm replaying `joints` (t_s, q_rad)."""
+    """The robot port of a run on the simulated Panda following the program's cycle (the scale applied), or,
+    for the arm scenarios, the scripted arm replaying `joints` (t_s, q_rad). (A real robot's port is made by
+    the composition root of `run`, which connects it.)"""
     from hrc_localizer.runtime.programs import ScriptedPanda
     from hrc_localizer.runtime.robot import SimRobotPort
     period = spec.runtime.monitor_period_ns

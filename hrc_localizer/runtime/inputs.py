@@ -35,10 +35,14 @@ class RunOptions:
     live: bool = False  # the cell's [devices] on serial ports, in real time, until duration_s or Ctrl-C
     log: str | None = None  # a CSV sensor log driving the run instead of a scenario (needs `cell`)
     overrides: dict[str, Any] = field(default_factory=dict)
+    robot: str = "sim"  # "sim": the simulated Panda; "franka": a real Panda at robot_ip (pylibfranka)
+    robot_ip: str | None = None
+    robot_interface: str = "position"  # the Franka control interface: "position" or "velocity"
 
     @property
     def mode(self) -> str:
-        return "live" if self.live else "realtime" if self.realtime else "simulated"
+        """A real robot runs in real time, whatever the sensors are."""
+        return "live" if self.live else "realtime" if self.realtime or self.robot == "franka" else "simulated"
 
 
 # a live run without --duration runs until Ctrl-C (or this long)
@@ -63,7 +67,8 @@ def _spec(opts: RunOptions, cell, devices, program, duration_ns: int) -> RunSpec
                    devices=tuple(devices), program=program, runtime=opts.params,
                    scenario="live" if opts.live else opts.scenario, seed=None if opts.live else opts.seed,
                    mode=opts.mode, duration_s=duration_ns / 1e9, faults=tuple(opts.faults),
-                   overrides_json=json.dumps(opts.overrides, sort_keys=True), command=tuple(sys.argv[1:]))
+                   overrides_json=json.dumps(opts.overrides, sort_keys=True), command=tuple(sys.argv[1:]),
+                   robot="simulated" if opts.robot == "sim" else f"{opts.robot} {opts.robot_ip} {opts.robot_interface}")
 
 
 def scenario_inputs(opts: RunOptions) -> RunInputs:

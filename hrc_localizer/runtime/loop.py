@@ -26,10 +26,13 @@ durations) in memory.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from hrc_localizer.runtime import topics as T
 
 
 @dataclass
@@ -89,6 +92,8 @@ class CellLoop:
         self.trace = trace or LoopTrace()
         self.on_progress = on_progress
         self._stop = False
+        # per requested localizer tick: host time minus tick time at the request (0 unless robot-paced)
+        self._host_minus_tick: dict[int, int] = {}
 
     def stop(self) -> None:
         """Ask the loop to end after the current tick (signal handlers, live runs)."""
@@ -108,6 +113,8 @@ class CellLoop:
         clock, pacer, robot = self.clock, self.pacer, self.robot
         loc, mon, view = self.localizer, self.monitor, self.view
         wait_for_localizer = not pacer.realtime  # simulated: the result is due at the next tick, exactly
+        # a real robot's cycle paces the loop: ticks are on the robot's time, the localizer on this host's
+        robot_paced = pacer.paced_by_robot
         perf = time.perf_counter_ns
         misses, late_count = tr.misses, {"monitor": 0}
         next_loc = 0  # index of the next localizer deadline (in localizer periods)
@@ -118,8 +125,14 @@ class CellLoop:
             deadline = k * P
             pacer.wait_until(deadline)
             now = clock.now_ns()
+            if robot_paced and pacer.missed:  # the robot's grid is the deadline grid: it says what was missed
+                misses["monitor"] += pacer.missed
+                k += pacer.missed
+                if k >= n_ticks:
+                    break
+                deadline = k * P
             lateness = now - deadline
-            if lateness >= P:  # missed: skip to the latest passed deadline, never burst
+            if lateness >= P and not robot_paced:  # missed: skip to the latest passed deadline, never burst
                 skip = lateness // P
                 misses["monitor"] += skip
                 k += skip
@@ -169,6 +182,8 @@ class CellLoop:
                     misses["localizer"] += j - next_loc
                 next_loc = j + 1
                 loc.request(j, now, misses, late_count)
+                if robot_paced:
+                    self._host_minus_tick[j] = now - deadline
 
             # --- display and flush slots (never in the same millisecond as the localizer tick) ------------
             slot = (k - phase // P) % loc_every
@@ -188,9 +203,14 @@ class CellLoop:
         return tr
 
     def _take(self, res) -> None:
-        """A localizer tick's result: record its messages, trace it, hand it to the monitor."""
+        """A localizer tick's result: record its messages, trace it, hand it to the monitor. Robot-paced, the
+        hand's time moves from this host's clock to the robot's (the ticks' time base) by the offset between
+        the two at the request, which /runtime/status records (`host_minus_tick_ns`) for replay."""
         tr, write = self.trace, self.recorder.write
+        offset = self._host_minus_tick.pop(res.j, 0) if self.pacer.paced_by_robot else 0
         for topic, log_time, publish_time, data in res.messages:
+            if topic == T.STATUS and self.pacer.paced_by_robot:
+                data["host_minus_tick_ns"] = offset
             write(topic, log_time, publish_time, data)
         for t_ns, p_m in res.truth:
             tr.truth_t_ns.append(t_ns)
@@ -202,4 +222,5 @@ class CellLoop:
         tr.est_cov.append(e.cov_m2)
         tr.est_status.append(res.hand.status)
         tr.sensor_states.append(res.sensors)
-        self.view.hand, self.view.estimate = res.hand, e
+        hand = res.hand if not offset else dataclasses.replace(res.hand, t_ns=res.hand.t_ns - offset)
+        self.view.hand, self.view.estimate = hand, e

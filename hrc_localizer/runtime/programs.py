@@ -46,17 +46,26 @@ def program_for(scenario: str) -> Program:
     return progs[by_scn.get(scenario, "pick_and_place")]
 
 
+# a robot this close to the cycle's first waypoint (rad, every joint) starts the cycle where it is
+AT_WAYPOINT_TOL_RAD = 1e-3
+
+
 class CyclicProgram:
     """Repeats a waypoint cycle with a fresh `TrajectoryPlayer` per cycle (each starts and ends at rest at
     the cycle's first/last waypoint, which must be the same pose). `cycles_done` counts completed cycles,
-    `cycle_end_ns` their end times; `step(t_ns, decision)` is the player's step."""
+    `cycle_end_ns` their end times; `step(t_ns, decision)` is the player's step. `start_q_rad`: where a real
+    robot stands when the run starts; away from the first waypoint, a lead-in (played at the monitor's scale
+    like the rest) takes it there first, and is not counted as a cycle."""
 
-    def __init__(self, panda, cycle_rad: np.ndarray, player_params=None) -> None:
+    def __init__(self, panda, cycle_rad: np.ndarray, player_params=None, start_q_rad=None) -> None:
         from robot_bridge.trajectory import PlayerParams, TrajectoryPlayer
         if not np.allclose(cycle_rad[0], cycle_rad[-1]):
             raise ValueError("a repeated cycle must end where it starts")
-        self._make = lambda: TrajectoryPlayer(panda, cycle_rad, player_params or PlayerParams())
-        self.player = self._make()
+        params = player_params or PlayerParams()
+        self._make = lambda: TrajectoryPlayer(panda, cycle_rad, params)
+        lead_in = start_q_rad is not None and np.max(np.abs(np.asarray(start_q_rad) - cycle_rad[0])) > AT_WAYPOINT_TOL_RAD
+        self._leading_in = lead_in
+        self.player = TrajectoryPlayer(panda, np.stack([start_q_rad, cycle_rad[0]]), params) if lead_in else self._make()
         self.cycles_done = 0
         self.cycle_end_ns: list[int] = []
 
@@ -66,8 +75,11 @@ class CyclicProgram:
     def step(self, t_ns: int, decision):
         cmd = self.player.step(t_ns, decision)
         if cmd.mode == "done":
-            self.cycles_done += 1
-            self.cycle_end_ns.append(int(t_ns))
+            if self._leading_in:
+                self._leading_in = False
+            else:
+                self.cycles_done += 1
+                self.cycle_end_ns.append(int(t_ns))
             last_scale = decision
             self.player = self._make()
             # the new player starts at rest where the old one ended; the first step keeps the heartbeat

@@ -34,6 +34,7 @@ What a check covers:
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections import Counter, defaultdict, deque
@@ -44,7 +45,7 @@ import numpy as np
 from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.recording import RecordingInfo, iter_recording
 
-TIMING_FIELDS = ("deadline_misses", "late_ticks")
+TIMING_FIELDS = ("deadline_misses", "late_ticks", "host_minus_tick_ns")
 PROGRESS_EVERY_NS = 10_000_000_000  # log time between two progress notes
 COMPARED = {T.ESTIMATE, T.INTEGRITY, T.STATUS, T.SEPARATION, T.SCALE, T.JOINT_STATE, *T.SENSOR_TOPICS}
 
@@ -245,6 +246,9 @@ def replay(path, out: str | None = None, note=None, progress_every_ns: int = PRO
             compare(topic, m)
         elif topic in (T.INTEGRITY, T.STATUS):
             compare(topic, m)
+            offset = m.get("host_minus_tick_ns", 0) if topic == T.STATUS else 0
+            if offset and localizer.hand is not None:  # robot-paced: the hand on the robot's time, as recorded
+                localizer.hand = dataclasses.replace(localizer.hand, t_ns=localizer.hand.t_ns - offset)
         elif topic == T.JOINT_STATE:
             dd = m.get("ddq_radps2")
             js = JointState(int(m["t_ns"]), np.array(m["q_rad"], float), np.array(m["dq_radps"], float),

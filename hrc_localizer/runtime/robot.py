@@ -136,3 +136,20 @@ class _LostCycleBridge:
         if result not in self._ok or abs(self._traj.duration - T) > DURATION_TOL_S:
             return []
         return [np.asarray(self._traj.at_time(i * self._dt_s)[0]) for i in range(1, n)]
+
+
+class PacedRobot:
+    """The robot port of a robot-paced run: the state the `RobotPacer` read at the packet that started this
+    tick, and commands straight to the robot (`FrankaPort`), which refuses what it cannot do by raising
+    `RobotFault` (the run then ends with its recording)."""
+
+    faults: list[str] = []  # a real robot does not accept a bad command and hold: it raises
+
+    def __init__(self, pacer, port) -> None:
+        self.pacer, self.port = pacer, port
+
+    def read_state(self):
+        return self.pacer.state
+
+    def command(self, cmd: JointCommand) -> None:
+        self.port.command(cmd)

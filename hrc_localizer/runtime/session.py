@@ -52,7 +52,30 @@ def _clock_and_pacer(realtime: bool, params: RuntimeParams):
     return clock, SimulatedPacer(clock)
 
 
-def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress):
+class RealRobot:
+    """A real Panda for `run --robot franka`: connected before the run (its pose goes into the spec), then
+    the pacer of the loop (its 1 kHz packets are the ticks) and its port; closed (motion stopped) at the end."""
+
+    def __init__(self, opts: RunOptions) -> None:
+        from robot_bridge.franka_port import FrankaPort
+        from hrc_localizer.runtime.robot import PacedRobot
+        from hrc_localizer.runtime.timing import RobotPacer
+        self.pacer = RobotPacer(None)
+        self.port = FrankaPort(opts.robot_ip, self.pacer, opts.robot_interface)  # states on the robot's time
+        self.pacer.port = self.port
+        self.robot = PacedRobot(self.pacer, self.port)
+
+    def connect(self, spec: RunSpec) -> RunSpec:
+        """Connect; the spec with where the arm stands (the program leads in from there)."""
+        import dataclasses
+        self.port.connect()
+        return dataclasses.replace(spec, robot_start_q_rad=tuple(float(q) for q in self.port.initial_q_rad))
+
+    def close(self) -> None:
+        self.port.close()
+
+
+def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress, real_robot: RealRobot | None = None):
     """Start the localizer process, build the monitor side, run the loop. Returns (trace, monitor parts,
     robot port, realtime setup applied or None)."""
     from hrc_localizer.runtime import compose
@@ -78,7 +101,10 @@ def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress):
             setup = realtime_setup((localizer.pid, recorder.pid))
         clock, pacer = _clock_and_pacer(realtime, params)
         recorder.add_metadata(CLOCK_RECORD, clock_record(clock, spec.mode))  # what log time 0 is
-        robot = compose.build_robot(spec, parts, clock, inputs.joints)
+        if real_robot is not None:  # the robot's packets pace the loop
+            pacer, robot = real_robot.pacer, real_robot.robot
+        else:
+            robot = compose.build_robot(spec, parts, clock, inputs.joints)
         loop = CellLoop(clock=clock, pacer=pacer, localizer=localizer, monitor=parts.stage, robot=robot,
                         recorder=recorder, params=params, duration_ns=inputs.duration_ns, scene=scene,
                         on_progress=progress)
@@ -104,14 +130,23 @@ def run(opts: RunOptions, note: Callable[[str], None] = print, progress=None, tr
     from hrc_localizer.runtime.outcome import run_summary
 
     inputs = inputs_for(opts)
-    spec = inputs.spec
-    recorder, live = _recorder(opts, spec, note)
+    real_robot = RealRobot(opts) if opts.robot == "franka" else None
     try:
-        trace, parts, robot, setup = _run_loop(opts, inputs, recorder, progress)
+        if real_robot is not None:
+            inputs.spec = real_robot.connect(inputs.spec)
+            note(f"robot: Panda at {opts.robot_ip} ({opts.robot_interface} interface), found at "
+                 f"q = {[round(q, 3) for q in inputs.spec.robot_start_q_rad]} rad")
+        spec = inputs.spec
+        recorder, live = _recorder(opts, spec, note)
+        try:
+            trace, parts, robot, setup = _run_loop(opts, inputs, recorder, progress, real_robot)
+        finally:
+            recorder.close()
+            if live is not None:
+                live.close()
     finally:
-        recorder.close()
-        if live is not None:
-            live.close()
+        if real_robot is not None:
+            real_robot.close()  # stops the robot's motion, also after a fault
     if trace_out is not None:
         trace_out.append(trace)
     if not summarize_run:

@@ -11,6 +11,8 @@ metadata the recording holds).
       monitor, ssm     robot_bridge's `MonitorParams` and ISO/TS 15066 `SsmParams`
       program          the robot program (`programs.Program`: a waypoint cycle or the scenario's script)
       runtime          `RuntimeParams` (rates, phases, staleness limits, recording)
+      robot            which robot ran it ("simulated", or "franka IP INTERFACE") and, for a real robot,
+                       where it stood at the start (`robot_start_q_rad`: the program leads in from there)
       scenario, seed, overrides_json, mode, duration_s, faults, command: what was asked for (provenance,
                        enough to make the run again; replay does not need them to rebuild the pipeline)
 
@@ -104,6 +106,8 @@ class RunSpec:
     overrides_json: str = "{}"
     command: tuple[str, ...] = ()
     record_streams: tuple[str, ...] = ()
+    robot: str = "simulated"
+    robot_start_q_rad: tuple[float, ...] | None = None
     version: int = RUN_SPEC_VERSION
 
     def __post_init__(self) -> None:
@@ -129,7 +133,8 @@ class RunSpec:
             "monitor": dataclasses.asdict(self.monitor), "ssm": dataclasses.asdict(self.ssm),
             "runtime": self.runtime.to_dict(), "scenario": self.scenario, "seed": self.seed, "mode": self.mode,
             "duration_s": self.duration_s, "faults": list(self.faults), "overrides_json": self.overrides_json, "command": list(self.command),
-            "record_streams": list(self.record_streams)})
+            "record_streams": list(self.record_streams), "robot": self.robot,
+            "robot_start_q_rad": None if self.robot_start_q_rad is None else list(self.robot_start_q_rad)})
 
     def to_metadata(self) -> dict[str, dict[str, str]]:
         """The spec's MCAP metadata records: `cell` and `run_spec`."""
@@ -161,6 +166,7 @@ class RunSpec:
                 runtime=RuntimeParams(**_fields(RuntimeParams, d["runtime"], "runtime")),
                 scenario=d["scenario"], seed=d["seed"], mode=d["mode"], duration_s=float(d["duration_s"]),
                 faults=tuple(d["faults"]), overrides_json=d["overrides_json"], command=tuple(d["command"]), record_streams=tuple(d["record_streams"]),
+                robot=d["robot"], robot_start_q_rad=None if d["robot_start_q_rad"] is None else tuple(d["robot_start_q_rad"]),
                 version=int(d["version"]))
         except InputError as exc:
             raise InputError(exc.problem, file=source) from None

@@ -37,6 +37,7 @@ class SimulatedPacer:
 
     realtime = False
     lands_on_deadlines = True
+    paced_by_robot = False
 
     def __init__(self, clock) -> None:
         self.clock = clock
@@ -51,6 +52,7 @@ class RealtimePacer:
 
     realtime = True
     lands_on_deadlines = False
+    paced_by_robot = False
 
     def __init__(self, clock, spin_ns: int = 250_000) -> None:
         self.clock = clock
@@ -63,6 +65,33 @@ class RealtimePacer:
             time.sleep(rest * 1e-9)
         while now() < deadline_ns:
             pass
+
+
+class RobotPacer:
+    """A real robot's own 1 kHz cycle paces the loop: `wait_until` blocks until the robot's next state
+    (`port.read_state()`, e.g. `robot_bridge.franka_port.FrankaPort`), which the loop's robot port then hands
+    out (`runtime.robot.PacedRobot`). Each state is one tick of the robot's grid: the loop's deadline is the
+    robot's time, and the cycles the robot reports missed (`port.missed_packets`) advance it and count as
+    missed deadlines. `now_ns()` is the robot time of the current packet: the port stamps states with it."""
+
+    realtime = True
+    lands_on_deadlines = False
+    paced_by_robot = True
+
+    def __init__(self, port) -> None:
+        self.port = port
+        self.state = None
+        self.robot_time_ns = 0
+        self.missed = 0  # cycles the robot reported missed before the last packet
+
+    def now_ns(self) -> int:
+        return self.robot_time_ns
+
+    def wait_until(self, deadline_ns: int) -> None:
+        self.robot_time_ns = deadline_ns
+        before = self.port.missed_packets
+        self.state = self.port.read_state()
+        self.missed = self.port.missed_packets - before
 
 
 LOOP_RT_PRIORITY = 50  # SCHED_FIFO priority of the loop thread in --realtime runs (1..99)
