@@ -151,6 +151,9 @@ def _seven(values) -> np.ndarray:
 PANDA_V_MAX = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])  # rad/s (Franka datasheet)
 PANDA_A_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])       # rad/s^2
 CYCLE_MS = 1
+# the robot's limit test allows for the rounding of a finite difference at the limit (as the simulated
+# Panda's 1e-6 does); a stop planned at exactly the limits sits on them
+LIMIT_TOLERANCE = 1.0 + 1e-6
 READY = (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)
 
 
@@ -247,10 +250,10 @@ class ActiveControlBase:
         else:
             dq = value
         ddq = (dq - arm.dq_d) / dt_s
-        if np.any(np.abs(dq) > PANDA_V_MAX):
+        if np.any(np.abs(dq) > PANDA_V_MAX * LIMIT_TOLERANCE):
             self._finished = True
             raise arm.reflex("joint_motion_generator_velocity_limits_violation")
-        if np.any(np.abs(ddq) > PANDA_A_MAX):
+        if np.any(np.abs(ddq) > PANDA_A_MAX * LIMIT_TOLERANCE):
             self._finished = True
             raise arm.reflex("joint_motion_generator_acceleration_discontinuity")
         arm.q_d = arm.q_d + dq * dt_s
