@@ -34,6 +34,15 @@ M_KG_PER_MOL = 0.0289644
 P0_PA = 101325.0
 BARO_EXPONENT = R_J_PER_MOL_K * LAPSE_K_PER_M / (G_MPS2 * M_KG_PER_MOL)  # 0.190263
 
+MS5611_TEMP_RANGE_C = (-40.0, 85.0)  # operating range: a temperature outside it is not air
+NOISE_AVG_WEIGHT = 0.005             # weight of one sample in the online raw-noise variance average
+NOISE_CLIP_FACTOR = 25.0             # one sample enters that average clipped to this multiple (a 5 sd jump)
+NOISE_FLOOR_VAR_M2 = 1e-4            # the raw-noise variance never drops below (1 cm)^2
+MAX_EMA_STEP_FACTOR = 10.0           # an EMA step longer than this many reference periods is clipped
+MIN_EMA_STEP_S = 1e-4                # ... and one shorter than this
+MAX_RATE_GAP_S = 0.5                 # IMU / barometer samples further apart do not update v_z
+MIN_GRAVITY_NORM_MPS2 = 1e-6         # a low-passed gravity shorter than this gives no direction
+
 
 def pressure_to_height_m(pressure_pa: float, p0_pa: float = P0_PA) -> float:
     """Height above the reference pressure level, metres (positive when pressure_pa < p0_pa)."""
@@ -53,10 +62,13 @@ class HeightParams:
     w_slow: float = 0.05
     w_base: float = 0.05
     v_threshold_mps: float = 0.15      # |v_z| above this: the tag is moving vertically (fast weight)
+    lag_window_s: float = 2.0          # averaging time of the EMA residuals that measure its lag
+    lag_significance: float = 2.0      # a residual excess beyond this many sd of its estimate is lag
     reference_period_s: float = 0.05   # the paper's 20 Hz barometer period the weights are defined for
     start_window_s: float = 1.0        # single-barometer mode: averaging window for the height reference
     raw_noise_sd_m: float = 0.10       # prior for one raw barometric height sample; refined online
     single_baro_drift_mps: float = 0.002  # unmodelled indoor pressure drift (single-barometer mode), m/s
+    dual_offset_sd_m: float = 0.05     # offset between the two barometers after zeroing them side by side
     dynamic: bool = True               # False: fixed w_slow EMA (the plain reference)
     # v_z estimator
     gravity_tau_s: float = 2.0         # low-pass of the gravity direction (no quaternion)
@@ -90,7 +102,7 @@ class RawHeight:
 def ema_weight(w_per_reference: float, dt_s: float, reference_period_s: float) -> float:
     """The per-sample EMA weight that gives the same time constant as `w_per_reference` at the paper's
     sample period, for a sample interval of `dt_s`."""
-    dt_s = min(max(dt_s, 1e-4), 10 * reference_period_s)
+    dt_s = min(max(dt_s, MIN_EMA_STEP_S), MAX_EMA_STEP_FACTOR * reference_period_s)
     return 1.0 - (1.0 - w_per_reference) ** (dt_s / reference_period_s)
 
 
@@ -144,7 +156,7 @@ class VerticalSpeed:
             k = min(dt_s / self.p.gravity_tau_s, 1.0)
             self._gravity += k * (acc - self._gravity)
         g_norm = float(np.linalg.norm(self._gravity))
-        if g_norm < 1e-6:
+        if g_norm < MIN_GRAVITY_NORM_MPS2:
             return 0.0, 0.0
         along = float(acc @ self._gravity) / g_norm
         return float(math.sqrt(max(float(acc @ acc) - along * along, 0.0))), along - g_norm
@@ -153,14 +165,14 @@ class VerticalSpeed:
         dt_s = 0.0 if self._last_imu_ns is None else (s.t_ns - self._last_imu_ns) * 1e-9
         self._last_imu_ns = s.t_ns
         a_z = self.vertical_accel(s, dt_s)
-        if 0.0 < dt_s < 0.5:
+        if 0.0 < dt_s < MAX_RATE_GAP_S:
             self.vz_mps = (self.vz_mps + a_z * dt_s) * math.exp(-dt_s / self.p.vz_leak_tau_s)
 
     def on_baro_height(self, t_ns: int, h_m: float) -> None:
         h = self._rate_ema.update(h_m, self.p.baro_rate_w, 0.0)
         if self._last_baro is not None:
             dt_s = (t_ns - self._last_baro[0]) * 1e-9
-            if 0.0 < dt_s < 0.5:
+            if 0.0 < dt_s < MAX_RATE_GAP_S:
                 rate = (h - self._last_baro[1]) / dt_s
                 self.vz_mps += min(dt_s / self.p.vz_baro_tau_s, 1.0) * (rate - self.vz_mps)
         self._last_baro = (t_ns, h)
@@ -184,6 +196,8 @@ class HeightFusion:
         self._last_tag_ns: int | None = None
         self._last_base_ns: int | None = None
         self._raw_var = params.raw_noise_sd_m ** 2
+        self._resid2 = Ema()       # mean squared one-step residual of the tag EMA (m^2)
+        self._resid_w = 1.0        # its per-sample weight
         self._last_raw: float | None = None
         self._ref_sum, self._ref_n, self._ref_t0, self._ref_m = 0.0, 0, None, None
         self._t_ns: int | None = None
@@ -196,11 +210,11 @@ class HeightFusion:
         """Consume one barometer sample; returns the tag sample as a referenced raw height when one exists."""
         h = pressure_to_height_m(s.pressure_pa)
         if s.location == "base":
-            dt = 0.05 if self._last_base_ns is None else (s.t_ns - self._last_base_ns) * 1e-9
+            dt = self.p.reference_period_s if self._last_base_ns is None else (s.t_ns - self._last_base_ns) * 1e-9
             self._last_base_ns = s.t_ns
             w = ema_weight(self.p.w_base, dt, self.p.reference_period_s)
             self._base.update(h, w, self._raw_var)
-            if s.temp_c is not None and -40.0 < s.temp_c < 85.0:  # MS5611 operating range
+            if s.temp_c is not None and MS5611_TEMP_RANGE_C[0] < s.temp_c < MS5611_TEMP_RANGE_C[1]:
                 self._air_temp.update(s.temp_c + 273.15, w, 0.0)
                 self._temp_scale = self._air_temp.value / (T0_K - LAPSE_K_PER_M * self._base.value)
             return None
@@ -209,12 +223,18 @@ class HeightFusion:
             # Half the squared difference of consecutive samples estimates the white-noise variance
             # (motion contributes little at 20-50 Hz); averaged slowly, bounded below by a 1 cm floor.
             d2 = 0.5 * (h - self._last_raw) ** 2
-            self._raw_var = max(0.995 * self._raw_var + 0.005 * min(d2, 25 * self._raw_var), 1e-4)
+            self._raw_var = max((1.0 - NOISE_AVG_WEIGHT) * self._raw_var
+                                + NOISE_AVG_WEIGHT * min(d2, NOISE_CLIP_FACTOR * self._raw_var), NOISE_FLOOR_VAR_M2)
         self._last_raw = h
-        dt = 0.05 if self._last_tag_ns is None else (s.t_ns - self._last_tag_ns) * 1e-9
+        dt = self.p.reference_period_s if self._last_tag_ns is None else (s.t_ns - self._last_tag_ns) * 1e-9
         self._last_tag_ns = s.t_ns
         moving = self.p.dynamic and abs(self.vz.vz_mps) > self.p.v_threshold_mps
         w = ema_weight(self.p.w_fast if moving else self.p.w_slow, dt, self.p.reference_period_s)
+        if self._tag.value is not None:
+            # the EMA's one-step residual: raw noise + EMA noise + the EMA's lag behind a moving tag
+            wl = ema_weight(self.p.reference_period_s / self.p.lag_window_s, dt, self.p.reference_period_s)
+            self._resid2.update((h - self._tag.value) ** 2, wl, 0.0)
+            self._resid_w = wl
         self._tag.update(h, w, self._raw_var)
         if self.mode == "single" and self._ref_m is None:
             if self._ref_t0 is None:
@@ -252,6 +272,19 @@ class HeightFusion:
             return None if ref is None else self.start_height_m - ref
         return None
 
+    def _lag_var(self) -> float:
+        """The EMA's lag behind a moving tag, squared (m^2), from its residuals: their mean square exceeds
+        raw + EMA noise by the lag squared. Counted when the excess is significant (`lag_significance`
+        times the sd of its own estimate), so that a still tag gets no lag: slow vertical motion, below the
+        v_z threshold and under the slow weight's ~1 s time constant, lags the most, and a v_z estimate
+        without an attitude quaternion reads it about half."""
+        if self._resid2.value is None:
+            return 0.0
+        excess = self._resid2.value - self._raw_var - self._tag.var
+        w = self._resid_w
+        sd = math.sqrt(2.0 * w / (2.0 - w)) * (self._raw_var + self._tag.var)
+        return excess if excess > self.p.lag_significance * sd else 0.0
+
     # -- output
     def estimate(self, t_ns: int) -> HeightEstimate | None:
         if self._tag.value is None:
@@ -259,11 +292,9 @@ class HeightFusion:
         z = self._to_world(self._tag.value)
         if z is None:
             return None
-        moving = abs(self.vz.vz_mps) > self.p.v_threshold_mps
-        w = self.p.w_fast if moving else self.p.w_slow
-        # EMA lag while moving vertically; below the threshold v_z is mostly estimator noise, not motion
-        lag_m = abs(self.vz.vz_mps) * self.p.reference_period_s * (1 - w) / w if moving else 0.0
-        var = self._tag.var + self._base.var + lag_m ** 2
+        var = self._tag.var + self._base.var + self._lag_var()
+        if self.mode == "dual":
+            var += self.p.dual_offset_sd_m ** 2
         if self.mode == "single":
             elapsed = max(0.0, (t_ns - (self._ref_t0 or t_ns)) * 1e-9)
             var += self._raw_var / max(self._ref_n, 1) + (self.p.single_baro_drift_mps * elapsed) ** 2

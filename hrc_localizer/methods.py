@@ -7,8 +7,9 @@ manifest and file, but does not start ONNX Runtime) into a frozen `EstimatorSpec
 the estimator and checks that it is the one the spec names. The runtime records the spec in a recording and
 replay rebuilds the same estimator from it.
 
-`recommended` is the robust EKF alone, or, when a Geo-LSTM trained for this cell is available (shipped in
-models/ or given with --model), the EKF and the network combined per tick (`estimators.fused`).
+`recommended` is the robust EKF supervised by the robust snapshot fix, and, when a Geo-LSTM trained for this
+cell is available (shipped in hrc_localizer/models/ or given with --model), that network fused under its
+guard (`estimators.fused`, which also says which model was picked and why).
 """
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ LEARNED = ("lstm", "geo-lstm")
 LEARNED_TOLERANCE_M = 1e-5
 
 METHODS: dict[str, str] = {
-    RECOMMENDED: "(default) the robust EKF, fusing a Geo-LSTM trained for this cell when one is available",
+    RECOMMENDED: "(default) the robust EKF supervised by the snapshot fix, fusing a Geo-LSTM trained for this "
+                 "cell under a guard when one is available",
     **{name: description for name, (_factory, description) in ESTIMATORS.items()},
     "lstm": "range-only LSTM via ONNX Runtime (--model or the shipped model for this cell)",
     "geo-lstm": "Geo-LSTM (ranges + SGL prior) via ONNX Runtime (--model or the shipped model for this cell)",
@@ -81,14 +83,12 @@ def resolve(method: str | None, cell: Cell, model: str | Path | None = None) -> 
     if name not in METHODS:
         raise InputError(f"unknown method '{name}' (choose from {', '.join(METHODS)})")
     if name == RECOMMENDED:
-        from hrc_localizer.learned.manifest import find_model
-        found = model or find_model(cell, "geo-lstm")
+        from hrc_localizer.estimators.fused import recommended_description, recommended_method, recommended_model
+        found, why = recommended_model(cell, model)
         if found is None:
-            return EstimatorSpec(name, "robust-ekf",
-                                 "robust-ekf (no learned model trained for this cell: running without one)")
+            return EstimatorSpec(name, recommended_method(False), recommended_description(cell, None, why))
         path, sha = _verified_model(cell, "geo-lstm", found)
-        fused = "robust-ekf+geo-lstm"
-        return EstimatorSpec(name, fused, f"{fused} (Geo-LSTM model {path}, sha256 {sha[:12]})", path, sha)
+        return EstimatorSpec(name, recommended_method(True), recommended_description(cell, path, why, sha), path, sha)
     if name in LEARNED:
         path, sha = _verified_model(cell, name, model)
         return EstimatorSpec(name, name, f"{name} (model {path}, sha256 {sha[:12]})", path, sha)
@@ -98,19 +98,17 @@ def resolve(method: str | None, cell: Cell, model: str | Path | None = None) -> 
 
 
 def _learned(kind: str, cell: Cell, path: str):
-    from hrc_localizer.learned.runtime import GeoLstmEstimator, LstmEstimator
-    return (GeoLstmEstimator if kind == "geo-lstm" else LstmEstimator)(cell, model=path)
+    from hrc_localizer.learned import make_learned
+    return make_learned(kind, cell, path)
 
 
 def build(spec: EstimatorSpec, cell: Cell) -> Estimator:
     """The estimator `spec` names; `InputError` when what loads is not what the spec recorded (another model
     file, another estimator)."""
-    if spec.requested == RECOMMENDED and spec.model_path is not None:
-        from hrc_localizer.estimators.fused import EkfWithLearned
-        est = EkfWithLearned(ESTIMATORS["robust-ekf"][0](cell), _learned("geo-lstm", cell, spec.model_path))
-        sha = est.learned.sha256
-    elif spec.requested == RECOMMENDED:
-        est, sha = ESTIMATORS["robust-ekf"][0](cell), None
+    if spec.requested == RECOMMENDED:
+        from hrc_localizer.estimators.fused import build_recommended
+        est = build_recommended(cell, spec.model_path)
+        sha = est.learned.sha256 if spec.model_path is not None else None
     elif spec.requested in LEARNED:
         est = _learned(spec.requested, cell, spec.model_path)
         sha = est.sha256

@@ -13,7 +13,8 @@ This package imports firmware_io and robot_bridge only, never hrc_localizer, and
 """
 from scenarios import campaign
 from scenarios.config import list_scenarios
-from scenarios.runner import RangeLabels, SimulatedRun, simulate
+from scenarios.runner import RangeLabels, SimulatedRun, replay, simulate
 from scenarios.spec import CellSpec, default_cell_path
 
-__all__ = ["CellSpec", "RangeLabels", "SimulatedRun", "campaign", "default_cell_path", "list_scenarios", "simulate"]
+__all__ = ["CellSpec", "RangeLabels", "SimulatedRun", "campaign", "default_cell_path", "list_scenarios", "replay",
+           "simulate"]

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
 
 from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord, TruthSample
 from scenarios import config
@@ -19,10 +21,12 @@ from scenarios.geometry import obstacle_kind, true_ranges
 from scenarios.measurement import barometers, imu, in_windows, uwb_ranges
 from scenarios.spec import CellSpec
 from scenarios.trajectories import worker_motion
-from scenarios.world import (BODY, KIND_NAMES, LOS, Boxes, Placement, concat, furniture_boxes, placement_for,
-                             robot_table_box)
+from scenarios.world import (BODY, KIND_NAMES, LOS, PAPER_ROOM_MAX_M, PAPER_ROOM_MIN_M, Boxes, Placement, concat,
+                             furniture_boxes, placement_for, robot_table_box)
 
 _DERIV_STEP_S = 1e-3  # central differences of the analytic motions (exact to ~1e-6 for these smooth paths)
+REPLAY_GRID_S = 0.02   # a replayed path is resampled at this step ...
+REPLAY_SMOOTH_S = 0.1  # ... and smoothed over this window (motion-capture noise must not reach the IMU)
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,7 +205,50 @@ def simulate(name: str, seed: int, cell: CellSpec, **overrides: Any) -> Simulate
     else:
         from scenarios.arm import arm_motion  # the arm needs robot_bridge (Pinocchio): load it only here
         motion, placement, joints = arm_motion(scn, duration, cell, rng["motion"], room_lo, room_hi)
+    return _sense(name, seed, scn, p, cell, rng, motion, placement, joints, robot, event)
+
+
+def replay(t_s: np.ndarray, p_m: np.ndarray, seed: int, cell: CellSpec, name: str = "replay",
+           boxes: Sequence[Mapping[str, Any]] = (), **overrides: Any) -> SimulatedRun:
+    """Simulate the sensors along a given tag path: positions `p_m` (N, 3, m, cell frame) at times `t_s`
+    (N,, s, increasing), e.g. the truth of a user's own recording, so that simulated data cover where the
+    tag really goes. The path is smoothed over `REPLAY_SMOOTH_S` and interpolated by a cubic spline (the
+    IMU sees its second derivative); the attitude is constant; no body occludes (a recording knows none),
+    the world's furniture does, placed into the cell as for every scenario, and so do `boxes` (entries as in
+    world.toml: name, material, min_m, max_m, in the cell frame). Overrides as for `simulate` (sensor
+    parameters only: a replay has no scenario file)."""
+    t = np.asarray(t_s, float) - float(t_s[0])
+    pts = np.asarray(p_m, float).reshape(-1, 3)
+    if len(t) < 4 or np.any(np.diff(t) <= 0):
+        raise ValueError("a replayed path needs at least 4 samples at increasing times")
+    scn, p = config.resolve({"kind": "replay", "duration_s": float(t[-1]),
+                             "description": f"replay of a {t[-1]:.0f} s path"}, overrides)
+    rng = _rng_streams(name, seed)
+    grid = np.arange(0.0, t[-1] + 1e-9, REPLAY_GRID_S)
+    path = np.stack([np.interp(grid, t, pts[:, k]) for k in range(3)], axis=1)
+    width = max(1, int(round(REPLAY_SMOOTH_S / REPLAY_GRID_S)))
+    kernel = np.ones(width) / width
+    padded = np.pad(path, ((width // 2, width - 1 - width // 2), (0, 0)), mode="edge")
+    path = np.stack([np.convolve(padded[:, k], kernel, mode="valid") for k in range(3)], axis=1)
+    spline = CubicSpline(grid, path, axis=0)
+    tag = lambda tt: spline(np.clip(np.asarray(tt, float), 0.0, grid[-1]))  # noqa: E731
+    rotation = lambda tt: Rotation.identity(len(np.atleast_1d(tt)))  # noqa: E731
+    motion = _Motion(tag, rotation, lambda tt: (None, None, None, None))
+    placement = placement_for(cell, PAPER_ROOM_MIN_M[:2], PAPER_ROOM_MAX_M[:2])
+    return _sense(name, seed, scn, p, cell, rng, motion, placement, None, extra_boxes=boxes)
+
+
+def _sense(name, seed, scn, p, cell, rng, motion, placement, joints, robot=None, event=None,
+           extra_boxes=()) -> SimulatedRun:
+    """Geometry, measurement models and records of a tag moving by `motion` in `cell` (`robot`, `event`: a
+    near-field scenario's; `extra_boxes`: more obstacles, cell frame)."""
+    room_lo, room_hi = cell.room_box()
+    duration = float(scn["duration_s"])
+    timing = p["timing"]
     boxes = _world_boxes(scn, cell, placement, room_lo, room_hi)
+    if extra_boxes:
+        centre = tuple((room_lo[:2] + room_hi[:2]) / 2)
+        boxes = concat(boxes, furniture_boxes(list(extra_boxes), Placement(centre, centre, 1.0), room_lo, room_hi))
 
     # --- UWB ---------------------------------------------------------------------------------------
     anchors = cell.anchor_array()

@@ -18,12 +18,12 @@ DISPLAY = {"geo-lstm": "Geo-LSTM", "wls": "WLS", "lskf": "LS-KF", "sgl": "SGL", 
            "robust-ekf": "robust-EKF", "recommended": "recommended"}
 
 
-def _clean(x):
+def json_safe(x):
     """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python."""
     if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
+        return {str(k): json_safe(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [json_safe(v) for v in x]
     if hasattr(x, "item") and not isinstance(x, (str, bytes)):
         x = x.item()
     if isinstance(x, float) and not math.isfinite(x):
@@ -31,7 +31,7 @@ def _clean(x):
     return x
 
 
-def _versions() -> dict:
+def versions() -> dict:
     import numpy
     import scipy
     from hrc_localizer import __version__
@@ -64,7 +64,7 @@ def _scenario_fingerprints(run: BenchmarkRun) -> dict:
     return out
 
 
-def _git_state() -> dict:
+def git_state() -> dict:
     """Commit of the source tree and the tracked files modified in it (numbers depend on both)."""
     import subprocess
     root = Path(__file__).resolve().parents[2]
@@ -80,11 +80,11 @@ def _git_state() -> dict:
 
 
 def results_dict(run: BenchmarkRun, scores: dict, targets: list[dict], command: str = "") -> dict:
-    return _clean({
+    return json_safe({
         "suite": run.suite.name, "suite_description": run.suite.description,
         "seeds": run.seeds, "scenarios": list(run.suite.scenarios),
         "command": command, "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "versions": _versions(), "git": _git_state(), "scenario_data_sha256": _scenario_fingerprints(run),
+        "versions": versions(), "git": git_state(), "scenario_data_sha256": _scenario_fingerprints(run),
         "reference_methods": list(REFERENCES),
         "methods": {m: run.info[m].__dict__ for m in run.methods},
         "seed_warnings": run.seed_warnings,
@@ -148,7 +148,7 @@ def table_markdown(run: BenchmarkRun, scores: dict, targets: list[dict], command
            f"runs grouped by {run.suite.group_by}.", ""]
     if command:
         out += [f"Command: `{command}`", ""]
-    git = _git_state()
+    git = git_state()
     if git:
         mod = git["modified"]
         out += [f"Source: commit {git['commit'][:10]}" + (f" with {len(mod)} modified tracked files "

@@ -17,12 +17,29 @@ pass/fail line per target), DIR/errors.png (box plots, Fig. 11) and DIR/trajecto
 Suites: drill-tasks (task1..3; a run = one seed, the three tasks pooled, like the paper's Seq 1-3),
 arm-trajectories (arm1..3; a run = one trajectory, its seeds pooled).
 Seeds a shipped model trained or validated on are refused unless --allow-training-seeds.
+
+Real recordings (every log.csv with a cell file beside it under --datasets):
+  real-logs        calibrate on one half of each recording, locate the whole log, score the other half
+                   (both folds pooled): the plain fix, wls, robust-ekf and the recommended estimator, with
+                   the targets per recording -> DIR/results.json, DIR/table.md (also printed)
+  parameter-folds  how the recommended estimator's parameters were chosen: a candidate grid scored on every
+                   recording and simulated tuning seeds, leave-one-recording-out (docs/real-data.md)
 """
+
+REAL_SUITES = ("real-logs", "parameter-folds")
 
 
 def add_arguments(p) -> None:
     from hrc_localizer.benchmark import DEFAULT_SEEDS, METHODS, SUITES
-    p.add_argument("--suite", required=True, choices=list(SUITES), help="which suite to run")
+    from hrc_localizer.benchmark.real_logs import DEFAULT_DATASETS
+    p.add_argument("--suite", required=True, choices=list(SUITES) + list(REAL_SUITES), help="which suite to run")
+    p.add_argument("--datasets", default=str(DEFAULT_DATASETS),
+                   help="real suites: directory searched for log.csv + cell files (default: ../shared/datasets)")
+    p.add_argument("--recordings", default="", metavar="A,B",
+                   help="real-logs: only these recordings (names or log directories, as in the table)")
+    p.add_argument("--own-models", type=int, default=0, metavar="EPOCHS",
+                   help="real-logs: also train a Geo-LSTM on each calibration half (recording alone, EPOCHS "
+                        "epochs) and run the recommended estimator with it (needs the training extra)")
     p.add_argument("--seeds", default=f"{DEFAULT_SEEDS[0]}..{DEFAULT_SEEDS[-1]}",
                    help=f"N..M (inclusive) or N,M,K (default {DEFAULT_SEEDS[0]}..{DEFAULT_SEEDS[-1]}: held out)")
     p.add_argument("--methods", default=",".join(METHODS),
@@ -45,11 +62,35 @@ def _methods(text: str) -> list[str]:
     return names
 
 
+def _run_real(args, command: str) -> int:
+    if args.suite == "real-logs":
+        from hrc_localizer.benchmark import real_logs as rl
+        only = [r.strip() for r in args.recordings.split(",") if r.strip()]
+        if args.own_models < 0:
+            raise InputError(f"--own-models must be >= 0, got {args.own_models}")
+        res = rl.run_real_logs(args.datasets, args.out, only=only, own_model_epochs=args.own_models,
+                               progress=None if args.quiet else (lambda name: note(f"real-logs: {name}")))
+        if only and not res.recordings and not res.refused:
+            raise InputError(f"--recordings: none of {', '.join(only)} found under {args.datasets}")
+        paths = rl.write_outputs(args.out, res, command)
+        print("\n".join(rl.table_lines(res)))
+    else:
+        from hrc_localizer.benchmark import folds
+        res = folds.run_folds(args.datasets, progress=None if args.quiet else (lambda s: note(f"parameter-folds: {s}")))
+        paths = folds.write_outputs(args.out, res, command)
+        print("\n".join(folds.table_lines(res)))
+    for path in paths.values():
+        note(f"wrote {path}")
+    return 0
+
+
 def run(args) -> int:
     from hrc_localizer.benchmark import benchmark, parse_seeds
+    command = f"hrc-localizer benchmark {' '.join(shlex.quote(a) for a in sys.argv[2:])}"
+    if args.suite in REAL_SUITES:
+        return _run_real(args, command)
     seeds = parse_seeds(args.seeds)
     methods = _methods(args.methods)
-    command = f"hrc-localizer benchmark {' '.join(shlex.quote(a) for a in sys.argv[2:])}"
     res = benchmark(args.suite, seeds, args.out, methods, allow_training_seeds=args.allow_training_seeds,
                     plots=not args.no_plots, progress=not args.quiet, command=command, note=note)
     for t in res["targets"]:

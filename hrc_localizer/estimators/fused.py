@@ -1,29 +1,59 @@
-"""The recommended estimator with a learned model: the robust EKF and the Geo-LSTM, combined per tick by
-covariance intersection.
+"""The recommended estimator: the robust EKF supervised by a robust snapshot fix, and a learned model fused
+at the output only while it can be vouched for.
 
-The two outputs are fused, not the network's output fed back into the filter state. The network sees the
-same ranges the filter used, so their errors are correlated by an unknown amount; and a network outside its
-training distribution (a trajectory unlike the training tasks) is confidently wrong. Fed back, it drags the
-filter with it, after which every check against that filter finds agreement: on a synthetic circle through
-the cell (filter alone 0.04 m RMSE, network 0.37 m, stuck near one point) guarded feedback variants ended at
-0.08-0.34 m; a feedback design gained more on the simulated drill tasks (21 % over the Geo-LSTM instead of
-13 %), but a safety component cannot let a network it cannot vouch for steer the filter. Fused at the
-output, the filter stays exactly what it is alone, and the gate bounds what the network can do to one
-tick's output. Covariance intersection is consistent for any correlation:
+**Do no harm** (`SnapshotSupervisor`). A filter can be persistently wrong where a per-epoch fix is not:
+a still tag whose filter grew confident and gated out the ranges that would correct it, a long stretch of
+one-sided errors the process model integrated. Every tick the supervisor computes the robust snapshot fix
+(`wls.robust_gauss_newton` at the fused height: the current ranges only, so it cannot drift) and keeps an
+exponential average (time constant `window_s`) of the horizontal disagreement d = fix - filter. When the
+average disagreement is both statistically (squared Mahalanobis distance under the two covariances above
+`trigger_chi2`) and practically (above `min_offset_m`) significant, the filter is re-anchored on the
+averaged fix, its covariance widened by the disagreement, and the status says so. On the real logs we have
+the averaged disagreement of a healthy filter stays below 0.05-0.13 m (99th percentile), so the supervisor
+is an insurance that costs nothing where the filter is right.
 
-    P^-1 = w P_ekf^-1 + (1 - w) P_net^-1,   p = P (w P_ekf^-1 p_ekf + (1 - w) P_net^-1 p_net)
+**A learned model that knows when it does not know** (`LearnedGuard`, `EkfWithLearned`). The network's
+output is fused with the supervised filter by covariance intersection (consistent for any correlation:
+the two see the same ranges)
 
-with the fast trace-based weight w = tr(P_net) / (tr(P_ekf) + tr(P_net)) (Niehsen 2002). The network's
-output is used only when it agrees with the filter (squared Mahalanobis distance of the difference under
-P_ekf + P_net at most `gate_chi2`, 16.27 = chi-square 3 dof at 99.9 %) and neither is lost.
+    P^-1 = w P_f^-1 + (1 - w) P_n^-1,   p = P (w P_f^-1 p_f + (1 - w) P_n^-1 p_n),
+    w = tr(P_n) / (tr(P_f) + tr(P_n))  (Niehsen 2002)
+
+only while the guard says the network is in its element:
+- *inputs like its training*: the tag (the filter's position) is in a part of the room the training
+  windows covered (the manifest's `training_support` voxel counts), and every normalised range lies inside
+  the training range of that input (the manifest's `input_ranges`, with a margin);
+- *outputs like its validation*: the network's displacement over `agreement_window_s` agrees with the
+  filter's (a network stuck near a training scene agrees with the filter while the tag passes by, but does
+  not move with it); the squared Mahalanobis distance of the network's position from the
+  filter's, under the sum of their covariances (the network's calibrated on held-out runs), averaged over
+  `agreement_window_s`, stays below `disagree_mean_chi2`; the network is taken (at the start, and again
+  after a fallback) only after a whole window with that mean below `reentry_mean_chi2`: at the start the
+  filter's covariance is large enough to agree with anything; a single tick beyond `gate_chi2` is not used.
+When any check fails the output is the filter's alone, with the reason in the status, for at least
+`fallback_hold_s`. Fed back into the filter state instead (tried: 21 % better on the simulated drill
+tasks), an out-of-distribution network dragged the filter with it, after which every check against that
+filter finds agreement; fused at the output the filter stays exactly what it is alone.
+
+`recommended_estimator(cell, model_path)` builds the whole thing and says in one line what it chose and why.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 
+from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.estimators.robust_ekf import RobustEkf
+from hrc_localizer.estimators.wls import WlsEstimator
 from hrc_localizer.frontend import TickInputs
+
+CHI2_2DOF_999 = 13.816   # 99.9 % quantile of chi-square, 2 degrees of freedom
+TICK_S = 0.05            # the localiser's tick (20 Hz), for converting windows into tick counts
+MAX_D2 = 1e6             # one tick's squared Mahalanobis distance enters the mean at most as this
 
 
 def covariance_intersection(p1: np.ndarray, c1: np.ndarray, p2: np.ndarray, c2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -34,26 +64,263 @@ def covariance_intersection(p1: np.ndarray, c1: np.ndarray, p2: np.ndarray, c2: 
     return cov @ (w * i1 @ p1 + (1.0 - w) * i2 @ p2), cov
 
 
+def _join(*reasons: str) -> str:
+    return "; ".join(r for r in reasons if r)
+
+
+# --- do no harm ----------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SupervisorParams:
+    window_s: float = 2.0          # time constant of the averaged disagreement with the snapshot fix
+    trigger_chi2: float = CHI2_2DOF_999  # statistical significance of the averaged disagreement
+    min_offset_m: float = 0.15     # practical significance: a smaller averaged disagreement is left alone
+    enabled: bool = True
+
+
+class SnapshotSupervisor:
+    """A filter with `reanchor_horizontal`, supervised by the robust snapshot fix (module docstring)."""
+
+    def __init__(self, ekf: RobustEkf, params: SupervisorParams = SupervisorParams()) -> None:
+        self.ekf = ekf
+        self.p = params
+        self.snapshot = WlsEstimator(ekf.cell, robust=True)
+        self.method = f"{ekf.method}+snapshot"
+        self.reanchors = 0
+        self._reanchor_ns: int | None = None
+        self._mean_d = np.zeros(2)
+        self._mean_cov = np.zeros((2, 2))
+        self._n = 0
+        self._min_ticks = max(1, int(round(params.window_s / TICK_S)))
+
+    def healthy(self, t_ns: int) -> bool:
+        """The supervised filter's own health (`RobustEkf.healthy`), false for a window after a re-anchoring."""
+        recent = self._reanchor_ns is not None and t_ns - self._reanchor_ns < self._min_ticks * TICK_S * 1e9
+        return not recent and self.ekf.healthy(t_ns)
+
+    def _forget(self) -> None:
+        self._mean_d[:] = 0.0
+        self._mean_cov[:] = 0.0
+        self._n = 0
+
+    def step(self, inputs: TickInputs) -> Estimate:
+        e = self.ekf.step(inputs)
+        fix = self.snapshot.step(inputs)
+        if not self.p.enabled:
+            return e
+        if e.status is Status.LOST or fix.status is Status.LOST or not np.all(np.isfinite(fix.p_m)):
+            self._forget()
+            return e
+        w = 1.0 - math.exp(-TICK_S / self.p.window_s)
+        self._mean_d += w * ((fix.p_m[:2] - e.p_m[:2]) - self._mean_d)
+        self._mean_cov += w * (fix.cov_m2[:2, :2] - self._mean_cov)
+        self._n += 1
+        if self._n < self._min_ticks:
+            return e
+        d = self._mean_d
+        offset = float(np.hypot(d[0], d[1]))
+        if offset < self.p.min_offset_m:
+            return e
+        sigma = e.cov_m2[:2, :2] + self._mean_cov
+        if float(d @ np.linalg.solve(sigma, d)) <= self.p.trigger_chi2:
+            return e
+        # persistently away from what the current ranges say: re-anchor on the averaged fix, with a
+        # covariance that admits the disagreement
+        p_xy = e.p_m[:2] + d
+        cov_xy = self._mean_cov + np.outer(d, d)
+        self.ekf.reanchor_horizontal(inputs.t_ns, p_xy, cov_xy)
+        self.reanchors += 1
+        self._reanchor_ns = inputs.t_ns
+        self._forget()
+        p = e.p_m.copy()
+        p[:2] = p_xy
+        cov = e.cov_m2.copy()
+        cov[:2, :] = 0.0
+        cov[:, :2] = 0.0
+        cov[:2, :2] = cov_xy
+        cov[2, 2] = e.cov_m2[2, 2]
+        note = (f"re-anchored on the snapshot fix: the filter was {offset:.2f} m from it "
+                f"over the last {self.p.window_s:.0f} s")
+        return Estimate(e.t_ns, p, cov, Status.DEGRADED, self.method, _join(e.reason, note))
+
+
+# --- a learned model that knows when it does not know -----------------------------------------------------
+
+@dataclass(frozen=True)
+class GuardParams:
+    gate_chi2: float = 16.27             # one tick's disagreement beyond this (chi-square 3 dof, 99.9 %): not used
+    gate_chi2_healthy: float = 9.0       # ... beyond this (97 %) while the filter's own checks find it sound
+    agreement_window_s: float = 1.0      # window of the mean disagreement
+    disagree_mean_chi2: float = 9.0      # mean squared Mahalanobis distance above this (3 x its expectation
+                                         # of 3 for honest covariances): the network is out of its element
+    reentry_mean_chi2: float = 4.5       # ... below this (1.5 x) over a whole window: it may be used (again)
+    fallback_hold_s: float = 1.0         # after a failed check, the filter alone for at least this long
+    min_support: int = 10                # training windows near the tag's position needed to trust the net
+    input_margin: float = 0.05           # normalised ranges may exceed the training range by this much
+
+
+class LearnedGuard:
+    """Decides per tick whether a learned model's output may be used (module docstring). `support` is the
+    manifest's `training_support` ({"voxel_m": s, "origin_m": [..], "counts": {"i,j,k": n}}) and
+    `input_ranges` its {"ranges_unit_min": [...], "ranges_unit_max": [...]}; either may be None for a
+    model trained before they were recorded (that check is then not made, and `limits` says so)."""
+
+    def __init__(self, support: dict | None, input_ranges: dict | None, anchor_ids, range_max_m: float,
+                 params: GuardParams = GuardParams()) -> None:
+        self.p = params
+        self.support = support
+        self.anchor_ids = tuple(anchor_ids)
+        self.range_max_m = range_max_m
+        self.lo = np.asarray(input_ranges["ranges_unit_min"], float) - params.input_margin if input_ranges else None
+        self.hi = np.asarray(input_ranges["ranges_unit_max"], float) + params.input_margin if input_ranges else None
+        self._d2: list[float] = []
+        self._window = max(1, int(round(params.agreement_window_s / TICK_S)))
+        self._hold_until_ns: int | None = None
+        self._hold_reason = ""
+        self._in_use = False
+
+    @property
+    def limits(self) -> str:
+        missing = [n for n, v in (("training support", self.support), ("input ranges", self.lo)) if v is None]
+        return f"no {' or '.join(missing)} in the manifest: not checked" if missing else ""
+
+    def _support_count(self, p_m: np.ndarray) -> int:
+        s = self.support
+        idx = np.floor((np.asarray(p_m) - np.asarray(s["origin_m"])) / s["voxel_m"]).astype(int)
+        counts = s["counts"]
+        total = 0
+        for di in (-1, 0, 1):  # the voxel and its neighbours: a tag at a voxel's edge is not unlike training
+            for dj in (-1, 0, 1):
+                for dk in (-1, 0, 1):
+                    total += counts.get(f"{idx[0] + di},{idx[1] + dj},{idx[2] + dk}", 0)
+        return total
+
+    def _input_problem(self, inputs: TickInputs, p_m: np.ndarray) -> str:
+        if self.support is not None and self._support_count(p_m) < self.p.min_support:
+            return "the tag is where the network was never trained"
+        if self.lo is not None:
+            bad = [a for i, a in enumerate(self.anchor_ids)
+                   if a in inputs.latest
+                   and not self.lo[i] <= inputs.latest[a].range_m / self.range_max_m <= self.hi[i]]
+            if bad:
+                return f"ranges from {', '.join(bad)} outside the network's training range"
+        return ""
+
+    def check(self, inputs: TickInputs, f: Estimate, n: Estimate, filter_healthy: bool = False) -> tuple[bool, str]:
+        """(use the network at this tick, why not). `filter_healthy`: the filter's own checks find nothing
+        wrong (`RobustEkf.healthy`), so a disagreement is the network's: the tight gates apply. A filter in
+        trouble (an anchor behind a body, rejected ranges) may be the one that is off, so only the loose
+        per-tick gate and the input checks decide then."""
+        t = inputs.t_ns
+        diff = n.p_m - f.p_m
+        try:
+            d2 = float(diff @ np.linalg.solve(f.cov_m2 + n.cov_m2, diff))
+        except np.linalg.LinAlgError:
+            d2 = math.inf
+        self._d2.append(d2 if filter_healthy else 0.0)  # the window judges the network against a sound filter only
+        del self._d2[:-self._window]
+        # where the tag is: the filter's position, unless the filter is in trouble (its position may then
+        # be off by decimetres, into a part of the room the network never saw although the tag is not)
+        problem = self._input_problem(inputs, f.p_m if filter_healthy else n.p_m)
+        mean_d2 = float(np.mean(np.minimum(self._d2, MAX_D2))) if len(self._d2) == self._window else math.inf
+        if not problem and len(self._d2) == self._window and mean_d2 > self.p.disagree_mean_chi2:
+            problem = (f"the network disagrees with the filter beyond its calibrated variance "
+                       f"over {self.p.agreement_window_s:.0f} s")
+        if problem:
+            self._hold_until_ns = t + int(self.p.fallback_hold_s * 1e9)
+            self._hold_reason = problem
+            return False, problem
+        if self._hold_until_ns is not None and t < self._hold_until_ns:
+            return False, self._hold_reason
+        # (re-)entry only after a whole window of agreement: at the start the filter's covariance is
+        # large enough to agree with anything, and after a fallback the network must earn its way back
+        entry = self.p.disagree_mean_chi2 if self._in_use else self.p.reentry_mean_chi2
+        if mean_d2 > entry:
+            self._in_use = False
+            return False, f"waiting for {self.p.agreement_window_s:.0f} s of agreement with the filter"
+        if d2 > (self.p.gate_chi2_healthy if filter_healthy else self.p.gate_chi2):
+            return False, "output disagrees with the filter at this tick"
+        self._in_use = True
+        return True, ""
+
+
 class EkfWithLearned:
-    def __init__(self, ekf: RobustEkf, learned, gate_chi2: float = 16.27) -> None:
+    """The supervised robust EKF with a learned model fused at the output under `LearnedGuard`."""
+
+    def __init__(self, ekf, learned, guard: LearnedGuard | None = None, gate_chi2: float | None = None) -> None:
         self.ekf = ekf
         self.learned = learned
-        self.gate_chi2 = gate_chi2
+        if guard is None:
+            params = GuardParams() if gate_chi2 is None else GuardParams(gate_chi2=gate_chi2)
+            guard = guard_for(learned, params)
+        self.guard = guard
         self.method = f"{ekf.method}+{learned.method}"
+        self.fallback_ticks = 0
 
     def step(self, inputs: TickInputs) -> Estimate:
         g = self.learned.step(inputs)
         e = self.ekf.step(inputs)
-        reason = e.reason
         if e.status is Status.LOST or g.status is Status.LOST or not np.all(np.isfinite(g.p_m)):
-            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, reason)
-        diff = g.p_m - e.p_m
-        try:
-            d2 = float(diff @ np.linalg.solve(e.cov_m2 + g.cov_m2, diff))
-            if d2 > self.gate_chi2:
-                raise np.linalg.LinAlgError
-            p, cov = covariance_intersection(e.p_m, e.cov_m2, g.p_m, g.cov_m2)
-        except np.linalg.LinAlgError:
-            note = f"{self.learned.method} output disagrees with the filter: not used"
-            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, "; ".join(x for x in (reason, note) if x))
-        return Estimate(e.t_ns, p, cov, e.status, self.method, reason)
+            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, e.reason)
+        healthy = getattr(self.ekf, "healthy", None)
+        use, why = self.guard.check(inputs, e, g, bool(healthy and healthy(inputs.t_ns)))
+        if not use:
+            self.fallback_ticks += 1
+            note = f"{self.learned.method} not used: {why}"
+            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, _join(e.reason, note))
+        p, cov = covariance_intersection(e.p_m, e.cov_m2, g.p_m, g.cov_m2)
+        return Estimate(e.t_ns, p, cov, e.status, self.method, e.reason)
+
+
+def guard_for(learned, params: GuardParams = GuardParams()) -> LearnedGuard:
+    """The guard of a learned estimator from its manifest (a stand-in without one gets the output checks)."""
+    manifest = getattr(getattr(learned, "model", None), "manifest", None)
+    if manifest is None:
+        return LearnedGuard(None, None, (), 1.0, params)
+    return LearnedGuard(manifest.training_support, manifest.input_ranges, manifest.anchor_ids,
+                        manifest.normalization.range_max_m, params)
+
+
+# --- the recommended estimator -----------------------------------------------------------------------------
+# hrc_localizer.methods composes it (resolve: which model and why, before anything loads; build: the
+# estimator) from the three functions below.
+
+SUPERVISED = "robust-ekf+snapshot"
+
+
+def recommended_model(cell: Cell, model_path: str | Path | None = None) -> tuple[Path | None, str]:
+    """(the Geo-LSTM model the recommended estimator uses for `cell`, why): `model_path` when given, else the
+    shipped model `find_model` picks (None when none fits, and why)."""
+    if model_path is not None:
+        return Path(model_path), "given with --model"
+    try:
+        from hrc_localizer.learned import find_model
+    except ImportError:
+        return None, "learned models not installed"
+    choice = find_model(cell, "geo-lstm")
+    return choice.path, choice.why
+
+
+def recommended_method(with_model: bool) -> str:
+    """The method name every estimate of the recommended estimator carries."""
+    return f"{SUPERVISED}+geo-lstm" if with_model else SUPERVISED
+
+
+def recommended_description(cell: Cell, model_path: str | Path | None, why: str, sha256: str | None = None) -> str:
+    """One line saying what the recommended estimator is for `cell` and why."""
+    z_note = f"z from {RobustEkf(cell).vertical_source}"
+    if model_path is None:
+        return f"robust-ekf supervised by the snapshot fix ({z_note}; {why})"
+    sha = f", sha256 {sha256[:12]}" if sha256 else ""
+    return (f"{recommended_method(True)}: robust-ekf supervised by the snapshot fix ({z_note}), Geo-LSTM model "
+            f"{model_path}{sha} fused under its guard: {why}")
+
+
+def build_recommended(cell: Cell, model_path: str | Path | None = None):
+    """The recommended estimator: the supervised robust EKF, with the Geo-LSTM `model_path` fused under its
+    guard when one is given."""
+    ekf = SnapshotSupervisor(RobustEkf(cell))
+    if model_path is None:
+        return ekf
+    from hrc_localizer.learned import make_learned
+    return EkfWithLearned(ekf, make_learned("geo-lstm", cell, model_path))

@@ -4,6 +4,11 @@ With a fused height the fix is 2-D (x, y) at that height, as in the paper ("comb
 multi-sensor fusion height"); without one, all three coordinates are solved (non-coplanar anchors).
 Weights are 1 / sd^2 of each anchor's range noise (cell file `range_sd_m`, written by `calibrate`).
 The covariance is (J^T W J)^-1 with the height variance in z.
+
+`robust=True` gives the *robust snapshot fix* the recommended estimator is supervised by: the same
+Gauss-Newton reweighted by an asymmetric Huber weight (iteratively reweighted least squares; a range much
+longer than the fit, the NLOS case, is down-weighted sooner than a short one), with the covariance of the
+reweighted fit. It depends on the current tick's ranges only, so it cannot drift.
 """
 from __future__ import annotations
 
@@ -62,6 +67,25 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
     return GaussNewtonResult(p, cov, ranges_m - dist, converged, cond)
 
 
+HUBER_K_LONG = 1.5      # robust fix: normalised residuals beyond this (range longer than the fit) are down-weighted
+HUBER_K_SHORT = 2.5     # ... and beyond this for ranges shorter than the fit
+IRLS_ROUNDS = 3         # reweighting rounds of the robust fix
+
+
+def robust_gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
+                        z_fixed_m: float | None = None) -> GaussNewtonResult:
+    """`gauss_newton` with asymmetric Huber reweighting (IRLS): each round inflates the sd of a range
+    whose normalised residual exceeds the Huber threshold by |e| / k, then refits from the last fit."""
+    sd = np.asarray(sd_m, float)
+    fit = gauss_newton(anchors_m, ranges_m, sd, p0_m, z_fixed_m)
+    for _ in range(IRLS_ROUNDS):
+        e = fit.residuals_m / sd_m
+        k = np.where(e > 0, HUBER_K_LONG, HUBER_K_SHORT)
+        sd = np.asarray(sd_m, float) * np.sqrt(np.maximum(np.abs(e) / k, 1.0))
+        fit = gauss_newton(anchors_m, ranges_m, sd, fit.p_m, z_fixed_m)
+    return fit
+
+
 def linear_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, z_m: float | None) -> np.ndarray | None:
     """Closed-form multilateration (differences of squared ranges) for a starting point; None when the
     anchors do not determine it."""
@@ -111,8 +135,11 @@ def start_point(anchors_m: np.ndarray, ranges_m: np.ndarray, z_m: float | None) 
 class WlsEstimator:
     method = "wls"
 
-    def __init__(self, cell: Cell, max_condition: float = 1e4) -> None:
+    def __init__(self, cell: Cell, max_condition: float = 1e4, robust: bool = False) -> None:
         self.cell = cell
+        self.robust = robust
+        if robust:
+            self.method = "robust-wls"
         self.positions = {a.id: np.array(a.position_m) for a in cell.anchors}
         self.plane_z_m = float(cell.positions_m()[:, 2].mean())
         self.max_condition = max_condition
@@ -133,7 +160,7 @@ class WlsEstimator:
         p0 = self._last if self._last is not None else start_point(anchors, ranges, z)
         if z is not None:
             p0 = np.array([p0[0], p0[1], z])
-        fit = gauss_newton(anchors, ranges, sd, p0, z_fixed_m=z)
+        fit = (robust_gauss_newton if self.robust else gauss_newton)(anchors, ranges, sd, p0, z_fixed_m=z)
         cov = fit.cov_m2
         if h is not None:
             cov[2, 2] = h.var_m2

@@ -45,6 +45,11 @@ class RunFeatures:
     truth_m: np.ndarray
     truth_ok: np.ndarray
 
+    def part(self, keep: np.ndarray, name: str) -> "RunFeatures":
+        """The ticks where `keep` (M,) is True, as a run of its own (for a split by time)."""
+        return RunFeatures(name, self.t_ns[keep], self.ranges_m[keep], self.held[keep], self.filled[keep],
+                           self.prior_m[keep], self.truth_m[keep], self.truth_ok[keep])
+
 
 def run_features(name: str, records: Sequence[SensorRecord], cell: Cell, anchor_ids: tuple[str, ...],
                  norm: Normalization, rate_hz: float = RATE_HZ) -> RunFeatures:
@@ -62,23 +67,42 @@ def run_features(name: str, records: Sequence[SensorRecord], cell: Cell, anchor_
                        np.array([f.prior_m for f in feats]).reshape(-1, 3), truth_m, ok)
 
 
+def split_by_time(run: RunFeatures, fraction: float, T: int = WINDOW_T) -> tuple[RunFeatures, RunFeatures]:
+    """(earlier part, last `fraction` of the ticks with truth) of one run: validation by time. The earlier
+    part stops T ticks before the later one starts, so no window of one part contains a tick of the other."""
+    idx = np.flatnonzero(run.truth_ok)
+    if len(idx) < 4 * T:
+        raise ValueError(f"{run.name}: too short to split by time ({len(idx)} ticks with truth)")
+    start = int(idx[int(len(idx) * (1.0 - fraction))])
+    ticks = np.arange(len(run.t_ns))
+    return (run.part(ticks < start - T, f"{run.name} (before the split)"),
+            run.part(ticks >= start, f"{run.name} (after the split)"))
+
+
 @dataclass(frozen=True, eq=False)
 class Windows:
-    """Normalised windows: ranges (W, T, N), prior (W, T, 3), target (W, 3) in [0, 1], float32, and the
-    run index of each window (for per-run metrics)."""
+    """Normalised windows: ranges (W, T, N), prior (W, T, 3), target (W, 3) in [0, 1], float32, the run
+    index of each window (for per-run metrics) and its training weight (W,) (None: all 1)."""
 
     ranges: np.ndarray
     prior: np.ndarray
     target: np.ndarray
     run: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    weight: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.target)
 
+    def weights(self) -> np.ndarray:
+        return np.ones(len(self), np.float32) if self.weight is None else self.weight.astype(np.float32)
 
-def make_windows(runs: Iterable[RunFeatures], norm: Normalization, T: int = WINDOW_T, stride: int = 1) -> Windows:
-    """Every `stride`-th window of T consecutive ticks whose last tick has truth; never across runs."""
+
+def make_windows(runs: Iterable[RunFeatures], norm: Normalization, T: int = WINDOW_T, stride: int = 1,
+                 run_weights: Sequence[float] | None = None) -> Windows:
+    """Every `stride`-th window of T consecutive ticks whose last tick has truth; never across runs.
+    `run_weights` gives every window of run k the training weight run_weights[k]."""
     rs, ps, ys, ks = [], [], [], []
+    runs = list(runs)
     for k, run in enumerate(runs):
         r = norm.ranges_to_unit(run.ranges_m)
         p = norm.pos_to_unit(run.prior_m)
@@ -91,5 +115,7 @@ def make_windows(runs: Iterable[RunFeatures], norm: Normalization, T: int = WIND
         rs.append(r[idx]); ps.append(p[idx]); ys.append(y[ends]); ks.append(np.full(len(ends), k))
     if not ys:
         raise ValueError("no window with truth: the runs are shorter than T ticks or carry no truth")
+    run_idx = np.concatenate(ks)
+    weight = None if run_weights is None else np.asarray(run_weights, np.float32)[run_idx]
     return Windows(np.concatenate(rs).astype(np.float32), np.concatenate(ps).astype(np.float32),
-                   np.concatenate(ys).astype(np.float32), np.concatenate(ks))
+                   np.concatenate(ys).astype(np.float32), run_idx, weight)

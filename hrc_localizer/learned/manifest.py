@@ -25,9 +25,10 @@ MODELS_ENV = "HRC_LOCALIZER_MODELS"  # overrides the shipped models directory
 
 
 def models_dir() -> Path:
-    """Directory of the shipped models: $HRC_LOCALIZER_MODELS, else `models/` of the source tree."""
+    """Directory of the shipped models: $HRC_LOCALIZER_MODELS, else the package's `hrc_localizer/models/`
+    (package data: installed with the package, editable or not)."""
     env = os.environ.get(MODELS_ENV)
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "models"
+    return Path(env) if env else Path(__file__).resolve().parents[1] / "models"
 
 
 def sha256_file(path: str | Path) -> str:
@@ -83,6 +84,11 @@ class Manifest:
     training: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     version: int = MANIFEST_VERSION
+    # where the training windows put the tag ({"voxel_m", "origin_m", "counts": {"i,j,k": n}}) and the
+    # training range of every normalised range input: what the recommended estimator's guard compares
+    # live inputs with (None in manifests written before they were recorded)
+    training_support: dict[str, Any] | None = None
+    input_ranges: dict[str, list[float]] | None = None
 
     def to_json(self) -> str:
         d = dict(self.__dict__)
@@ -134,18 +140,50 @@ def verified_manifest(onnx_path: str | Path, cell: Cell, kind: str | None = None
     return m
 
 
-def find_model(cell: Cell, kind: str, directory: str | Path | None = None) -> Path | None:
-    """The first `*.onnx` (by name) in `directory` (default: `models_dir()`) whose manifest is of `kind`
-    and matches `cell`; None when there is none. Unreadable manifests are skipped here (loading the
-    model reports them)."""
+@dataclass(frozen=True)
+class ModelChoice:
+    """The model `find_model` picked (None: none) and, in words, why."""
+
+    path: Path | None
+    why: str
+
+
+def _anchor_distance_m(m: Manifest, cell: Cell) -> float:
+    """Largest distance (m) of a cell anchor from its trained position."""
+    return max(math.dist(a.position_m, m.cell["anchors"][a.id]) for a in cell.anchors)
+
+
+def find_model(cell: Cell, kind: str, directory: str | Path | None = None) -> ModelChoice:
+    """The `kind` model in `directory` (default: `models_dir()`) whose manifest matches `cell` (anchor ids
+    and positions within the tolerance, barometer setup) and says why. Among several matches the one whose
+    anchors are closest to the cell's wins, then the one trained on recordings (real data of a cell beats
+    simulation alone), then the newest manifest version, then the file name (so the choice is
+    deterministic). Unreadable manifests are skipped here (loading the model reports them) and counted in
+    the reason."""
     d = Path(directory) if directory is not None else models_dir()
     if not d.is_dir():
-        return None
+        return ModelChoice(None, f"no models directory {d}")
+    matches, skipped, other = [], 0, 0
     for onnx in sorted(d.glob("*.onnx")):
         try:
             m = read_manifest(onnx)
         except InputError:
+            skipped += 1
             continue
-        if m.kind == kind and cell_mismatch(m.cell, cell) is None:
-            return onnx
-    return None
+        if m.kind != kind:
+            continue
+        if cell_mismatch(m.cell, cell) is not None:
+            other += 1
+            continue
+        matches.append((_anchor_distance_m(m, cell), -len(m.training.get("logs", [])), -m.version, onnx.name, onnx, m))
+    notes = [f"{skipped} unreadable manifest(s) skipped"] if skipped else []
+    if not matches:
+        why = f"no {kind} model in {d} was trained for this cell ({other} for other cells)"
+        return ModelChoice(None, "; ".join([why] + notes))
+    matches.sort(key=lambda r: r[:4])
+    dist, neg_logs, _, _, onnx, m = matches[0]
+    why = (f"the only {kind} model in {d} trained for cell '{m.cell.get('name')}'" if len(matches) == 1 else
+           f"of {len(matches)} {kind} models matching this cell, the one with the anchors closest to it "
+           f"({dist * 1000:.0f} mm)" + (f" and trained on {-neg_logs} recording(s)" if neg_logs else ""))
+    why += f" (anchors within {dist * 1000:.0f} mm of its training cell)" if len(matches) == 1 else ""
+    return ModelChoice(onnx, "; ".join([why] + notes))

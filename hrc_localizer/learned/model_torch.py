@@ -126,13 +126,15 @@ def predict(model: nn.Module, w: Windows, batch: int = 4096) -> np.ndarray:
 
 def train(kind: str, n_anchors: int, train_w: Windows, val_w: Windows, params: TrainParams = TrainParams(),
           progress: Callable | None = None, clock: Callable[[], float] | None = None) -> TrainResult:
-    """Train with Adam on MSE; keep the weights of the epoch with the lowest validation loss (selection on
-    the validation runs only - the test seeds are never seen). `progress(iterable, **kw)` is e.g. tqdm."""
+    """Train with Adam on the window-weighted MSE (`Windows.weights()`: 1 for every window unless the data
+    plan weights recordings against simulation); keep the weights of the epoch with the lowest validation
+    loss (selection on the validation runs only - the test seeds are never seen). `progress(iterable, **kw)`
+    is e.g. tqdm."""
     configure_determinism(params.threads)
     model = build(kind, n_anchors, params.seed)
     opt = torch.optim.Adam(model.parameters(), lr=params.lr)
-    loss_fn = nn.MSELoss()
     xs, y = model.inputs(train_w), torch.from_numpy(train_w.target)
+    weight = torch.from_numpy(train_w.weights())
     val_y = val_w.target
     rng = np.random.default_rng(params.seed)  # shuffles windows of the training runs only
     result = TrainResult(model)
@@ -147,7 +149,9 @@ def train(kind: str, n_anchors: int, train_w: Windows, val_w: Windows, params: T
         for i in range(0, len(order), params.batch):
             idx = order[i:i + params.batch]
             opt.zero_grad()
-            loss = loss_fn(model(*(x[idx] for x in xs)), y[idx])
+            w = weight[idx]
+            per_window = torch.mean((model(*(x[idx] for x in xs)) - y[idx]) ** 2, dim=1)
+            loss = torch.sum(w * per_window) / torch.sum(w)  # MSE, each window weighted (real vs simulated)
             loss.backward()
             opt.step()
             total += float(loss.detach()) * len(idx)

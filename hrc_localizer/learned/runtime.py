@@ -76,12 +76,12 @@ def resolve_model(cell: Cell, kind: str, model: str | Path | None = None) -> Pat
     """`model` when given, else the shipped model for this cell; `InputError` when there is none."""
     if model is not None:
         return Path(model)
-    path = find_model(cell, kind)
-    if path is None:
-        raise InputError(f"no shipped {kind} model matches cell '{cell.name}' (anchors and barometer setup): "
+    choice = find_model(cell, kind)
+    if choice.path is None:
+        raise InputError(f"no shipped {kind} model matches cell '{cell.name}' ({choice.why}): "
                          f"train one with `hrc-localizer train --cell CELL.toml --model {kind} --out MODEL.onnx` "
                          "and pass it with --model")
-    return path
+    return choice.path
 
 
 class LearnedEstimator:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 import pytest
@@ -10,7 +11,8 @@ from firmware_io.records import BaroSample, ImuSample, RangeFrame
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.methods import METHODS as ALL_METHODS, make_estimator
 from hrc_localizer.evaluate import Track, metrics
-from hrc_localizer.height import HeightFusion
+from hrc_localizer.frontend import FrontendParams
+from hrc_localizer.height import HeightFusion, HeightParams
 from hrc_localizer.pipeline import localize
 from tests.hrc_localizer import synth as S
 
@@ -61,13 +63,31 @@ def test_noise_free_slow_trajectory(method, layout):
     assert all(e.status is Status.OK for e in est[40:])
 
 
-def test_robust_ekf_noise_free_vertical_motion():
-    """robust-ekf fuses raw barometer heights: no EMA lag on a moving tag (per-epoch methods lag in z)."""
+def test_robust_ekf_noise_free_vertical_motion_with_uwb_z():
+    """A single barometer: robust-ekf takes z from UWB and the raw barometer heights, so it has no EMA lag
+    on a moving tag (per-epoch methods lag in z)."""
     traj = S.circle((0.2, 0.1, 1.0), 1.0, 120.0, z_amp_m=0.2, z_period_s=60.0)
-    _, err_ekf, _ = run(S.PAPER_ANCHORS, traj, S.SynthConfig(duration_s=20.0), "robust-ekf")
-    _, err_wls, _ = run(S.PAPER_ANCHORS, traj, S.SynthConfig(duration_s=20.0), "wls")
-    assert np.max(err_ekf[40:]) < 5e-3
-    assert np.max(err_ekf[40:]) < np.max(err_wls[40:])
+    cell = S.make_cell(S.MIXED_ANCHORS, base_height_m=None, start_height_m=1.0)
+    cfg = S.SynthConfig(duration_s=20.0, baro="tag")
+    est, err_ekf, _ = run(S.MIXED_ANCHORS, traj, cfg, "robust-ekf", cell)
+    _, err_wls, _ = run(S.MIXED_ANCHORS, traj, cfg, "wls", cell)
+    assert np.max(err_ekf[60:]) < 5e-3  # after 3 s: the single barometer's start reference has settled
+    assert np.max(err_ekf[60:]) < np.max(err_wls[60:])
+
+
+def test_robust_ekf_coplanar_anchors_take_z_from_the_height_fusion():
+    """Coplanar anchors and two barometers: UWB carries no usable z, so z and its variance are the
+    dual-barometer fusion's (eq. 1-4), exactly as wls uses them, while x, y come from the filter."""
+    traj = S.circle((0.2, 0.1, 1.0), 1.0, 30.0, z_amp_m=0.2, z_period_s=20.0)
+    cfg = S.SynthConfig(duration_s=20.0, seed=4, range_sd_m=0.05, baro_sd_pa=1.0)
+    ekf, _, _ = run(S.PAPER_ANCHORS, traj, cfg, "robust-ekf")
+    wls, _, _ = run(S.PAPER_ANCHORS, traj, cfg, "wls")
+    pairs = [(a, b) for a, b in zip(ekf[40:], wls[40:]) if b.status is Status.OK]
+    assert len(pairs) > 300
+    for a, b in pairs:
+        assert a.p_m[2] == pytest.approx(b.p_m[2], abs=1e-9)
+        assert a.cov_m2[2, 2] == pytest.approx(b.cov_m2[2, 2], rel=1e-9)
+        assert np.all(a.cov_m2[:2, 2] == 0.0)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -110,22 +130,28 @@ def test_robust_ekf_beats_wls_with_nlos_and_outliers(seed):
     traj = S.Harmonic((0.0, 0.0, 1.0), (1.5, 1.2, 0.3), (23.0, 31.0, 17.0), (0.3, 1.1, 0.0))
     cfg = S.SynthConfig(duration_s=60.0, seed=seed, range_sd_m=0.07, range_corr_sd_m=0.05, nlos_prob=0.1,
                         nlos_mean_m=0.4, outlier_prob=0.01, baro_sd_pa=1.0)
-    cell = S.make_cell(S.PAPER_ANCHORS, offset_sd_m=0.02)  # a calibrated cell
+    # a calibrated cell: LOS range sd of white + slow errors; the synthetic barometers have no offset
+    # between them, so the front end is told so
+    cell = S.make_cell(S.PAPER_ANCHORS, offset_sd_m=0.02, range_sd_m=float(np.hypot(0.07, 0.05)))
+    frontend = FrontendParams(height=HeightParams(dual_offset_sd_m=0.0))
     recs = S.generate(S.PAPER_ANCHORS, traj, cfg)
     truth = S.truth_arrays(recs)
     m = {}
     for method in ("wls", "robust-ekf"):
-        est = localize(S.sensor_records(recs), cell, make_estimator(method, cell))
+        est = localize(S.sensor_records(recs), cell, make_estimator(method, cell), frontend_params=frontend)
         m[method] = metrics(Track.from_estimates(est), *truth)
     assert m["robust-ekf"]["rmse_3d_m"] < 0.5 * m["wls"]["rmse_3d_m"]
     assert m["robust-ekf"]["p95_m"] < m["wls"]["p95_m"]
     assert 0.85 <= m["robust-ekf"]["coverage_95"] <= 0.99
 
 
-def _height_run(config, base_height_m, start_height_m, use_base=True, z=1.0):
-    traj = S.static((0.0, 0.0, z))
-    recs = S.generate(S.PAPER_ANCHORS, traj, config)
-    fusion = HeightFusion(base_height_m, start_height_m, use_base=use_base)
+def _height_run(config, base_height_m, start_height_m, use_base=True, z=1.0, params=HeightParams()):
+    recs = S.generate(S.PAPER_ANCHORS, S.static((0.0, 0.0, z)), config)
+    return _fused_heights(recs, HeightFusion(base_height_m, start_height_m, params, use_base=use_base))
+
+
+def _fused_heights(recs, fusion):
+    """[(t_s, z_m, var_m2, mode)] of the fused height after every tag barometer sample."""
     out = []
     for r in recs:
         if isinstance(r, ImuSample):
@@ -141,9 +167,10 @@ def _height_run(config, base_height_m, start_height_m, use_base=True, z=1.0):
 
 @functools.lru_cache(maxsize=None)
 def _static_height_ratio(imu):
-    """actual / reported variance of the fused height, static tag, 1.2 Pa barometer noise (~0.1 m)."""
+    """actual / reported variance of the fused height, static tag, 1.2 Pa barometer noise (~0.1 m). The
+    synthetic barometers have no offset between them, so the offset term is left out here."""
     cfg = S.SynthConfig(duration_s=240.0, seed=7, baro_sd_pa=1.2, imu_rate_hz=imu, truth_rate_hz=None)
-    out = _height_run(cfg, S.PAPER_BASE_HEIGHT_M, None)
+    out = _height_run(cfg, S.PAPER_BASE_HEIGHT_M, None, params=HeightParams(dual_offset_sd_m=0.0))
     t, z, var, mode = zip(*out)
     t, z, var = np.array(t), np.array(z), np.array(var)
     keep = t > 40.0  # the online noise-variance estimate has converged
@@ -160,6 +187,28 @@ def test_height_variance_never_overconfident_static_tag(imu):
 @pytest.mark.parametrize("imu", [100.0, None], ids=["imu", "no-imu"])
 def test_height_variance_consistent_static_tag(imu):
     assert 0.6 < _static_height_ratio(imu) < 1.5
+
+
+def test_dual_height_variance_carries_the_offset_between_the_barometers():
+    """Two barometers zeroed side by side still differ by a few cm: the dual height's variance never drops
+    below that offset's, so a pair 5 cm apart is inside the 95 % band."""
+    cfg = S.SynthConfig(duration_s=30.0, seed=7, baro_sd_pa=0.3, truth_rate_hz=None)
+    out = _height_run(cfg, S.PAPER_BASE_HEIGHT_M + 0.05, None)  # the base barometer 5 cm above where the cell says
+    late = [(z, var) for t, z, var, _ in out if t > 5.0]
+    offset = HeightParams().dual_offset_sd_m
+    assert all(var >= offset ** 2 for _, var in late)
+    assert np.mean([(z - 1.0) ** 2 <= 3.84 * var for z, var in late]) > 0.95
+
+
+def test_height_variance_counts_the_ema_lag_of_slow_vertical_motion():
+    """A tag rising at 0.1 m/s (below the 0.15 m/s fast-weight threshold) lags the slow EMA by ~0.1 m; the
+    variance, measured from the EMA's own residuals, covers it (the v_z estimate reads low without an
+    attitude quaternion)."""
+    traj = S.Harmonic((0.0, 0.0, 1.0), (0.0, 0.0, 0.3), (1.0, 1.0, 17.0))
+    recs = S.generate(S.PAPER_ANCHORS, traj, S.SynthConfig(duration_s=60.0, seed=1, baro_sd_pa=1.0))
+    out = _fused_heights(recs, HeightFusion(S.PAPER_BASE_HEIGHT_M, None, HeightParams(dual_offset_sd_m=0.0)))
+    inside = [(z - traj.position(t)[2]) ** 2 <= 3.84 * var for t, z, var, _ in out if t > 10.0]
+    assert np.mean(inside) > 0.85
 
 
 def test_dual_barometer_cancels_common_drift_single_does_not():
@@ -326,7 +375,7 @@ class _BiasedLearned:
 def test_learned_fusion_guard_keeps_a_biased_model_out():
     """A confidently biased learned output must not drag the filter: the guarded fusion stays as good as
     the filter alone, while the same fusion without the gate is pulled away."""
-    from hrc_localizer.estimators.fused import EkfWithLearned
+    from hrc_localizer.estimators.fused import EkfWithLearned, GuardParams, LearnedGuard
     cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=S.PAPER_BASE_HEIGHT_M)
     recs = S.generate(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=20.0, seed=12, range_sd_m=0.05, baro_sd_pa=1.0))
     truth = S.truth_arrays(recs)
@@ -336,7 +385,10 @@ def test_learned_fusion_guard_keeps_a_biased_model_out():
 
     alone = rmse(make_estimator("robust-ekf", cell))
     guarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ)))
-    unguarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ), gate_chi2=1e9))
+    never_refuses = GuardParams(gate_chi2=math.inf, gate_chi2_healthy=math.inf, disagree_mean_chi2=math.inf,
+                                reentry_mean_chi2=math.inf)
+    unguarded = rmse(EkfWithLearned(make_estimator("robust-ekf", cell), _BiasedLearned(TRAJ),
+                                    LearnedGuard(None, None, (), 1.0, never_refuses)))
     assert guarded < 1.2 * alone
     assert unguarded > 2.0 * alone  # the guard is what keeps it out
 
@@ -360,3 +412,42 @@ def test_recommended_survives_an_out_of_distribution_learned_model():
     alone = localize(S.sensor_records(recs), cell, make_estimator("robust-ekf", cell))
     assert all(np.array_equal(a.p_m, b.p_m, equal_nan=True) for a, b in zip(inner, alone))
     assert fused["rmse_3d_m"] < 0.15
+
+
+@pytest.mark.parametrize("z_m", [0.08, 1.2])
+def test_two_barometers_give_z_even_between_anchors_at_several_heights(z_m):
+    """Two barometers, anchors at several heights, range errors that are mostly slow (as on both real
+    logs): z is the height fusion's, on the floor below the anchors and between them alike, and the filter
+    is within 10 % of wls (slow range errors cannot be averaged away) and honestly covered."""
+    traj = S.circle((0.2, 0.1, z_m), 1.0, 30.0, z_amp_m=0.05, z_period_s=20.0)
+    cfg = S.SynthConfig(duration_s=60.0, seed=3, range_sd_m=0.05, range_corr_sd_m=0.08, range_corr_tau_s=5.0,
+                        baro_sd_pa=1.0, round_robin=True, range_rate_hz=24.0, imu_acc_sd_mps2=0.02)
+    cell = S.make_cell(S.MIXED_ANCHORS, offset_sd_m=0.02, range_sd_m=float(np.hypot(0.05, 0.08)))
+    recs = S.generate(S.MIXED_ANCHORS, traj, cfg)
+    truth = S.truth_arrays(recs)
+    ekf = make_estimator("robust-ekf", cell)
+    m = {name: metrics(Track.from_estimates(localize(S.sensor_records(recs), cell, est)), *truth)
+         for name, est in (("wls", make_estimator("wls", cell)), ("ekf", ekf))}
+    assert not ekf.z_from_uwb
+    assert m["ekf"]["rmse_z_m"] == pytest.approx(m["wls"]["rmse_z_m"], rel=1e-6)
+    assert m["ekf"]["rmse_3d_m"] <= 1.10 * m["wls"]["rmse_3d_m"]
+    assert 0.90 <= m["ekf"]["coverage_95"]
+
+
+def test_robust_ekf_health_reports_an_anchor_behind_an_obstacle():
+    """`healthy()` is true on clean LOS data and false while an anchor's ranges are persistently long."""
+    from hrc_localizer.pipeline import ticks
+    from hrc_localizer.frontend import Frontend
+    cell = S.make_cell(S.PAPER_ANCHORS, base_height_m=S.PAPER_BASE_HEIGHT_M, offset_sd_m=0.02, range_sd_m=0.05)
+    recs = S.generate(S.PAPER_ANCHORS, TRAJ, S.SynthConfig(duration_s=20.0, **NOISY))
+    recs = [r if not (isinstance(r, RangeFrame) and 10e9 <= r.t_ns < 15e9 and "A" in r.ranges_m)
+            else RangeFrame(r.t_ns, {**r.ranges_m, "A": r.ranges_m["A"] + 0.3}) for r in recs]
+    ekf = make_estimator("robust-ekf", cell)
+    health = {}
+    for inputs in ticks(S.sensor_records(recs), Frontend(cell)):
+        ekf.step(inputs)
+        health[inputs.t_ns] = ekf.healthy(inputs.t_ns)
+    t = np.array(sorted(health)) * 1e-9
+    h = np.array([health[k] for k in sorted(health)])
+    assert h[(t > 4.0) & (t < 10.0)].mean() > 0.9
+    assert h[(t > 12.0) & (t < 15.0)].mean() < 0.2

@@ -124,4 +124,9 @@ def test_manifest_records_training_and_normalisation(tiny_models):
     cov = np.array(d["residual_cov_m2"])
     assert cov.shape == (3, 3) and np.all(np.linalg.eigvalsh(cov) > 0)
     assert tiny_models["lstm"].manifest.inputs == {"ranges": ["batch", 10, 4]}
+    # what the recommended estimator's guard compares live inputs with
+    support = d["training_support"]
+    assert support["voxel_m"] > 0 and sum(support["counts"].values()) == d["metrics"]["train_windows"]
+    lo, hi = np.array(d["input_ranges"]["ranges_unit_min"]), np.array(d["input_ranges"]["ranges_unit_max"])
+    assert lo.shape == (4,) and np.all((0 < lo) & (lo < hi))
     assert t.plot_path is not None and t.plot_path.stat().st_size > 0

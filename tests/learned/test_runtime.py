@@ -76,10 +76,32 @@ def test_find_model_picks_the_matching_kind_and_cell(tiny_models, tmp_path):
         _copy(t, tmp_path)
     (tmp_path / "broken.onnx").write_bytes(b"x")
     (tmp_path / "broken.json").write_text("{not json")
-    assert find_model(CELL, "geo-lstm", tmp_path).name == "geo-lstm-tiny.onnx"
-    assert find_model(CELL, "lstm", tmp_path).name == "lstm-tiny.onnx"
+    geo = find_model(CELL, "geo-lstm", tmp_path)
+    assert geo.path.name == "geo-lstm-tiny.onnx"
+    assert "the only geo-lstm model" in geo.why and "1 unreadable manifest(s) skipped" in geo.why
+    assert find_model(CELL, "lstm", tmp_path).path.name == "lstm-tiny.onnx"
     other = replace(CELL, anchors=CELL.anchors[:3])
-    assert find_model(other, "geo-lstm", tmp_path) is None
+    none = find_model(other, "geo-lstm", tmp_path)
+    assert none.path is None and "no geo-lstm model" in none.why and "1 for other cells" in none.why
+
+
+def test_find_model_prefers_the_closest_anchors_then_recordings_and_says_why(tiny_models, tmp_path):
+    """Several models match a cell: the choice is not the first file by name but the best match, and the
+    reason says which rule decided."""
+    import json
+    from hrc_localizer.learned import find_model
+    t = tiny_models["geo-lstm"]
+    for name, shift_m, logs in (("a-far", 0.04, []), ("b-near", 0.0, []), ("c-near-real", 0.0, [{"path": "x.csv"}])):
+        onnx = tmp_path / f"{name}.onnx"
+        onnx.write_bytes(t.onnx_path.read_bytes())
+        d = json.loads(t.onnx_path.with_suffix(".json").read_text())
+        d["onnx_file"] = onnx.name
+        d["cell"]["anchors"]["A"][0] += shift_m
+        d["training"]["logs"] = logs
+        onnx.with_suffix(".json").write_text(json.dumps(d))
+    choice = find_model(CELL, "geo-lstm", tmp_path)
+    assert choice.path.name == "c-near-real.onnx"
+    assert "of 3 geo-lstm models matching this cell" in choice.why and "trained on 1 recording(s)" in choice.why
 
 
 def test_estimator_without_any_model_says_how_to_get_one(tmp_path, monkeypatch):

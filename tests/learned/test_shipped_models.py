@@ -1,4 +1,4 @@
-"""The models shipped in models/ for the paper cell: verified manifests, lookup, a live output on a
+"""The models shipped in hrc_localizer/models/ for the paper cell: verified manifests, lookup, a live output on a
 simulated run the models were not trained on (seed 100, the benchmark's first seed)."""
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def test_shipped_model_verifies_and_is_found_for_the_paper_cell(kind, paper_cell
     path = models_dir() / f"{kind}-paper-lab.onnx"
     assert path.is_file(), f"{path} is not shipped"
     m = verified_manifest(path, paper_cell, kind)
-    assert find_model(paper_cell, kind) == path
+    assert find_model(paper_cell, kind).path == path
     assert m.window_t == 10 and m.anchor_ids == ["A", "B", "C", "D"]
     t = m.training
     assert t["epochs"] >= 1 and t["batch"] == 30 and t["hidden"] == 32
@@ -52,3 +52,20 @@ def test_shipped_model_tracks_a_held_out_run(kind, paper_cell):
     p = np.array([e.p_m for e in est])
     assert np.all(p >= np.array([-3.6, -2.6, -0.1])) and np.all(p <= np.array([3.6, 2.6, 2.7]))
     assert metrics(Track.from_estimates(est), *run.truth)["rmse_3d_m"] < 0.3
+
+
+def test_models_are_package_data_of_hrc_localizer(monkeypatch):
+    """The shipped models live inside the package and are declared as its package data, so a non-editable
+    `pip install .` installs them next to the code (checked by hand: a wheel built from this tree holds
+    hrc_localizer/models/*.onnx and *.json, and find_model in a fresh venv finds them)."""
+    import tomllib
+    from pathlib import Path
+
+    import hrc_localizer
+    from hrc_localizer.learned import manifest
+    monkeypatch.delenv(manifest.MODELS_ENV, raising=False)
+    package = Path(hrc_localizer.__file__).resolve().parent
+    assert models_dir() == package / "models"
+    root = package.parent
+    data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["hrc_localizer"]
+    assert "models/*" in data
