@@ -1,8 +1,8 @@
-"""Tag height from barometers and the IMU (paper eq. 1-4 with ERRATA 1-2).
+"""Tag height from barometers and the IMU (paper eq. 1-4 with errata 1-2, docs/errata.md).
 
 - eq. (1), corrected: `h = T0/L * (1 - (P/P0)^(R L / (g M)))` (the printed P0/P gives negative heights).
 - eq. (2): dynamic EMA on the tag barometer; the fast weight is used when |v_z| > `v_threshold_mps`
-  (ERRATA 2: a measured v_z is never exactly 0 and can be negative).
+  (errata 2: a measured v_z is never exactly 0 and can be negative).
 - eq. (3): fixed-weight EMA on the base barometer.
 - eq. (4): `H_tag = h_tag - h_base + H_base` (the pressure drift common to both barometers cancels).
 - single-barometer mode: `H_tag = h_tag - h_tag(first second) + start_height_m`.
@@ -10,7 +10,7 @@
 The paper's weights are per sample at its 20 Hz barometer rate; for other rates they are converted to the
 same time constant (`w' = 1 - (1 - w)^(dt / 50 ms)`), so a 50 Hz barometer is filtered as the paper's.
 
-v_z (ERRATA 2: the JY901 reports no velocity) is estimated by `VerticalSpeed`: the gravity-removed vertical
+v_z (errata 2: the JY901 reports no velocity) is estimated by `VerticalSpeed`: the gravity-removed vertical
 specific force (world frame through the IMU quaternion when the log has one; otherwise along the
 low-pass-filtered gravity direction) is leaky-integrated and pulled toward the barometric height rate
 by a complementary gain. Without an IMU the same filter runs on the barometric rate alone (the documented
@@ -25,7 +25,7 @@ import numpy as np
 
 from firmware_io.records import BaroSample, ImuSample
 
-# International standard atmosphere (ERRATA 1)
+# International standard atmosphere (errata 1, docs/errata.md)
 T0_K = 288.15
 LAPSE_K_PER_M = 0.0065
 R_J_PER_MOL_K = 8.3144598

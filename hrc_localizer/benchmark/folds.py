@@ -147,7 +147,7 @@ class FoldsResult:
 
 def run_folds(datasets_dir=DEFAULT_DATASETS, grid: dict = GRID, seeds=TUNING_SEEDS,
               progress: Callable[[str], None] | None = None) -> FoldsResult:
-    from hrc_localizer.estimators import make_estimator
+    from hrc_localizer.methods import make_estimator
     units, refused = [], []
     for rec in discover(datasets_dir):
         prep = prepare(rec)

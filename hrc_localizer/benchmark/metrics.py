@@ -8,7 +8,7 @@ Conventions (all distances in metres, times in nanoseconds):
 - quantiles use linear interpolation between order statistics (Hyndman-Fan type 7);
 - coverage_95 = fraction of scored ticks with squared Mahalanobis distance e^T C^-1 e <= 7.81
   (chi-square, 3 degrees of freedom, 95 %), C the estimate's own covariance;
-- improvement of `ours` over `other` = (RMSE_other - RMSE_ours) / RMSE_other (ERRATA item 8).
+- improvement of `ours` over `other` = (RMSE_other - RMSE_ours) / RMSE_other (docs/errata.md, item 8).
 """
 from __future__ import annotations
 
@@ -104,7 +104,7 @@ def summary(e: np.ndarray, m2: np.ndarray | None = None) -> dict:
 
 
 def improvement(rmse_ours: float, rmse_other: float) -> float:
-    """(RMSE_other - RMSE_ours) / RMSE_other: positive when ours is better (ERRATA item 8)."""
+    """(RMSE_other - RMSE_ours) / RMSE_other: positive when ours is better (docs/errata.md, item 8)."""
     if not (rmse_other > 0) or not math.isfinite(rmse_ours):
         return float("nan")
     return (rmse_other - rmse_ours) / rmse_other

@@ -1,4 +1,4 @@
-"""The paper's published numbers (Table III and Sec. IV-B, as restated in ERRATA.md), for the table's
+"""The paper's published numbers (Table III and Sec. IV-B, as restated in docs/errata.md), for the table's
 "paper" column. 3D RMSE in metres, keyed by suite, run index (0-based) and method name."""
 from __future__ import annotations
 

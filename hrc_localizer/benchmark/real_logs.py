@@ -252,7 +252,7 @@ def summarise(s: Scored) -> dict:
 
 def default_specs() -> dict[str, MethodSpec]:
     """The table's methods as `locate` would build them."""
-    from hrc_localizer.estimators import make_estimator
+    from hrc_localizer.methods import make_estimator
     from hrc_localizer.methods import recommended_estimator
     return {"plain": (lambda c: make_estimator("wls", c), PLAIN_FRONTEND),
             "wls": (lambda c: make_estimator("wls", c), FrontendParams()),

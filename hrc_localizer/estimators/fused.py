@@ -186,6 +186,8 @@ class LearnedGuard:
 
     def _support_count(self, p_m: np.ndarray) -> int:
         s = self.support
+        if not np.all(np.isfinite(p_m)):
+            return 0  # no position: nowhere the network was trained
         idx = np.floor((np.asarray(p_m) - np.asarray(s["origin_m"])) / s["voxel_m"]).astype(int)
         counts = s["counts"]
         total = 0
@@ -260,7 +262,8 @@ class EkfWithLearned:
     def step(self, inputs: TickInputs) -> Estimate:
         g = self.learned.step(inputs)
         e = self.ekf.step(inputs)
-        if e.status is Status.LOST or g.status is Status.LOST or not np.all(np.isfinite(g.p_m)):
+        if (e.status is Status.LOST or g.status is Status.LOST or not np.all(np.isfinite(g.p_m))
+                or not np.all(np.isfinite(e.p_m))):
             return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, e.reason)
         healthy = getattr(self.ekf, "healthy", None)
         use, why = self.guard.check(inputs, e, g, bool(healthy and healthy(inputs.t_ns)))

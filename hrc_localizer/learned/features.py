@@ -11,7 +11,7 @@ Training windows and the live estimator must see byte-for-byte the same features
 - **prior**: the SGL position (paper eq. 5-7) at the tick. SGL also returns a position when the tag is
   outside the anchor polygon (status lost, but x/y still informative), which is used; a NaN prior (no
   height or no ranges yet) holds the last finite one, or the room centre before any. The prior is clipped
-  to the room box before normalisation (ERRATA 6: a diverged prior must not reach the network raw).
+  to the room box before normalisation (errata 6, docs/errata.md: a diverged prior must not reach the network raw).
 - **normalisation** (`Normalization`): min-max to [0, 1] over the room box for positions (targets and
   prior), ranges divided by the longest anchor-to-room-corner distance. The constants live in the manifest.
 """

@@ -6,7 +6,7 @@ Both networks take normalised inputs (features.py) and output a normalised posit
 - `RangeLstm`: 2-layer LSTM (hidden 32) over the (T, N) ranges -> last hidden state -> FC -> ReLU.
 - `GeoLstm`: eq. (8)-(17): a 2-layer LSTM over the ranges and one over the (T, 3) SGL prior, the two last
   hidden states concatenated (eq. 16), FC + ReLU (eq. 17).
-The FC bias starts at 0.5 (ERRATA 6): with PyTorch's default init the ReLU output can start (and stay)
+The FC bias starts at 0.5 (errata 6, docs/errata.md): with PyTorch's default init the ReLU output can start (and stay)
 at zero for the whole batch - a dead output that never receives a gradient.
 """
 from __future__ import annotations
@@ -24,8 +24,8 @@ from hrc_localizer.learned.dataset import Windows
 
 HIDDEN = 32        # paper Sec. IV-A
 LAYERS = 2         # paper Fig. 6: two 2-layer LSTMs
-OUTPUT_BIAS_INIT = 0.5  # ERRATA 6: inside (0, 1) so the ReLU output starts alive
-OPSET = 17         # FACTS.md: exported with opset 17 through the TorchScript exporter (dynamo=False)
+OUTPUT_BIAS_INIT = 0.5  # errata 6 (docs/errata.md): inside (0, 1) so the ReLU output starts alive
+OPSET = 17         # docs/facts.md: exported with opset 17 through the TorchScript exporter (dynamo=False)
 INPUT_RANGES, INPUT_PRIOR, OUTPUT = "ranges", "prior", "position"
 
 
@@ -171,7 +171,7 @@ def train(kind: str, n_anchors: int, train_w: Windows, val_w: Windows, params: T
 
 
 def export_onnx(model: nn.Module, n_anchors: int, T: int, path: str | Path) -> None:
-    """Export with a dynamic batch axis (opset 17, TorchScript exporter, FACTS.md)."""
+    """Export with a dynamic batch axis (opset 17, TorchScript exporter, docs/facts.md)."""
     import warnings
 
     model.eval()

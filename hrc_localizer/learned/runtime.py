@@ -1,6 +1,6 @@
 """Learned-model inference with ONNX Runtime, and the streaming `lstm` / `geo-lstm` estimators (torch-free).
 
-ONNX Runtime is pinned as FACTS.md recommends (results are not promised bit-exact across builds or
+ONNX Runtime is pinned as docs/facts.md recommends (results are not promised bit-exact across builds or
 providers): the CPU execution provider, one intra-op and one inter-op thread, sequential execution and
 graph optimisation level ORT_ENABLE_ALL.
 
@@ -25,7 +25,7 @@ from hrc_localizer.frontend import TickInputs
 from hrc_localizer.learned.features import FeatureExtractor, TickFeatures, unit_window
 from hrc_localizer.learned.manifest import Manifest, find_model, verified_manifest
 
-GRAPH_OPT_LEVEL = ort.GraphOptimizationLevel.ORT_ENABLE_ALL  # pinned (FACTS.md)
+GRAPH_OPT_LEVEL = ort.GraphOptimizationLevel.ORT_ENABLE_ALL  # pinned (docs/facts.md)
 PROVIDERS = ["CPUExecutionProvider"]
 # Covariance inflation (heuristic, not fitted: the training runs have too few such ticks to fit it).
 STALE_RANGE_S = 0.15          # a range older than 3 ticks at 20 Hz counts as stale (held)

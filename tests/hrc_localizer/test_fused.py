@@ -182,7 +182,7 @@ def test_a_fast_reach_the_network_never_saw_leaves_the_recommended_as_good_as_it
     the recommended estimator is as good as robust-ekf alone and says why on (almost) every tick."""
     import scenarios
     from hrc_localizer.cell import load_cell
-    from hrc_localizer.estimators import make_estimator
+    from hrc_localizer.methods import make_estimator
     cell = load_cell(scenarios.default_cell_path()).with_offsets({a: (0.0, 0.02, 0.1) for a in "ABCD"})
     rec, desc = recommended_estimator(cell)
     if not isinstance(rec, EkfWithLearned):
@@ -215,3 +215,12 @@ def test_a_filter_in_trouble_does_not_veto_a_network_that_is_right():
     err_n = S.position_errors([out[i] for i in during], TRAJ)
     assert np.sqrt(np.mean(err_n ** 2)) < 0.8 * np.sqrt(np.mean(err_f ** 2))
     assert sum(" not used" in out[i].reason for i in during) < 0.2 * len(during)
+
+
+def test_guard_takes_a_position_that_is_not_a_number_as_unsupported(recwarn):
+    from hrc_localizer.frontend import TickInputs
+    guard = LearnedGuard({"voxel_m": 0.25, "origin_m": [0.0, 0.0, 0.0], "counts": {"0,0,0": 100}}, None, (), 1.0)
+    nan = Estimate(0, np.full(3, np.nan), np.eye(3), Status.DEGRADED, "f")
+    use, why = guard.check(TickInputs(0, (), {}, None, (), ()), nan, nan, filter_healthy=True)
+    assert not use and "never trained" in why
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
