@@ -20,22 +20,29 @@ the two see the same ranges)
     w = tr(P_n) / (tr(P_f) + tr(P_n))  (Niehsen 2002)
 
 only while the guard says the network is in its element:
-- *inputs like its training*: the tag (the filter's position) is in a part of the room the training
-  windows covered (the manifest's `training_support` voxel counts), and every normalised range lies inside
-  the training range of that input (the manifest's `input_ranges`, with a margin);
-- *outputs like its validation*: the network's displacement over `agreement_window_s` agrees with the
-  filter's (a network stuck near a training scene agrees with the filter while the tag passes by, but does
-  not move with it); the squared Mahalanobis distance of the network's position from the
-  filter's, under the sum of their covariances (the network's calibrated on held-out runs), averaged over
-  `agreement_window_s`, stays below `disagree_mean_chi2`; the network is taken (at the start, and again
-  after a fallback) only after a whole window with that mean below `reentry_mean_chi2`: at the start the
-  filter's covariance is large enough to agree with anything; a single tick beyond `gate_chi2` is not used.
-When any check fails the output is the filter's alone, with the reason in the status, for at least
-`fallback_hold_s`. Fed back into the filter state instead (tried: 21 % better on the simulated drill
+- *inputs like its training*: the tag is in a part of the room the training windows covered (the
+  manifest's `training_support` voxel counts; the filter's position, or the network's while the filter is
+  in trouble and its own position may be off by decimetres), and every normalised range lies inside the
+  training range of that input (the manifest's `input_ranges`, with a margin);
+- *outputs like its validation*, judged only while the filter's own checks find it sound
+  (`RobustEkf.healthy`: no NLOS-flagged anchor, no rejected range, innovation NIS not above 1.2): the
+  squared Mahalanobis distance of the network's position from the filter's, under the sum of their
+  covariances (the network's calibrated on held-out runs), within `gate_chi2_healthy` at every tick and
+  below `disagree_mean_chi2` on average over `agreement_window_s`; the network is taken (at the start, and
+  again after a fallback) only after a whole window with that mean below `reentry_mean_chi2` (at the start
+  the filter's covariance is large enough to agree with anything). A filter in trouble (an anchor behind a
+  body) may be the one that is off, so then only the loose per-tick `gate_chi2` applies: on the drill tasks
+  the filter is in trouble on 36-78 % of the ticks and the network is right, on a clean synthetic circle the
+  network is 0.48 m off and the filter is healthy throughout.
+When a check fails the output is the filter's alone, with the reason in the status, for at least
+`fallback_hold_s`. A check that the network's displacement follows the filter's was tried and dropped: it
+refused a network that was right on the drill tasks wherever the filter lagged behind an NLOS episode. Fed
+back into the filter state instead of fused at the output (tried: 21 % better on the simulated drill
 tasks), an out-of-distribution network dragged the filter with it, after which every check against that
 filter finds agreement; fused at the output the filter stays exactly what it is alone.
 
-`recommended_estimator(cell, model_path)` builds the whole thing and says in one line what it chose and why.
+`hrc_localizer.methods` composes the recommended estimator from `recommended_model` (which model and why),
+`recommended_method`, `recommended_description` and `build_recommended` below.
 """
 from __future__ import annotations
 

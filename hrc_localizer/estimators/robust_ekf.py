@@ -136,15 +136,15 @@ class RobustEkfParams:
     healthy_nis_scale: float = 1.2        # `healthy()`: the windowed NIS at most this
     vertical_source: str = "auto"         # "auto", "uwb" or "barometer" (module docstring)
     baro_vz_sd_mps: float = 0.3           # barometric z: sd of the vertical speed from the height fusion
-    reset_window_s: float = 1.0
-    reset_reject_fraction: float = 0.6
+    reset_window_s: float = 1.0           # window of the reset test (s) ...
+    reset_reject_fraction: float = 0.6    # ... reset when at least this share of its ranges was rejected ...
     degraded_reject_fraction: float = 0.15  # recent rejections above this: status degraded
-    reset_min_ranges: int = 8
-    lost_after_s: float = 1.5
+    reset_min_ranges: int = 8             # ... out of at least this many
+    lost_after_s: float = 1.5             # no range accepted for this long (s): status lost
     height_wait_s: float = 2.0            # at start, wait this long for the barometric height
-    degraded_sd_m: float = 0.35
-    min_recent_anchors: int = 3
-    recent_window_s: float = 1.0
+    degraded_sd_m: float = 0.35           # a position sd above this (m): status degraded
+    min_recent_anchors: int = 3           # fewer anchors accepted in the recent window: status degraded
+    recent_window_s: float = 1.0          # the recent window of the status tests and of `healthy()` (s)
 
     def __post_init__(self) -> None:
         if self.vertical_source not in VERTICAL_SOURCES:
