@@ -83,18 +83,63 @@ def resolve(method: str | None, cell: Cell, model: str | Path | None = None) -> 
     if name not in METHODS:
         raise InputError(f"unknown method '{name}' (choose from {', '.join(METHODS)})")
     if name == RECOMMENDED:
-        from hrc_localizer.estimators.fused import recommended_description, recommended_method, recommended_model
-        found, why = recommended_model(cell, model)
+        found, why = _recommended_model(cell, model)
         if found is None:
-            return EstimatorSpec(name, recommended_method(False), recommended_description(cell, None, why))
+            return EstimatorSpec(name, _recommended_method(False), _recommended_description(cell, None, why))
         path, sha = _verified_model(cell, "geo-lstm", found)
-        return EstimatorSpec(name, recommended_method(True), recommended_description(cell, path, why, sha), path, sha)
+        return EstimatorSpec(name, _recommended_method(True), _recommended_description(cell, path, why, sha), path, sha)
     if name in LEARNED:
         path, sha = _verified_model(cell, name, model)
         return EstimatorSpec(name, name, f"{name} (model {path}, sha256 {sha[:12]})", path, sha)
     if model is not None:
         raise InputError(f"--model is for learned methods ({', '.join(LEARNED)}, {RECOMMENDED}), not '{name}'")
     return EstimatorSpec(name, name, name)
+
+
+# --- the recommended estimator: which model and why (resolve, before anything loads), its name and
+# description, and the estimator (build) ------------------------------------------------------------------
+
+SUPERVISED = "robust-ekf+snapshot"
+
+
+def _recommended_model(cell: Cell, model_path: str | Path | None = None) -> tuple[Path | None, str]:
+    """(the Geo-LSTM model the recommended estimator uses for `cell`, why): `model_path` when given, else the
+    shipped model `find_model` picks (None when none fits, and why)."""
+    if model_path is not None:
+        return Path(model_path), "given with --model"
+    try:
+        from hrc_localizer.learned import find_model
+    except ImportError:
+        return None, "learned models not installed"
+    choice = find_model(cell, "geo-lstm")
+    return choice.path, choice.why
+
+
+def _recommended_method(with_model: bool) -> str:
+    """The method name every estimate of the recommended estimator carries."""
+    return f"{SUPERVISED}+geo-lstm" if with_model else SUPERVISED
+
+
+def _recommended_description(cell: Cell, model_path: str | Path | None, why: str, sha256: str | None = None) -> str:
+    """One line saying what the recommended estimator is for `cell` and why."""
+    from hrc_localizer.estimators.robust_ekf import RobustEkf
+    z_note = f"z from {RobustEkf(cell).vertical_source}"
+    if model_path is None:
+        return f"robust-ekf supervised by the snapshot fix ({z_note}; {why})"
+    sha = f", sha256 {sha256[:12]}" if sha256 else ""
+    return (f"{_recommended_method(True)}: robust-ekf supervised by the snapshot fix ({z_note}), Geo-LSTM model "
+            f"{model_path}{sha} fused under its guard: {why}")
+
+
+def _build_recommended(cell: Cell, model_path: str | Path | None = None):
+    """The recommended estimator: the supervised robust EKF, with the Geo-LSTM `model_path` fused under its
+    guard when one is given."""
+    from hrc_localizer.estimators.fused import EkfWithLearned, SnapshotSupervisor
+    from hrc_localizer.estimators.robust_ekf import RobustEkf
+    ekf = SnapshotSupervisor(RobustEkf(cell))
+    if model_path is None:
+        return ekf
+    return EkfWithLearned(ekf, _learned("geo-lstm", cell, model_path))
 
 
 def _learned(kind: str, cell: Cell, path: str):
@@ -106,8 +151,7 @@ def build(spec: EstimatorSpec, cell: Cell) -> Estimator:
     """The estimator `spec` names; `InputError` when what loads is not what the spec recorded (another model
     file, another estimator)."""
     if spec.requested == RECOMMENDED:
-        from hrc_localizer.estimators.fused import build_recommended
-        est = build_recommended(cell, spec.model_path)
+        est = _build_recommended(cell, spec.model_path)
         sha = est.learned.sha256 if spec.model_path is not None else None
     elif spec.requested in LEARNED:
         est = _learned(spec.requested, cell, spec.model_path)

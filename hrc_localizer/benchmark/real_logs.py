@@ -405,7 +405,7 @@ def write_outputs(out_dir: str | Path, res: RealLogsResult, command: str = "") -
            "protocol": "calibrate on one half, locate the whole log, score the other half; both folds pooled",
            "recordings": res.recordings, "refused": res.refused}
     (d / "results.json").write_text(json.dumps(json_safe(doc), indent=1) + "\n", encoding="utf-8")
-    head = [f"### Benchmark `real-logs`", "", f"Command: `{command}`" if command else "", "",
+    head = ["### Benchmark `real-logs`", "", f"Command: `{command}`" if command else "", "",
             "Each recording: calibrated on one half, the whole log localised, the other half scored; both folds "
             "pooled (every tick scored once). The files a user would have (calibration halves, calibrated "
             "cells) are in the output directory.", ""]

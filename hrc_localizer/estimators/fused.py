@@ -48,11 +48,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.estimators.robust_ekf import RobustEkf
 from hrc_localizer.estimators.wls import WlsEstimator
@@ -289,48 +287,3 @@ def guard_for(learned, params: GuardParams = GuardParams()) -> LearnedGuard:
         return LearnedGuard(None, None, (), 1.0, params)
     return LearnedGuard(manifest.training_support, manifest.input_ranges, manifest.anchor_ids,
                         manifest.normalization.range_max_m, params)
-
-
-# --- the recommended estimator -----------------------------------------------------------------------------
-# hrc_localizer.methods composes it (resolve: which model and why, before anything loads; build: the
-# estimator) from the three functions below.
-
-SUPERVISED = "robust-ekf+snapshot"
-
-
-def recommended_model(cell: Cell, model_path: str | Path | None = None) -> tuple[Path | None, str]:
-    """(the Geo-LSTM model the recommended estimator uses for `cell`, why): `model_path` when given, else the
-    shipped model `find_model` picks (None when none fits, and why)."""
-    if model_path is not None:
-        return Path(model_path), "given with --model"
-    try:
-        from hrc_localizer.learned import find_model
-    except ImportError:
-        return None, "learned models not installed"
-    choice = find_model(cell, "geo-lstm")
-    return choice.path, choice.why
-
-
-def recommended_method(with_model: bool) -> str:
-    """The method name every estimate of the recommended estimator carries."""
-    return f"{SUPERVISED}+geo-lstm" if with_model else SUPERVISED
-
-
-def recommended_description(cell: Cell, model_path: str | Path | None, why: str, sha256: str | None = None) -> str:
-    """One line saying what the recommended estimator is for `cell` and why."""
-    z_note = f"z from {RobustEkf(cell).vertical_source}"
-    if model_path is None:
-        return f"robust-ekf supervised by the snapshot fix ({z_note}; {why})"
-    sha = f", sha256 {sha256[:12]}" if sha256 else ""
-    return (f"{recommended_method(True)}: robust-ekf supervised by the snapshot fix ({z_note}), Geo-LSTM model "
-            f"{model_path}{sha} fused under its guard: {why}")
-
-
-def build_recommended(cell: Cell, model_path: str | Path | None = None):
-    """The recommended estimator: the supervised robust EKF, with the Geo-LSTM `model_path` fused under its
-    guard when one is given."""
-    ekf = SnapshotSupervisor(RobustEkf(cell))
-    if model_path is None:
-        return ekf
-    from hrc_localizer.learned import make_learned
-    return EkfWithLearned(ekf, make_learned("geo-lstm", cell, model_path))

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from typing import Callable, Sequence
 
-import numpy as np
 
 from firmware_io.capture import CaptureRecord
 from firmware_io.config import DeviceConfig

@@ -62,13 +62,15 @@ def test_a_run_on_the_robot_is_paced_by_it_and_its_states_are_fresh(panda, tmp_p
     assert res.ok, res.report()
 
 
-def test_a_lead_in_takes_the_arm_from_where_it_stands(monkeypatch, panda, tmp_path):
-    panda.q_d = np.asarray(fake.READY) + np.array([0.3, 0.1, 0.0, -0.1, 0.0, 0.1, 0.0])
+def test_a_lead_in_takes_the_arm_from_where_it_stands(panda, tmp_path):
+    start = np.asarray(fake.READY) + np.array([0.3, 0.1, 0.0, -0.1, 0.0, 0.1, 0.0])
+    panda.q_d = start.copy()
     code, rec, summ = _run(tmp_path)
     assert code == 0
-    first, last = np.asarray(panda.commands[0][1]), np.asarray(panda.commands[-1][1])
-    assert np.max(np.abs(first - panda.commands[0][1])) == 0.0
-    assert np.max(np.abs(first - (np.asarray(fake.READY) + [0.3, 0.1, 0.0, -0.1, 0.0, 0.1, 0.0]))) < 1e-3
+    commanded = np.array([q for _kind, q in panda.commands])
+    assert np.max(np.abs(commanded[0] - start)) < 1e-6          # no jump at the first packet
+    reached = np.max(np.abs(commanded - np.asarray(fake.READY)), axis=1) < 1e-3
+    assert reached.any()                                        # the lead-in reached the program's first pose
     assert json.loads(summ.read_text())["robot_faults"] == 0
 
 
