@@ -1,4 +1,4 @@
-"""The cell file (INTERFACES.md section 1): anchors, barometers, robot base pose, devices.
+"""The cell file (docs/formats.md section 1): anchors, barometers, robot base pose, devices.
 
 `load_cell(path)` reads and validates it once into a frozen `Cell`; every problem is an `InputError` that
 names the file and the key. `Cell.to_toml()` writes it back (used by `calibrate` and by MCAP metadata).
@@ -21,7 +21,7 @@ from hrc_localizer.errors import InputError
 from robot_bridge.panda_model import DEFAULT_BASE_POSITION_M, DEFAULT_BASE_RPY_DEG
 
 ANCHOR_ID = re.compile(r"^[A-Za-z0-9_-]+$")
-DEFAULT_RANGE_SD_M = 0.10  # LOS ranging sd before calibration (FACTS: 0.05-0.15 m)
+DEFAULT_RANGE_SD_M = 0.10  # LOS ranging sd before calibration (docs/facts.md, UWB ranging: 0.05-0.15 m)
 # A learned model matches a cell when every anchor is within this distance of the one it was trained for.
 ANCHOR_MATCH_TOLERANCE_M = 0.05
 # A robot base farther than this outside the cell ([room], or the anchors' extent) is a typo (a unit or a

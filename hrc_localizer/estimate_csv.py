@@ -1,4 +1,4 @@
-"""The estimate CSV (INTERFACES.md section 3): one row per localisation tick.
+"""The estimate CSV (docs/formats.md section 3): one row per localisation tick.
 
 `t_s,x_m,y_m,z_m,cov_xx,cov_xy,cov_xz,cov_yy,cov_yz,cov_zz,status` plus two optional columns this
 implementation adds: `method` and `reason` (why the status is not ok).

@@ -1,4 +1,4 @@
-"""Accuracy and consistency metrics of an estimate track against ground truth (INTERFACES.md `evaluate`).
+"""Accuracy and consistency metrics of an estimate track against ground truth (`evaluate`, docs/formats.md section 4).
 
 Truth is linearly interpolated to each estimate time; ticks farther than `max_truth_gap_s` from a truth
 sample on either side are not scored (mocap dropouts). Ticks without a position (NaN, status lost) are not

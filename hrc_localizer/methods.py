@@ -22,7 +22,7 @@ from hrc_localizer.estimators import ESTIMATORS, Estimator
 
 RECOMMENDED = "recommended"
 LEARNED = ("lstm", "geo-lstm")
-# ONNX Runtime does not promise bit-exact results across builds (docs/facts.md): replay compares every number
+# ONNX Runtime does not promise bit-exact results across builds (docs/facts.md, ONNX Runtime): replay compares every number
 # downstream of a learned model within this tolerance (m, and relative); classical estimators exactly.
 LEARNED_TOLERANCE_M = 1e-5
 

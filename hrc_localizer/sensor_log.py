@@ -1,4 +1,4 @@
-"""The CSV sensor log (INTERFACES.md section 2) <-> a time-ordered stream of firmware_io records.
+"""The CSV sensor log (docs/formats.md section 2) <-> a time-ordered stream of firmware_io records.
 
 Reading validates every row and raises `InputError` naming the file, the line and the column. Range
 columns of anchors that are not in the cell are ignored and listed in `SensorLog.ignored_columns`. A UTF-8
@@ -95,7 +95,7 @@ def _parse(path: Path, f, cell: Cell | None, require_ranges: bool) -> SensorLog:
             raise InputError("duplicate column", file=path, line=header_line, column=col)
         seen.add(col)
         if col not in FIXED_COLUMNS and not (col.startswith("range_") or col.startswith("rssi_")) or col in ("range_", "rssi_"):
-            raise InputError("unknown column name (see INTERFACES.md section 2)", file=path, line=header_line, column=col)
+            raise InputError("unknown column name (see docs/formats.md section 2.2)", file=path, line=header_line, column=col)
     for group, cols in GROUPS.items():
         present = [c for c in cols if c in seen]
         if present and len(present) != len(cols):

@@ -32,7 +32,7 @@ stderr how far it read and uses what came before."""
 
 
 def add_arguments(p) -> None:
-    p.add_argument("log", help="sensor log (CSV, INTERFACES.md section 2) or MCAP recording")
+    p.add_argument("log", help="sensor log (CSV, docs/formats.md section 2) or MCAP recording")
     p.add_argument("--cell", required=True, help="cell file (TOML)")
     p.add_argument("--method", default=RECOMMENDED, help="estimator (see the list above; default: recommended)")
     p.add_argument("--model", help="ONNX model for learned methods (default: the shipped model trained for this cell)")

@@ -19,7 +19,7 @@ simulated Panda doing its pick-and-place cycle (docs/runtime.md: plugging in a r
 whole runtime from a CSV sensor log instead of the simulated devices (the log's first record at loop time 0,
 as fast as possible), against the simulated Panda doing the default cycle: with truth columns the summary
 counts violations against them, so anyone can attack the system with a log they wrote. The summary (JSON) has the
-INTERFACES.md keys: violations, min_separation_m, scaled_fraction, stopped_fraction, task_time_ratio,
+contract keys of docs/formats.md section 5.6: violations, min_separation_m, scaled_fraction, stopped_fraction, task_time_ratio,
 deadline_misses, tick_p99_us, and more. `replay RUN.mcap --check` re-runs the recording.
 """
 

@@ -1,10 +1,10 @@
-"""Simplified Geometric Localisation (paper eq. 5-7 with ERRATA 3-5). O(1) per tick, no matrix solve.
+"""Simplified Geometric Localisation (paper eq. 5-7 with docs/errata.md items 3-5). O(1) per tick, no matrix solve.
 
 For each anchor A with polygon neighbours B (next, counter-clockwise) and D (previous):
-  AP = sqrt(d_A^2 - dH_A^2)                 projected distance, dH_A from A's own height (ERRATA 4)
-  cos(alpha) = (AP^2 + AB^2 - BP^2) / (2 AP AB)   law of cosines, minus sign (ERRATA 3), clamped
+  AP = sqrt(d_A^2 - dH_A^2)                 projected distance, dH_A from A's own height (docs/errata.md item 4)
+  cos(alpha) = (AP^2 + AB^2 - BP^2) / (2 AP AB)   law of cosines, minus sign (docs/errata.md item 3), clamped
   cos(beta)  = (AP^2 + AD^2 - DP^2) / (2 AP AD)
-  alpha_bar  = (alpha + (angle_BAD - beta)) / 2    measured corner angle, not 90 deg (ERRATA 5)
+  alpha_bar  = (alpha + (angle_BAD - beta)) / 2    measured corner angle, not 90 deg (docs/errata.md item 5)
   P_A = A + AP (cos(phi), sin(phi)),  phi = heading(A->B) + alpha_bar
 and eq. (7) averages the P_A. The angles are unsigned, so the construction only holds for a tag inside
 the anchor polygon: outside it, or without a height, or with a range missing, the status says so.

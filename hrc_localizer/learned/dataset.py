@@ -22,7 +22,7 @@ from hrc_localizer.pipeline import ticks
 
 RATE_HZ = 20.0  # the paper's output rate and the localiser's tick rate
 
-# Default split by seed (ARCHITECTURE: seeded; issue 3: split by trajectory and seed). Test seeds >= 100
+# Default split by seed (docs/architecture.md: seeded randomness; issue 3: split by trajectory and seed). Test seeds >= 100
 # are reserved for the benchmark and are never simulated by training.
 TRAIN_SEEDS = (1, 2, 3, 4, 5, 6)
 VAL_SEEDS = (7, 8)

@@ -1,7 +1,7 @@
 """MCAP recording of a cell run: the writer (`Recorder`) and a crash-tolerant reader (`iter_recording`).
 
 Writer. One channel per topic (JSON + JSON Schema, see `topics`), registered on first use. Messages are
-written in the order the pipeline consumed them (ARCHITECTURE.md: log where data is consumed), with
+written in the order the pipeline consumed them (docs/architecture.md, Rules: log where data is consumed), with
 `log_time` = consumption time on the loop clock and `publish_time` = the source's own time (rosbag2
 convention). Metadata records: `cell` (key `toml`: the cell file text the run used), `run_spec` (keys
 `version`, `json`: everything replay needs to rebuild the run, `spec.RunSpec`), `build` (package version,

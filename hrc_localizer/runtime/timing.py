@@ -4,7 +4,7 @@ The loop never sleeps directly; it calls `pacer.wait_until(deadline_ns)` on the 
 
 * `SimulatedPacer(ManualClock)`: moves the manual clock to the deadline (no waiting): simulated runs go
   as fast as the CPU allows and every tick happens exactly on its deadline;
-* `RealtimePacer(clock)`: sleeps until `spin_ns` before the deadline, then spins on the clock (FACTS:
+* `RealtimePacer(clock)`: sleeps until `spin_ns` before the deadline, then spins on the clock (docs/facts.md, Fixed-rate loops in CPython:
   with timer slack 1 ns and `gc.freeze()` this gave 0.04 % missed 1 kHz deadlines on this machine kind).
 
 `LoopClock` shifts a clock so that loop time starts at 0 at the start of the run (recordings and

@@ -1,10 +1,10 @@
-"""MCAP topics of a cell recording (INTERFACES.md section 5): names, JSON schemas and message builders.
+"""MCAP topics of a cell recording (docs/formats.md section 5): names, JSON schemas and message builders.
 
 Every channel is JSON (`message_encoding = "json"`) described by a JSON Schema (`schema encoding =
 "jsonschema"`), so any tool reads a recording without this package. Message builders return plain dicts;
 `encode` turns one into compact JSON bytes (NaN/inf become null: JSON has no NaN).
 
-Contract topics (fields in INTERFACES.md; extra fields are additions, never renames):
+Contract topics (fields in docs/formats.md section 5.2; extra fields are additions, never renames):
 
     /sensors/uwb          t_ns, ranges_m {anchor: m}, rssi_dbm {anchor: dBm}, seq
     /sensors/baro_tag     t_ns, pressure_pa, temp_c, seq          (and /sensors/baro_base)

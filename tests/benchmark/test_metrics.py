@@ -57,7 +57,7 @@ def test_quantile_and_rmse_by_hand():
 
 
 def test_improvement_definition():
-    # ERRATA item 8 / Table III Seq 1: Geo-LSTM 0.105 vs WLS 0.176 -> +40.3 %
+    # docs/errata.md item 8 / Table III Seq 1: Geo-LSTM 0.105 vs WLS 0.176 -> +40.3 %
     assert bm.improvement(0.105, 0.176) == pytest.approx(0.4034, abs=1e-4)
     assert bm.improvement(0.2, 0.1) == pytest.approx(-1.0)
     assert math.isnan(bm.improvement(0.1, 0.0))

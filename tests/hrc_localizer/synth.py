@@ -31,7 +31,7 @@ PAPER_ANCHORS: dict[str, Vec3] = {
     "C": (2.485, 2.485, 1.914), "D": (-2.485, 2.485, 1.914),
 }
 PAPER_BASE_HEIGHT_M = 1.914
-# The minimal paper cell file of INTERFACES.md section 1 (as ../shared/checks/contract.py writes it).
+# The minimal paper cell file of docs/formats.md section 1.
 PAPER_CELL_TOML = """name = "paper-lab"
 [anchors.A]
 position_m = [-2.485, -2.485, 1.914]

@@ -1,5 +1,5 @@
 """Bad input through `hrc_localizer.cli.main`: exit 2, one line on stderr naming the file and the
-line / column / key, never a traceback. The cases of ../shared/checks/contract.py plus more."""
+line / column / key, never a traceback. The error cases of docs/formats.md sections 1-3 plus more."""
 from __future__ import annotations
 
 import dataclasses
@@ -34,7 +34,7 @@ CELLS = {
 
 # name: (log text, cell, regex the message must match besides the file name)
 CASES = {
-    # contract.py
+    # the error cases of docs/formats.md sections 1-2
     "non-numeric cell": ("\n".join([HEADER] + [f"0.{i},{ROW}" for i in range(4)] + ["0.5,3.5,abc,3.7,3.8,101300,101310"]),
                          "cell", r"log\.csv:6: column 'range_B'.*abc"),
     "time going backwards": ("\n".join([HEADER, f"1.0,{ROW}", f"1.1,{ROW}", f"0.9,{ROW}"]), "cell", r"log\.csv:4: column 't_s'.*backwards"),

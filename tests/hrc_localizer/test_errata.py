@@ -1,4 +1,4 @@
-"""ERRATA.md items 1-5: every test shows that the PRINTED equation fails and the implemented one passes."""
+"""docs/errata.md items 1-5: every test shows that the PRINTED equation fails and the implemented one passes."""
 from __future__ import annotations
 
 import dataclasses
@@ -33,7 +33,7 @@ def test_eq1_printed_gives_negative_height_implemented_positive(height_m):
 
 
 def test_eq1_exponent_value():
-    # ERRATA quotes 0.190263 (the classic value with R = 8.31432); its own constants (R = 8.3144598) give
+    # 0.190263 is the classic value (R = 8.31432); the constants of docs/errata.md item 1 (R = 8.3144598) give
     # 0.1902664. Both are the same formula to 2e-5 relative (< 1 mm over a 10 m height difference).
     assert BARO_EXPONENT == pytest.approx(0.190263, abs=1e-5)
     assert BARO_EXPONENT == pytest.approx(8.3144598 * 0.0065 / (9.80665 * 0.0289644), rel=1e-12)
@@ -44,7 +44,7 @@ def test_eq1_standard_atmosphere_1000m():
     # 1 m is about 11.4 Pa at 1000 m
     assert height_to_pressure_pa(1000.0) == pytest.approx(89874.6, abs=11.0)
     assert abs(printed_eq1(89874.6) - 1000.0) > 100.0
-    # near sea level about 0.083 m per Pa (ERRATA 1)
+    # near sea level about 0.083 m per Pa (docs/errata.md item 1)
     slope = pressure_to_height_m(P0_PA - 1.0) - pressure_to_height_m(P0_PA)
     assert slope == pytest.approx(0.083, abs=0.002)
 

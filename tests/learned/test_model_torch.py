@@ -1,4 +1,4 @@
-"""PyTorch models: architecture, the live output (ERRATA 6), determinism, and ONNX Runtime parity."""
+"""PyTorch models: architecture, the live output (docs/errata.md item 6), determinism, and ONNX Runtime parity."""
 from __future__ import annotations
 
 import json
@@ -23,7 +23,7 @@ def test_geo_lstm_has_two_2_layer_hidden_32_branches_and_a_concat_fc():
 
 @pytest.mark.parametrize("kind", ["lstm", "geo-lstm"])
 def test_fresh_model_output_is_alive(kind):
-    """Dead-output guard (ERRATA 6): with the 0.5 output bias every output unit is positive on random
+    """Dead-output guard (docs/errata.md item 6): with the 0.5 output bias every output unit is positive on random
     inputs at initialisation, so the ReLU passes gradients from the first step."""
     import torch
     from hrc_localizer.learned import model_torch as mt
@@ -56,7 +56,7 @@ def test_training_reduces_loss_and_output_stays_alive(tiny_models):
 
 
 def test_a_negative_output_bias_kills_the_relu_output():
-    """The failure the guard above protects against (ERRATA 6): with the output pre-activation below 0
+    """The failure the guard above protects against (docs/errata.md item 6): with the output pre-activation below 0
     for every input, the ReLU outputs 0 and the FC receives no gradient at all."""
     import torch
     from hrc_localizer.learned import model_torch as mt
