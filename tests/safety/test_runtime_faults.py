@@ -1,0 +1,135 @@
+"""Faults of the runtime itself, judged by what the monitor did and by the truth: the localizer process
+stalled (SIGSTOP) during a realtime run, and a sensor port disconnected during a live run. A stalled
+localizer makes the hand observation age: the monitor must stop the arm once its age passes the budget
+that S_p's reaction time allows, and stay stopped until fresh estimates arrive. A disconnect must stop the
+arm and replay exactly (the source's word is recorded as an input)."""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+
+import hrc_localizer.runtime.localizer_process as lp
+from hrc_localizer.runtime.replay import replay
+from hrc_localizer.runtime.session import RunOptions, run
+from robot_bridge.monitor import MonitorParams
+
+STALL_S = 1.0
+PERIOD_MS = 1.0
+
+
+def test_a_stalled_localizer_stops_the_arm_within_the_age_budget(monkeypatch, tmp_path):
+    processes, started = [], threading.Event()
+
+    class Watched(lp.LocalizerProcess):
+        def start(self, origin_ns: int = 0) -> None:
+            processes.append(self)
+            super().start(origin_ns)
+            started.set()
+
+    def stall():
+        started.wait()
+        time.sleep(2.5)
+        os.kill(processes[0].pid, signal.SIGSTOP)
+        try:
+            time.sleep(STALL_S)
+        finally:
+            os.kill(processes[0].pid, signal.SIGCONT)
+
+    monkeypatch.setattr(lp, "LocalizerProcess", Watched)
+    monkeypatch.setattr("hrc_localizer.runtime.session.LocalizerProcess", Watched, raising=False)
+    threading.Thread(target=stall, daemon=True).start()
+    traces: list = []
+    summary, _parts = run(RunOptions(scenario="task2", seed=1, method="wls", duration_s=6.0, realtime=True,
+                                     out=str(tmp_path / "r.mcap"), plot=False), note=lambda *_: None, trace_out=traces)
+    tr = traces[0]
+    t = np.asarray(tr.t_ns) / 1e9
+    judged = np.asarray(tr.hand_index)              # per monitor tick: the estimate it judged
+    change = np.flatnonzero(np.diff(judged)) + 1
+    starts = np.concatenate(([0], change))
+    lengths = np.diff(np.concatenate((starts, [len(judged)])))
+    k = int(np.argmax(lengths))                     # the longest run of ticks on one estimate: the stall
+    first, n = starts[k], lengths[k]
+    assert n * PERIOD_MS / 1e3 > 0.5 * STALL_S       # the stall is in the trace
+    seen_s = tr.est_t_ns[judged[first]] / 1e9        # that estimate's time
+    budget_s = MonitorParams().hand_age_budget_ns / 1e9
+    window = np.arange(first, first + n)
+    late = window[t[window] > seen_s + budget_s + 0.002]  # its age past the budget (+ a tick of rounding)
+    scale = np.asarray(tr.scale)
+    print(f"\nlocalizer stalled: {n} monitor ticks on one estimate ({n * PERIOD_MS / 1e3:.2f} s); "
+          f"{len(late)} past the age budget, max scale there {scale[late].max():.3f}, "
+          f"reasons {sorted({tr.reason[i] for i in late})}")
+    assert len(late) > 200 and scale[late].max() == 0.0
+    assert summary["violations"] == 0
+
+
+def test_a_port_disconnect_stops_the_arm_and_replays_exactly(tmp_path):
+    from tests.runtime import test_live_run as live
+    import scenarios
+    from hrc_localizer.cell import load_cell
+    from tests.runtime.conftest import run_cli
+    cell = load_cell(scenarios.default_cell_path())
+    anchors = {a.id: np.asarray(a.position_m) for a in cell.anchors}
+    (tag_m, tag_s), (base_m, base_s) = os.openpty(), os.openpty()
+    amap = ", ".join(f'"{i}" = "{a}"' for i, a in enumerate(anchors))
+    cell_file = tmp_path / "live-cell.toml"
+    cell_file.write_text(cell.to_toml() + f"""
+[devices.tag]
+port = "{os.ttyname(tag_s)}"
+baud = 921600
+protocol = "tag"
+anchor_map = {{ {amap} }}
+
+[devices.base]
+port = "{os.ttyname(base_s)}"
+baud = 921600
+protocol = "base"
+""")
+    stop, unplugged = threading.Event(), threading.Event()
+
+    def feed_then_unplug():
+        """The base keeps sending; the tag sends for 2 s, then its USB adapter is pulled (the pseudo-terminal's
+        master side closes: the reader's next read fails as on a vanished device)."""
+        tag_stop = threading.Event()
+        t = threading.Thread(target=live._feed, args=(tag_m, base_m, anchors, cell.barometer.base_height_m, tag_stop),
+                             daemon=True)
+        t.start()
+        time.sleep(2.0)
+        tag_stop.set()
+        t.join(2.0)
+        os.close(tag_m)
+        unplugged.set()
+        from firmware_io.parsers.tag_frame import BaseEncoder
+        from firmware_io.records import BaroSample
+        from hrc_localizer.height import height_to_pressure_pa
+        base, k = BaseEncoder(), 0
+        rng = np.random.default_rng(9)
+        while not stop.is_set():
+            p = height_to_pressure_pa(cell.barometer.base_height_m) + rng.normal(0.0, live.PRESSURE_NOISE_SD_PA)
+            os.write(base_m, base.encode(k * 50_000, baro=BaroSample(0, "base", p, 21.0)))
+            k += 1
+            stop.wait(0.05)
+
+    feeder = threading.Thread(target=feed_then_unplug, daemon=True)
+    feeder.start()
+    rec, summ = tmp_path / "live.mcap", tmp_path / "live.json"
+    try:
+        assert run_cli("run", "--live", "--cell", cell_file, "--method", "wls", "--duration", 4.0, "--out", rec,
+                       "--summary", summ, "--no-plot") == 0
+    finally:
+        stop.set()
+        feeder.join(3.0)
+        for fd in (tag_s, base_m, base_s) if unplugged.is_set() else (tag_m, tag_s, base_m, base_s):
+            os.close(fd)
+    from hrc_localizer.runtime.recording import read_messages
+    _info, msgs = read_messages(rec)
+    words = [m[3] for m in msgs if m[0] == "/sensors/source_status"]
+    scale = [(m[3]["t_ns"], m[3]["scale"], m[3]["reason"]) for m in msgs if m[0] == "/safety/scale"]
+    print(f"\nsource words: {[(w['sensor'], w['state']) for w in words]}")
+    assert ("tag", "disconnected") in [(w["sensor"], w["state"]) for w in words]
+    assert scale[-1][1] == 0.0 and scale[-1][2] in ("hand_lost", "hand_stale")
+    res = replay(rec)   # the disconnect is an input of the recording: replay reproduces every output
+    assert res.ok and res.compared["/runtime/status"] > 0, res.report()
