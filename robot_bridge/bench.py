@@ -2,8 +2,9 @@
 
 Stages (per-call wall durations in ns, time.perf_counter_ns): ``separation_capsules`` (kinematics + Jacobians
 + 13 capsule distances), ``separation_meshes`` (the same against the visual meshes), ``speed_scale`` (Ruckig
-stop simulation, S_p, braking fit, allowed scale), ``trajectory_step`` (player step at a changing scale) and
-``tick_monitor`` (one whole tick: ``SafetyMonitor.tick`` + ``TrajectoryPlayer.step``). Inputs are seeded and
+stop simulation, S_p, braking fit, the largest speed S_p allows and the largest a slow-down keeps it for),
+``trajectory_step`` (player step at a changing scale) and ``tick_monitor`` (one whole tick:
+``TrajectoryPlayer.outlook`` + ``SafetyMonitor.tick`` + ``TrajectoryPlayer.step``). Inputs are seeded and
 follow a real trajectory, so branches are the ones a run takes. Run: ``python -m robot_bridge.bench``.
 """
 
@@ -17,9 +18,9 @@ from .monitor import MonitorParams, SafetyMonitor
 from .panda_model import load_panda
 from .records import HandObservation, JointState
 from .separation import SeparationQuery
-from .ssm import SsmParams, allowed_scale, fit_braking, protective_distance_m
+from .ssm import SsmParams, fit_braking, max_scale, protective_distance_m, ramp_feasible_scale
 from .stopping import StopPlanner
-from .trajectory import TrajectoryPlayer
+from .trajectory import PlayerParams, TrajectoryPlayer, scale_limits
 
 STAGES = ("separation_capsules", "separation_meshes", "speed_scale", "trajectory_step", "tick_monitor")
 
@@ -57,7 +58,7 @@ def bench_stages(n: int = 2000) -> dict[str, list[int]]:
     states, hands, wp = _inputs(panda, n + 50)
     cov = np.eye(3) * 0.05**2
     caps, meshes = SeparationQuery(panda, geometry="capsules"), SeparationQuery(panda, geometry="meshes")
-    stops, ssm = StopPlanner(panda), SsmParams()
+    stops, ssm, ramp = StopPlanner(panda), SsmParams(), scale_limits(panda, PlayerParams())
     sep_args = [(s[0], h) for s, h in zip(states, hands)]
     closest = [caps.compute(q, h) for q, h in sep_args]
 
@@ -66,8 +67,12 @@ def bench_stages(n: int = 2000) -> dict[str, list[int]]:
         v_r = float(c.approach_row @ dq)
         s_s = max(0.0, float(c.approach_row @ stop.travel_rad))
         protective_distance_m(v_r, stop.duration_s, s_s, 0.2, ssm)
-        braking = fit_braking(v_r, stop.duration_s, s_s)
-        return allowed_scale(c.distance_m, float(c.approach_row @ dq_nom), 0.2, braking, ssm)
+        speed, n = float(np.linalg.norm(dq)) or 1.0, float(np.linalg.norm(dq_nom)) or 1.0
+        braking = fit_braking(speed, stop.duration_s, max(0.0, float(stop.travel_rad @ dq) / speed)).per_scale(n)
+        w = max(float(c.approach_row @ dq_nom), 0.0)
+        s_max = max_scale(c.distance_m, 0.2, braking, w, ssm)
+        s_slow = ramp_feasible_scale(c.distance_m, 0.2, braking, w, ramp.sd_max, 0.005, ssm)
+        return min(s_max, s_slow)
 
     player = TrajectoryPlayer(panda, wp)
     rng = np.random.default_rng(1)
@@ -83,8 +88,7 @@ def bench_stages(n: int = 2000) -> dict[str, list[int]]:
         k = t_state["k"] = t_state["k"] + 1
         t = k * 1_000_000
         q, dq, ddq, _ = states[k % len(states)]
-        decision, _ = monitor.tick(t, HandObservation(t, h, cov), JointState(t, q, dq, ddq),
-                                   tick_player.nominal_velocity_radps())
+        decision, _ = monitor.tick(t, HandObservation(t, h, cov), JointState(t, q, dq, ddq), tick_player.outlook())
         tick_player.step(t, decision)
 
     out = {

@@ -1,26 +1,39 @@
 """The one speed-scale authority: hand observation + joint state -> (ScaleDecision, SeparationResult).
 
 Every factor is a scale in [0, 1] with a reason; the decision is their min() (ties keep the first, most
-fundamental, reason), then hysteresis. Fail-safe: bad or stale input gives 0, and ``tick`` never raises.
+fundamental, reason), then hysteresis. Fail-safe: bad input gives 0, and ``tick`` never raises.
 
 Factors: robot state (valid, within limits, fresh), hand input (present, finite, PSD covariance, status,
-fresh: Z_d grows by v_h * age and the scale is 0 past ``hand_age_budget_ns``), and the ISO/TS 15066 factor
-(0 when the distance is below S_p for the robot's current state; otherwise the largest s for which S_p holds).
+age: Z_d grows by v_h * age; past ``hand_age_budget_ns`` the hand is stale and the scale is capped, past the
+budget plus the reaction time it is gone and the scale is 0), and the ISO/TS 15066 factor.
+
+The ISO/TS 15066 factor knows what the trajectory player can do (its ``MotionOutlook``): the scale ramps at a
+bounded rate, the nominal path speeds up and slows down, a stop overshoots a little. S_p is computed for the
+fastest approach the robot can reach within the reaction time (T_r + sensing latency) when the scale rises
+toward the largest one S_p allows, and no later decision lets the robot faster than an S_p of the last
+reaction time assumed (the ceiling). The decision is lower still: the largest scale from which a slow-down
+at the player's rate keeps S_p satisfied while the hand approaches at v_h for ``slow_down_horizon_ns``
+(``ssm.ramp_feasible_scale``), so that such an approach, or a stale input's Z_d growing as fast, is ridden
+out by slowing; when even that cannot keep S_p the arm stops while S_p still holds ("ssm_stop"), and
+"separation_violated" is left for a separation that jumps (an estimate, a geometry switch).
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter, deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .errors import RobotBridgeError
 from .panda_model import PandaModel
-from .records import HAND_STATUSES, HandObservation, JointState, ScaleDecision, SeparationResult
+from .records import HAND_STATUSES, HandObservation, JointState, ScaleDecision, SeparationResult, StopEvent
 from .separation import PayloadCapsule, SeparationQuery
-from .ssm import SsmParams, allowed_scale, fit_braking, protective_distance_m
-from .stopping import StopPlanner
+from .ssm import BrakingModel, SsmParams, fit_braking, max_scale, protective_distance_m, ramp_feasible_scale
+from .stopping import StopEnvelope, StopPlanner
+from .trajectory import MotionOutlook, PlayerParams, scale_limits
 
 
 @dataclass(frozen=True)
@@ -28,31 +41,46 @@ class MonitorParams:
     """Monitor policy. Times in ns, distances in m.
 
     hand_radius_m: hand sphere radius around the tracked point. hand_age_budget_ns: hand input older than
-    this stops the robot (the reaction budget). robot_state_budget_ns: joint state older than this stops it.
-    joint_tol_rad / velocity_tol: slack on the joint position / velocity limits before a state is refused.
-    degraded_scale_cap: cap while the estimator says "degraded". approach_fit_min_mps: below this actual
-    approach speed the braking model is fitted to a stop simulated from the nominal state instead.
+    this is stale: the scale is capped at ``stale_scale_cap`` and the SSM factor uses Z_d grown by v_h * age;
+    older than this plus the reaction time S_p assumes (T_r + sensing latency) the hand is gone and the scale
+    is 0. robot_state_budget_ns: joint state older than this stops the robot. joint_tol_rad / velocity_tol:
+    slack on the joint position / velocity limits before a state is refused. degraded_scale_cap: cap while
+    the estimator says "degraded". approach_fit_min_mps: below this actual approach speed the braking model
+    is fitted to a stop simulated from the fastest nominal joint speed ahead instead (and raised to cover the
+    current stop). decision_period_ns: time until the next decision (the 1 kHz period): a slow-down decided
+    then starts that much later. slow_down_horizon_ns: how long a worst-case approach (the hand at v_h, or
+    Z_d growing at v_h while the input is stale) a slow-down absorbs: the scale stays low enough that slowing
+    down at the player's rate keeps S_p satisfied for this long (or to rest, if that comes first), so such
+    an approach needs no stop; a longer one ends in a stop while S_p still holds ("ssm_stop"). 150 ms is the
+    reaction time T_r: it absorbs two lost 20 Hz frames (the age then exceeds its usual peak by 100 ms) and
+    estimate jumps of v_h * 150 ms = 0.3 m. Longer buys fewer stops with a slower arm near the hand
+    (0.45 s: every slow-down reaches rest), 0 the fastest arm and a stop whenever the scale cannot keep up.
     Hysteresis: the scale falls at once, but rises only by at least ``rise_band`` (or to 1); after a 0 it
     resumes only when the allowed scale stayed >= ``resume_min_scale`` for ``resume_hold_ns``.
     """
 
     hand_radius_m: float = 0.05
     hand_age_budget_ns: int = 150_000_000
+    stale_scale_cap: float = 0.5
     robot_state_budget_ns: int = 5_000_000
     joint_tol_rad: float = 0.01
     velocity_tol: float = 1.05
     psd_tol_m2: float = 1e-9
     degraded_scale_cap: float = 0.5
     approach_fit_min_mps: float = 0.02
+    decision_period_ns: int = 1_000_000
+    slow_down_horizon_ns: int = 150_000_000
     rise_band: float = 0.05
     resume_min_scale: float = 0.1
     resume_hold_ns: int = 200_000_000
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.degraded_scale_cap <= 1.0 and 0.0 <= self.rise_band <= 1.0
-                and 0.0 <= self.resume_min_scale <= 1.0):
-            raise RobotBridgeError("MonitorParams: degraded_scale_cap, rise_band, resume_min_scale must be in [0, 1]")
-        if self.hand_age_budget_ns <= 0 or self.robot_state_budget_ns <= 0 or self.resume_hold_ns < 0:
+        if not all(0.0 <= v <= 1.0 for v in (self.degraded_scale_cap, self.stale_scale_cap, self.rise_band,
+                                              self.resume_min_scale)):
+            raise RobotBridgeError("MonitorParams: degraded_scale_cap, stale_scale_cap, rise_band, "
+                                   "resume_min_scale must be in [0, 1]")
+        if (self.hand_age_budget_ns <= 0 or self.robot_state_budget_ns <= 0 or self.resume_hold_ns < 0
+                or self.decision_period_ns < 0 or self.slow_down_horizon_ns < 0):
             raise RobotBridgeError("MonitorParams: budgets must be > 0 ns")
 
 
@@ -61,8 +89,30 @@ def _nan_separation(t_ns: int, age_ms: float = math.nan) -> SeparationResult:
                             input_age_ms=age_ms)
 
 
+class _Ssm(NamedTuple):
+    """What the ISO/TS 15066 factor found at one tick, for the S_p of the final decision."""
+
+    closest: object  # separation.Closest
+    v_r: float  # actual approach speed, m/s
+    stop_time_s: float  # stop simulated from the current state
+    stop_distance_m: float  # its travel toward the hand
+    stop_travel_rad: np.ndarray  # its joint displacement
+    s_p_now: float  # S_p for a stop starting now
+    z_d: float
+    outlook: MotionOutlook
+    w_path: float  # fastest nominal approach per unit of scale over the outlook, m/s
+    v_stop: float  # fastest approach during the rest of a stop being played, m/s
+    braking: BrakingModel | None  # the stop per unit of scale
+    s_max: float  # the largest scale S_p allows (<= 1): the ramp target S_p assumes
+    horizon_s: float  # the reaction time, from the player's state
+    age_ms: float
+    q: np.ndarray
+    dq: np.ndarray
+
+
 class SafetyMonitor:
-    """ISO/TS 15066 speed and separation monitor for one Panda. Owns only its hysteresis state."""
+    """ISO/TS 15066 speed and separation monitor for one Panda. Owns its hysteresis state, the scale
+    assumptions of the last reaction time and the list of stops (``stops``)."""
 
     def __init__(self, panda: PandaModel, ssm: SsmParams = SsmParams(), params: MonitorParams = MonitorParams(),
                  payload: PayloadCapsule | None = None):
@@ -78,26 +128,43 @@ class SafetyMonitor:
         big = np.full(7, np.finfo(float).max)
         self._state_lo = np.concatenate((self._q_lo, -self._v_hi, -big))
         self._state_hi = np.concatenate((self._q_hi, self._v_hi, big))
+        self._latency_ns = round(ssm.sensing_latency_s * 1e9)
+        self._react_ns = round(ssm.t_react_s * 1e9)
+        self.hand_age_limit_ns = params.hand_age_budget_ns + self._react_ns
+        self._default_ramp = scale_limits(panda, PlayerParams())  # for callers that pass no outlook
         self._out = 0.0  # start stopped: the robot moves only after a first good tick (+ resume hold)
         self._ok_since_ns: int | None = None
         self._checked: HandObservation | None = None  # frozen record with read-only arrays: identity is enough
         self._check: tuple[str, float] = ("", math.nan)
+        self._assumed: deque[tuple[int, float]] = deque()  # (t_ns, largest scale S_p assumed), rising values
+        self._previous = 0.0  # the last decision's scale (starting at 0 is not a stop)
+        self.stops: list[StopEvent] = []
+
+    def stop_counts(self) -> dict[str, int]:
+        """Stops so far (transitions of the decision to scale 0) by reason."""
+        return dict(Counter(e.reason for e in self.stops))
 
     def tick(self, t_ns: int, hand: HandObservation | None, joint_state: JointState | None,
-             nominal_dq_radps=None) -> tuple[ScaleDecision, SeparationResult]:
+             motion: MotionOutlook | np.ndarray | None = None) -> tuple[ScaleDecision, SeparationResult]:
         """One 1 kHz safety tick at ``t_ns`` (int ns).
 
-        nominal_dq_radps (7,): joint velocity the trajectory would have at scale 1 here (the player's
-        ``nominal_velocity_radps()``); without it the measured velocity is taken as the nominal one.
-        Returns the decision (scale in [0, 1] + reason) and the separation it was based on.
+        motion: the player's ``outlook()`` (what the arm can do next). A (7,) joint velocity at scale 1 (the
+        player's ``nominal_velocity_radps()``) is accepted too, or None (the measured velocity is taken as
+        the nominal one); then the monitor knows the scale's ramp limits (the default player's) but not the
+        path ahead. Returns the decision (scale in [0, 1] + reason) and the separation it was based on.
         """
         t_ns = int(t_ns)
         try:
-            raw, reason, sep = self._evaluate(t_ns, hand, joint_state, nominal_dq_radps)
+            raw, reason, ssm, age_ms = self._evaluate(t_ns, hand, joint_state, motion)
+            scale, reason = self._hysteresis(t_ns, raw, reason)
+            scale, reason, sep = self._assume(t_ns, scale, reason, ssm)
         except Exception as exc:  # never raise on the safety path: stop and say why
-            raw, reason, sep = 0.0, f"monitor_error:{type(exc).__name__}", _nan_separation(t_ns)
-        scale, reason = self._hysteresis(t_ns, raw, reason)
-        return ScaleDecision(t_ns, scale, reason), sep
+            scale, reason, sep, age_ms = 0.0, f"monitor_error:{type(exc).__name__}", None, math.nan
+            self._out, self._ok_since_ns = 0.0, None
+        if scale <= 0.0 < self._previous:
+            self.stops.append(StopEvent(t_ns, reason))
+        self._previous = scale
+        return ScaleDecision(t_ns, scale, reason), sep if sep is not None else _nan_separation(t_ns, age_ms)
 
     # -- factors -------------------------------------------------------------------------------------------
     def _robot_factor(self, t_ns: int, js: JointState | None):
@@ -130,7 +197,8 @@ class SafetyMonitor:
         if hand is None:
             return 0.0, "hand_missing", None, math.nan
         since = t_ns - int(hand.t_ns)
-        age = int(hand.age_ns) + max(since, 0)
+        # the transport latency is not in the host's receive time: the measurement is that much older
+        age = int(hand.age_ns) + max(since, 0) + self._latency_ns
         # what depends on the observation alone is checked once per observation (it changes at the
         # localiser's rate, not every millisecond; the record is frozen with read-only arrays)
         if self._checked is not hand:
@@ -146,8 +214,10 @@ class SafetyMonitor:
             return 0.0, "hand_lost", age, z_d
         if hand.status not in HAND_STATUSES:
             return 0.0, "hand_status_unknown", age, z_d
+        if age > self.hand_age_limit_ns:
+            return 0.0, "hand_timeout", age, z_d
         if age > p.hand_age_budget_ns:
-            return 0.0, "hand_stale", age, z_d
+            return p.stale_scale_cap, "hand_stale", age, z_d
         if hand.status == "degraded":
             return p.degraded_scale_cap, "hand_degraded", age, z_d
         return 1.0, "clear", age, z_d
@@ -164,53 +234,202 @@ class SafetyMonitor:
             return "hand_covariance_not_psd", math.nan
         return "", math.sqrt(max(float(lam[2]), 0.0))
 
-    def _evaluate(self, t_ns, hand, js, nominal_dq):
+    def _evaluate(self, t_ns, hand, js, motion):
         s_robot, r_robot = self._robot_factor(t_ns, js)
         s_hand, r_hand, age_ns, z_d = self._hand_factor(t_ns, hand)
         age_ms = math.nan if age_ns is None else age_ns * 1e-6
         scale, reason = s_robot, r_robot  # the min of the factors; a tie keeps the earlier reason
         if s_hand < scale:
             scale, reason = s_hand, r_hand
-        if s_robot == 0.0 or not math.isfinite(z_d):
-            sep = _nan_separation(t_ns, age_ms)
-        else:
-            s_ssm, r_ssm, sep = self._ssm_factor(t_ns, hand.p_m, z_d, js, nominal_dq, age_ms)
+        ssm = None
+        if s_robot > 0.0 and math.isfinite(z_d):
+            s_ssm, r_ssm, ssm = self._ssm_factor(t_ns, hand.p_m, z_d, js, motion, age_ms)
             if s_ssm < scale:
                 scale, reason = s_ssm, r_ssm
         if scale >= 1.0:
             reason = "clear"
-        return float(min(max(scale, 0.0), 1.0)), reason, sep
+        return float(min(max(scale, 0.0), 1.0)), reason, ssm, age_ms
 
-    def _ssm_factor(self, t_ns, hand_p, z_d, js: JointState, nominal_dq, age_ms):
+    def _outlook(self, t_ns: int, motion, dq: np.ndarray) -> MotionOutlook | None:
+        """The player's outlook, or one made from a bare nominal velocity (None when it is not finite)."""
+        if isinstance(motion, MotionOutlook):
+            return motion if np.isfinite(motion.path_rows).all() else None
+        nominal = dq if motion is None else np.asarray(motion, dtype=float)
+        if nominal.shape != (7,) or not np.isfinite(nominal).all():
+            return None
+        nn = float(nominal.dot(nominal))
+        s = min(max(float(nominal.dot(dq)) / nn, 0.0), 1.0) if nn > 0.0 else 0.0
+        # mode "nominal": only this velocity is known, not the path ahead nor whether a 0 starts a stop; the
+        # scale's rate is unknown too: assume the fastest rise (its largest overshoot)
+        return MotionOutlook(t_ns, "nominal", (None, dq, None), s, self._default_ramp.sd_max, self._default_ramp,
+                             nominal, nominal[None, :], math.inf)
+
+    def _ssm_factor(self, t_ns, hand_p, z_d, js: JointState, motion, age_ms):
+        """(scale, reason, context or None): context None only when no stop could be simulated."""
         q, dq = js.q_rad, js.dq_radps
         ddq = js.ddq_radps2 if js.ddq_radps2 is not None else np.zeros(7)
         c = self._query.compute(q, hand_p)
-        v_r = float(c.approach_row.dot(dq))
+        row = c.approach_row
+        v_r = float(row.dot(dq))
         stop = self._stops.simulate(q, dq, ddq)
         if not stop.ok:
-            return 0.0, "stop_model_failed", _nan_separation(t_ns, age_ms)
-        s_s = max(0.0, float(c.approach_row.dot(stop.travel_rad)))
-        s_p = protective_distance_m(v_r, stop.duration_s, s_s, z_d, self.ssm)
-        sep = SeparationResult(
-            t_ns=t_ns, distance_m=c.distance_m, protective_distance_m=s_p, closest_link=c.link,
-            witness_robot_m=c.witness_robot_m, witness_hand_m=c.witness_hand_m, approach_speed_mps=v_r,
-            stop_time_s=stop.duration_s, stop_distance_m=s_s, z_d_m=z_d, input_age_ms=age_ms)
-        if not c.distance_m >= s_p:
-            return 0.0, "separation_violated", sep
-        dq_nom = dq if nominal_dq is None else np.asarray(nominal_dq, dtype=float)
-        v_nom = float(c.approach_row.dot(dq_nom)) if dq_nom.shape == (7,) else math.nan
-        if not math.isfinite(v_nom):  # a non-finite entry always reaches the dot product (0 * inf = nan)
-            return 0.0, "nominal_velocity_invalid", sep
-        if v_r >= self.params.approach_fit_min_mps:
-            braking = fit_braking(v_r, stop.duration_s, s_s)
+            return 0.0, "stop_model_failed", None
+        s_s = max(0.0, float(row.dot(stop.travel_rad)))
+        s_p_now = protective_distance_m(v_r, stop.duration_s, s_s, z_d, self.ssm)
+        outlook = self._outlook(t_ns, motion, dq)
+        # stopping: the rest of the stop may overshoot the current speed a little at first
+        v_stop = (self._box_speed(row, *outlook.stop.box(outlook.stop_elapsed_s, dq))
+                  if outlook is not None and outlook.stop is not None else 0.0)
+        ctx = _Ssm(c, v_r, stop.duration_s, s_s, stop.travel_rad, s_p_now, z_d, outlook, 0.0, v_stop, None, 0.0,
+                   0.0, age_ms, q, dq)  # S_p allows no scale until shown otherwise
+        if not c.distance_m >= s_p_now:
+            return 0.0, "separation_violated", ctx
+        if outlook is None:
+            return 0.0, "nominal_velocity_invalid", ctx
+        if v_stop > 0.0 and protective_distance_m(v_stop, stop.duration_s, s_s, z_d, self.ssm) > c.distance_m:
+            return 0.0, "ssm_stop", ctx
+        horizon = self.ssm.t_react_s + max(t_ns - outlook.t_ns, 0) * 1e-9
+        ramp = outlook.ramp
+        delay = self.params.decision_period_ns * 1e-9 + max(t_ns - outlook.t_ns, 0) * 1e-9 + ramp.reversal_s
+        # the path ahead must cover the reaction time and a slow-down from full scale
+        if outlook.horizon_s < max(horizon, delay + 0.5 / ramp.sd_max):
+            return 0.0, "outlook_too_short", ctx
+        rows = outlook.path_rows
+        approach = rows.dot(row)  # approach speed per unit of scale of each row, m/s
+        norms = np.sqrt((rows * rows).sum(axis=1))  # joint-space speed per unit of scale, rad/s
+        w = max(float(approach.max()), 0.0) if len(rows) else 0.0
+        n = float(norms.max()) if len(rows) else 0.0
+        ctx = ctx._replace(w_path=w, horizon_s=horizon)
+        if n <= 0.0:  # the path ahead does not move: no scale shrinks the separation, only the hand does
+            if c.distance_m - s_p_now < self.ssm.v_h_mps * delay:  # S_p fails before the next decision acts
+                return 0.0, "ssm_stop", ctx
+            return 1.0, "clear", ctx._replace(s_max=1.0)
+        braking = self._braking(ctx, rows, norms, n)
+        if braking is None:
+            return 0.0, "stop_model_failed", ctx
+        s_now = outlook.scale + ramp.overshoot(outlook.scale_rate)
+        s_max = max_scale(c.distance_m, z_d, braking, w, self.ssm)
+        ctx = ctx._replace(braking=braking, s_max=min(s_max, 1.0))
+        # the next decision, or the jerk limit turning the scale, acts only after ``delay``
+        s_then = max_scale(c.distance_m, z_d, braking._replace(delay_s=braking.delay_s + delay), w, self.ssm)
+        if s_now > s_then:
+            # even slowing down from here lets the arm faster within T_r than S_p allows: stop now (S_p
+            # holds for a stop now, checked above)
+            return 0.0, "ssm_stop", ctx._replace(s_max=0.0)
+        # the ramp may overshoot its target by max_overshoot: the target stays that far below the answer
+        s_slow = ramp_feasible_scale(c.distance_m, z_d, braking, w, ramp.sd_max, delay, self.ssm,
+                                     horizon_s=self.params.slow_down_horizon_ns * 1e-9,
+                                     at_most=1.0 + ramp.max_overshoot)
+        s = min(1.0, s_slow - ramp.max_overshoot)
+        if s <= 0.0:  # a slow-down can no longer keep S_p: stop while S_p still holds
+            return 0.0, "ssm_stop", ctx
+        return s, ("clear" if s >= 1.0 else "ssm_speed_limit"), ctx
+
+    def _braking(self, ctx: _Ssm, rows, norms, n: float) -> BrakingModel | None:
+        """The robot's stop per unit of scale (T_s(s) = T_d + s / alpha), None if no stop could be simulated.
+
+        Fitted in joint space along the stop's direction (rad/s) to the stop simulated from the current state,
+        or while the arm barely approaches, from the fastest nominal joint speed ahead; then per unit of scale
+        with n (the fastest joint speed per unit of scale ahead), and raised to cover the stop from the
+        current state (a model fitted elsewhere must not under-estimate it)."""
+        dq, q = ctx.dq, ctx.q
+        speed = float(np.sqrt(dq.dot(dq)))
+        if ctx.v_r >= self.params.approach_fit_min_mps and speed > 0.0:
+            joint = fit_braking(speed, ctx.stop_time_s, max(0.0, float(ctx.stop_travel_rad.dot(dq)) / speed))
         else:
-            # Nearly still: learn how this arm would brake from the speed it is about to have.
-            nom = self._stops.simulate(q, dq_nom, ddq)
+            k = int(np.argmax(norms))  # a stop from the top speed: a slow one never reaches the full deceleration
+            peak, peak_speed = rows[k], float(norms[k])
+            nom = self._stops.simulate(q, peak, np.zeros(7))
             if not nom.ok:
-                return 0.0, "stop_model_failed", sep
-            braking = fit_braking(v_nom, nom.duration_s, max(0.0, float(c.approach_row.dot(nom.travel_rad))))
-        s = allowed_scale(c.distance_m, v_nom, z_d, braking, self.ssm)
-        return s, ("clear" if s >= 1.0 else "ssm_speed_limit"), sep
+                return None
+            joint = fit_braking(peak_speed, nom.duration_s, max(0.0, float(nom.travel_rad.dot(peak)) / peak_speed))
+        braking = joint.per_scale(n)
+        s_now = ctx.outlook.scale
+        if s_now > 0.0:
+            w = ctx.w_path
+            braking = braking.covering(s_now, ctx.stop_time_s, ctx.stop_distance_m / w if w > 0.0 else 0.0)
+        return braking
+
+    # -- what S_p assumes for the decision -----------------------------------------------------------------
+    def _assume(self, t_ns: int, scale: float, reason: str, ssm: _Ssm | None):
+        """The final decision under the ceiling, the separation with the S_p its speed envelope needs, and
+        the ceiling's update.
+
+        S_p assumes the fastest approach reachable within the reaction time: the ramp toward the largest scale
+        S_p allows (so later rises up to it agree with this S_p), or for a 0 that starts a stop, the stop. No
+        later decision may let the scale above what an S_p of the last reaction time assumed: where that S_p's
+        envelope was set by the scale it allowed rather than by how fast s can rise, that scale caps the
+        decisions of the next reaction time (the ceiling)."""
+        assumed = self._assumed
+        while assumed and assumed[0][0] < t_ns - self._react_ns:
+            assumed.popleft()
+        if scale > 0.0 and assumed and assumed[0][1] < scale:
+            scale, reason = assumed[0][1], "rise_limited"
+            self._out = scale
+        cap, sep = math.inf, None  # a decision without S_p assumed nothing
+        if ssm is not None:
+            o = ssm.outlook
+            top = 0.0
+            if o is None or (scale <= 0.0 and o.mode == "play"):  # the player starts a stop now
+                cap, v_stop = 0.0, self._stop_speed(ssm)
+            else:  # the ramp; while stopping or at rest, a resume that may follow within the reaction time
+                cap, top = self._envelope(ssm, ssm.s_max)
+                v_stop = ssm.v_stop
+            s_p = ssm.s_p_now
+            if v_stop > 0.0:
+                s_p = max(s_p, protective_distance_m(v_stop, ssm.stop_time_s, ssm.stop_distance_m, ssm.z_d,
+                                                     self.ssm))
+            v_path = ssm.w_path * top
+            if top > 0.0 and ssm.braking is not None:
+                b = ssm.braking
+                s_p = max(s_p, protective_distance_m(v_path, b.stop_time_s(top), ssm.w_path * b.stop_distance_m(top),
+                                                     ssm.z_d, self.ssm))
+            sep = self._separation(t_ns, ssm, s_p, max(v_stop, v_path, ssm.v_r, 0.0))
+        if cap < math.inf:
+            while assumed and assumed[-1][1] >= cap:
+                assumed.pop()
+            assumed.append((t_ns, cap))
+        return scale, reason, sep
+
+    @staticmethod
+    def _separation(t_ns: int, ssm: _Ssm, s_p: float, v_a: float) -> SeparationResult:
+        c = ssm.closest
+        return SeparationResult(
+            t_ns=t_ns, distance_m=c.distance_m, protective_distance_m=s_p, closest_link=c.link,
+            witness_robot_m=c.witness_robot_m, witness_hand_m=c.witness_hand_m, approach_speed_mps=ssm.v_r,
+            stop_time_s=ssm.stop_time_s, stop_distance_m=ssm.stop_distance_m, z_d_m=ssm.z_d,
+            input_age_ms=ssm.age_ms, assumed_approach_speed_mps=v_a)
+
+    @staticmethod
+    def _envelope(ssm: _Ssm, allowed: float) -> tuple[float, float]:
+        """(cap, top): the largest scale reached within the reaction time when the scale follows targets up to
+        ``allowed``; cap is top when that is set by ``allowed`` (later targets must stay below it), inf when
+        set by how fast s rises."""
+        o, h = ssm.outlook, ssm.horizon_s
+        if o.mode in ("play", "nominal"):
+            s0, reach = o.scale + o.ramp.overshoot(o.scale_rate), o.scale + o.ramp.sd_max * h
+        elif o.mode == "stopping":  # the rest of the stop, then perhaps a resume from rest
+            s0, reach = 0.0, o.ramp.sd_max * max(h - o.stop_remaining_s, 0.0)
+        else:  # at rest: a resume ramps from 0
+            s0, reach = 0.0, o.ramp.sd_max * h
+        top = max(s0, min(allowed, reach))
+        return (top if allowed < reach else math.inf), top
+
+    def _stop_speed(self, ssm: _Ssm) -> float:
+        """Fastest approach (m/s) during the stop a 0 decision starts now."""
+        o = ssm.outlook
+        if o is None or o.mode == "nominal":  # no player outlook: the current speed
+            return max(ssm.v_r, 0.0)
+        q, dq, ddq = o.command  # the stop starts from the player's state (once per stop)
+        traj = self._stops.plan(q, dq, ddq)
+        if traj is None:
+            return math.inf
+        return self._box_speed(ssm.closest.approach_row, *StopEnvelope(traj).box(0.0, dq))
+
+    @staticmethod
+    def _box_speed(row: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+        """Fastest approach row . dq (m/s) over joint velocities dq in the box [lo, hi]."""
+        return max(float(np.maximum(row * lo, row * hi).sum()), 0.0)
 
     # -- hysteresis ------------------------------------------------------------------------------------------
     def _hysteresis(self, t_ns: int, raw: float, reason: str) -> tuple[float, str]:
@@ -218,7 +437,7 @@ class SafetyMonitor:
         if raw <= 0.0:
             self._out, self._ok_since_ns = 0.0, None
             return 0.0, reason
-        if raw < self._out:  # slowing down is never delayed
+        if raw <= self._out:  # slowing down is never delayed (and the same scale keeps its own reason)
             self._out = raw
             return raw, reason
         if self._out <= 0.0:  # resuming after a stop: wait until it has been safe long enough

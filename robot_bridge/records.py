@@ -105,7 +105,9 @@ class SeparationResult:
     carrying the closest capsule. witness_robot_m / witness_hand_m: (3,) closest points. approach_speed_mps:
     speed of the robot's witness point toward the hand (positive = approaching). stop_time_s / stop_distance_m:
     simulated jerk-limited stop from the current state (distance along the approach direction). z_d_m: hand
-    position uncertainty term used (covariance + staleness growth). input_age_ms: hand input age at t_ns.
+    position uncertainty term used (covariance + staleness growth). input_age_ms: hand input age at t_ns
+    (sensing latency included). assumed_approach_speed_mps: the approach speed S_p was computed for, the
+    fastest the robot can reach within the reaction time under the decision (>= approach_speed_mps).
     All-NaN distances mean the separation could not be computed (see the ScaleDecision reason).
     """
 
@@ -120,6 +122,7 @@ class SeparationResult:
     stop_distance_m: float = float("nan")
     z_d_m: float = float("nan")
     input_age_ms: float = float("nan")
+    assumed_approach_speed_mps: float = float("nan")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "witness_robot_m", read_only(self.witness_robot_m))
@@ -137,6 +140,7 @@ class SeparationResult:
             "stop_time_s": _f(self.stop_time_s),
             "stop_distance_m": _f(self.stop_distance_m),
             "z_d_m": _f(self.z_d_m),
+            "assumed_approach_speed_mps": _f(self.assumed_approach_speed_mps),
         }
 
 
@@ -152,6 +156,14 @@ class ScaleDecision:
     def to_message(self) -> dict:
         """Fields of the MCAP topic ``/safety/scale``."""
         return {"t_ns": int(self.t_ns), "scale": float(self.scale), "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class StopEvent:
+    """The decision went from a positive scale to 0 at ``t_ns``, for ``reason`` (the decision's reason)."""
+
+    t_ns: int
+    reason: str
 
 
 def _f(x: float) -> float | None:

@@ -87,3 +87,74 @@ class StopPlanner:
         if not self._calculate(self._sim_inp, dq_radps, ddq_radps2, traj):
             return StopSim(False, float("nan"), np.full(7, np.nan))
         return StopSim(True, float(traj.duration), np.array(traj.at_time(traj.duration)[0]))
+
+
+
+
+_FLOAT_TOL_RADPS = 1e-9  # rounding of the profiles' phase ends (a stop ends at 1e-17 rad/s, not 0)
+
+
+class StopEnvelope:
+    """The joint velocities a planned stop (a ruckig.Trajectory) can still reach: ``box(el_s, dq_now)`` gives
+    each DoF's lowest and highest velocity over [el_s, end] and at rest after it, exactly. Per constant-jerk
+    phase the velocity is a parabola, so its extremes are at the phase ends or where the acceleration crosses
+    0: a stop can overshoot its start speed while the jerk limit turns a rising acceleration, and can cross 0
+    when it starts braking hard at a low speed. After ``monotone_from_s`` every DoF only falls toward 0, so the
+    box is the current velocity and 0 (widened by 1e-9 rad/s of rounding). Built once per stop (it reads the profiles: tens of us)."""
+
+    def __init__(self, traj):
+        self.duration_s = float(traj.duration)
+        self._phases = []  # per DoF: [(start_s, duration_s, v, a, j), ...]
+        self._suffix = []  # per DoF: [(lo, hi) over phase k and all later ones and rest, ...]
+        monotone_from = 0.0
+        for dof in traj.profiles[0]:
+            rows, t0 = [], 0.0
+            for part in (dof.brake, dof):
+                for k, d in enumerate(part.t):
+                    if d > 0.0:
+                        rows.append((t0, d, part.v[k], part.a[k], part.j[k]))
+                        t0 += d
+            suffix, lo, hi, falling_from = [], 0.0, 0.0, t0
+            for start, d, v, a, j in reversed(rows):
+                p_lo, p_hi = _phase_extremes(v, a, j, 0.0, d)
+                # monotone toward 0 over this phase, and the later ones were too: extremes {v(start), 0}
+                v_lo, v_hi = min(v, 0.0) - _FLOAT_TOL_RADPS, max(v, 0.0) + _FLOAT_TOL_RADPS
+                if falling_from == start + d and v_lo <= min(p_lo, lo) and max(p_hi, hi) <= v_hi:
+                    falling_from = start
+                lo, hi = min(lo, p_lo), max(hi, p_hi)
+                suffix.append((lo, hi))
+            suffix.reverse()
+            self._phases.append(rows)
+            self._suffix.append(suffix)
+            monotone_from = max(monotone_from, falling_from)
+        self.monotone_from_s = monotone_from
+
+    def box(self, el_s: float, dq_now) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) (7,) rad/s: every velocity of the stop from ``el_s`` (s since its start) on; ``dq_now``
+        (7,) is its velocity at el_s (the fast answer once the stop only falls)."""
+        if el_s >= self.monotone_from_s:
+            dq = np.asarray(dq_now, dtype=float)
+            return np.minimum(dq, 0.0) - _FLOAT_TOL_RADPS, np.maximum(dq, 0.0) + _FLOAT_TOL_RADPS
+        lo, hi = [], []
+        for rows, suffix in zip(self._phases, self._suffix):
+            d_lo = d_hi = 0.0  # at rest after the stop
+            for k, (start, d, v, a, j) in enumerate(rows):
+                if el_s < start + d:
+                    p_lo, p_hi = _phase_extremes(v, a, j, max(el_s - start, 0.0), d)
+                    later = suffix[k + 1] if k + 1 < len(suffix) else (0.0, 0.0)
+                    d_lo, d_hi = min(p_lo, later[0], 0.0), max(p_hi, later[1], 0.0)
+                    break
+            lo.append(d_lo)
+            hi.append(d_hi)
+        return np.array(lo), np.array(hi)
+
+
+def _phase_extremes(v: float, a: float, j: float, t_from: float, t_to: float) -> tuple[float, float]:
+    """Lowest and highest velocity over [t_from, t_to] of a phase that starts at (v, a) with jerk j."""
+    v0 = v + a * t_from + 0.5 * j * t_from * t_from
+    v1 = v + a * t_to + 0.5 * j * t_to * t_to
+    lo, hi = min(v0, v1), max(v0, v1)
+    if j != 0.0 and t_from < -a / j < t_to:
+        vi = v - a * a / (2.0 * j)
+        lo, hi = min(lo, vi), max(hi, vi)
+    return lo, hi

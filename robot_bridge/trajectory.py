@@ -1,44 +1,60 @@
 """Trajectory player: a nominal Ruckig joint trajectory played at the safety monitor's speed scale.
 
-The nominal trajectory is rest-to-rest Ruckig segments between waypoints, planned at a fraction of the Panda
-limits (``PlayerParams``). It is played through ``at_time(tau)`` with d(tau)/dt = s; s itself is the velocity
+The nominal trajectory is rest-to-rest segments between waypoints, each a straight line in joint space
+q = q_from + sigma (q_to - q_from) with sigma a 1-DoF jerk-limited Ruckig profile from 0 to 1 whose limits keep
+every joint within a fraction of the Panda limits (``PlayerParams``). (A 7-DoF Ruckig with phase
+synchronisation falls back to time synchronisation whenever the joints' limits differ in ratio, and its
+joints then peak at different times: not a line.) It is played through ``at_time(tau)`` with d(tau)/dt = s; s itself is the velocity
 of a 1-DoF jerk-limited Ruckig (velocity interface) whose target is the commanded scale, so
 
     dq = q'(tau) s,   ddq = q''(tau) s^2 + q'(tau) s',   dddq = q''' s^3 + 3 q'' s s' + q' s''.
 
-The limits on s' and s'' are derived from the nominal fractions so that these stay within the Panda limits
-whatever the scale does. A scale of 0 (or no fresh scale within ``heartbeat_budget_ns``) stops the arm
-through the Ruckig velocity interface with target velocity 0 at the full Panda limits (the same stop the
-monitor simulates); after standstill a positive scale replans the current segment from where the arm stopped
-and ramps s up from 0, so the resume is smooth.
+The limits on s' and s'' (``ScaleRamp``) are derived from the nominal fractions so that these stay within the
+Panda limits whatever the scale does. A scale of 0 (or no fresh scale within ``heartbeat_budget_ns``) stops
+the arm through the Ruckig velocity interface with target velocity 0 at the full Panda limits (the same stop
+the monitor simulates); after standstill a positive scale plays the current segment replanned from where the
+arm stopped and ramps s up from 0, so the resume is smooth.
+
+``outlook()`` tells the safety monitor what the arm can do next (``MotionOutlook``): the scale state and its
+ramp limits, velocities bounding the nominal path over the next ``outlook_s`` of path time, and while stopping
+the bounds of the rest of the stop and the segment a resume would play. With it the monitor's S_p assumes
+the fastest motion the player can actually produce within the reaction time.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .errors import RobotBridgeError
 from .panda_model import PandaModel
 from .records import JointCommand, ScaleDecision, frozen
-from .stopping import StopPlanner
+from .stopping import StopEnvelope, StopPlanner
 
 _ZERO7 = frozen(np.zeros(7))
+_NO_ROWS = frozen(np.zeros((0, 7)))
+# A segment shorter than this (rad, every joint) is no motion: its limits over the displacement would be
+# astronomically large for Ruckig; the next segment starts from the waypoint, a step this small.
+_ARRIVED_RAD = 1e-9
 
 
 @dataclass(frozen=True)
 class PlayerParams:
     """vel/acc/jerk_fraction: nominal trajectory limits as fractions of the Panda limits. scale_margin: safety
     factor on the derived limits of s' (1/s) and s'' (1/s^2). heartbeat_budget_ns: a scale older than this
-    counts as 0 (stop)."""
+    counts as 0 (stop). outlook_s: path time (s) the outlook covers; it must cover the monitor's reaction time
+    (T_r plus the sensing latency) and the path a ramp of s from 1 to 0 covers (1 / (2 s'_max) = 0.21 s with
+    the defaults, plus a few ms before it starts)."""
 
     vel_fraction: float = 0.8
     acc_fraction: float = 0.4
     jerk_fraction: float = 0.4
     scale_margin: float = 0.9
     heartbeat_budget_ns: int = 10_000_000
+    outlook_s: float = 0.25
 
     def __post_init__(self) -> None:
         for name in ("vel_fraction", "acc_fraction", "jerk_fraction", "scale_margin"):
@@ -47,9 +63,37 @@ class PlayerParams:
                 raise RobotBridgeError(f"PlayerParams.{name} must be in (0, 1), got {v}")
         if self.heartbeat_budget_ns <= 0:
             raise RobotBridgeError("PlayerParams.heartbeat_budget_ns must be > 0")
+        if not (math.isfinite(self.outlook_s) and self.outlook_s > 0.0):
+            raise RobotBridgeError(f"PlayerParams.outlook_s must be > 0, got {self.outlook_s}")
 
 
-def scale_limits(panda: PandaModel, p: PlayerParams) -> tuple[float, float]:
+class ScaleRamp(NamedTuple):
+    """The dynamics of the speed scale s: |s'| <= sd_max (1/s), |s''| <= sdd_max (1/s^2)."""
+
+    sd_max: float
+    sdd_max: float
+
+    def overshoot(self, sd: float) -> float:
+        """How far s still rises while the jerk limit turns a rate sd (1/s) > 0 to 0: sd^2 / (2 s''_max)."""
+        return sd * sd / (2.0 * self.sdd_max) if sd > 0.0 else 0.0
+
+    @property
+    def max_overshoot(self) -> float:
+        """The largest overshoot of any target (at the full rate sd_max)."""
+        return self.overshoot(self.sd_max)
+
+    @property
+    def reversal_s(self) -> float:
+        """Time to turn the full rising rate into the full falling rate: 2 s'_max / s''_max."""
+        return 2.0 * self.sd_max / self.sdd_max
+
+    def peak(self, s: float, sd: float, target: float, horizon_s: float) -> float:
+        """The largest s over the next ``horizon_s`` (s) from (s, sd) while the target is at most ``target``:
+        s never rises above the higher of its target and s + overshoot(sd), nor faster than sd_max."""
+        return max(s + self.overshoot(sd), min(target, s + self.sd_max * horizon_s))
+
+
+def scale_limits(panda: PandaModel, p: PlayerParams) -> ScaleRamp:
     """(s'_max in 1/s, s''_max in 1/s^2) keeping joint acceleration and jerk within the Panda limits."""
     v = p.vel_fraction * np.asarray(panda.v_max)
     a, j = np.asarray(panda.a_max), np.asarray(panda.j_max)
@@ -57,7 +101,58 @@ def scale_limits(panda: PandaModel, p: PlayerParams) -> tuple[float, float]:
     sdd = float(np.min(((1.0 - p.jerk_fraction) * j - 3.0 * p.acc_fraction * a * sd) / v)) * p.scale_margin
     if sd <= 0.0 or sdd <= 0.0:
         raise RobotBridgeError("PlayerParams leave no room for the speed scale to change; lower the fractions")
-    return sd, sdd
+    return ScaleRamp(sd, sdd)
+
+
+class MotionOutlook(NamedTuple):
+    """What the player can do next, for the safety monitor. Made by ``TrajectoryPlayer.outlook()`` after a
+    step; describes the state the arm is in until the next step.
+
+    t_ns: time of that step. mode: the player's mode. command: (q_rad, dq_radps, ddq_radps2), the state it
+    commanded then, which a stop ordered now starts from (a robot's measured velocity lags it: a finite
+    difference of positions). scale, scale_rate: s and s' (1/s) (0 unless playing).
+    ramp: the ``ScaleRamp`` s follows. nominal_dq_radps (7,): q'(tau), the joint velocity at scale 1 now.
+    path_rows (K, 7) and horizon_s: every nominal joint velocity q'(tau') over the next horizon_s of path time
+    (from tau; while stopping or stopped, from the start of the segment a resume plays) is c * path_rows[k]
+    for some row k and some c in [0, 1]. stop: while stopping, the ``StopEnvelope`` of the stop being played
+    (None otherwise), stop_elapsed_s: time since it started, stop_remaining_s: time to standstill.
+    """
+
+    t_ns: int
+    mode: str
+    command: tuple[np.ndarray, np.ndarray, np.ndarray]
+    scale: float
+    scale_rate: float
+    ramp: ScaleRamp
+    nominal_dq_radps: np.ndarray
+    path_rows: np.ndarray
+    horizon_s: float
+    stop: StopEnvelope | None = None
+    stop_elapsed_s: float = 0.0
+    stop_remaining_s: float = 0.0
+
+
+class _Segment(NamedTuple):
+    """A rest-to-rest straight segment q = q_from + sigma(tau) delta (sigma: 1-DoF Ruckig from 0 to 1, its
+    speed rising then falling) and its speed peak, the end of the profile's acceleration phases."""
+
+    q_from: np.ndarray
+    delta: np.ndarray
+    traj: object
+    duration: float
+    peak_tau: float
+    peak_dq: np.ndarray
+
+    def at_time(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, q', q'') at path time tau."""
+        p, v, a = self.traj.at_time(tau)
+        return self.q_from + p[0] * self.delta, v[0] * self.delta, a[0] * self.delta
+
+    def max_velocity(self, tau0: float, tau1: float) -> np.ndarray:
+        """A row r with q'(tau) = c r, c in [0, 1], for every tau in [tau0, tau1] (the speed is unimodal)."""
+        if tau0 <= self.peak_tau <= tau1:
+            return self.peak_dq
+        return self.traj.at_time(tau1 if tau1 < self.peak_tau else tau0)[1][0] * self.delta
 
 
 class TrajectoryPlayer:
@@ -74,36 +169,59 @@ class TrajectoryPlayer:
                 raise RobotBridgeError(f"waypoint {i} is outside the Panda joint limits")
         self._rk = ruckig
         self.panda, self.params, self.waypoints = panda, params, wp
-        self.sd_max, self.sdd_max = scale_limits(panda, params)
+        self.ramp = scale_limits(panda, params)
+        self.sd_max, self.sdd_max = self.ramp
         self._stops = StopPlanner(panda)
-        self._seg_inp = ruckig.InputParameter(7)
-        self._seg_inp.synchronization = ruckig.Synchronization.Phase  # straight lines in joint space
-        self._seg_inp.max_velocity = list(params.vel_fraction * np.asarray(panda.v_max))
-        self._seg_inp.max_acceleration = list(params.acc_fraction * np.asarray(panda.a_max))
-        self._seg_inp.max_jerk = list(params.jerk_fraction * np.asarray(panda.j_max))
-        self._seg_otg = ruckig.Ruckig(7)
+        self._seg_limits = (params.vel_fraction * np.asarray(panda.v_max),
+                            params.acc_fraction * np.asarray(panda.a_max),
+                            params.jerk_fraction * np.asarray(panda.j_max))
+        self._seg_inp = ruckig.InputParameter(1)
+        self._seg_inp.current_position, self._seg_inp.target_position = [0.0], [1.0]
+        self._seg_otg = ruckig.Ruckig(1)
         s_inp = ruckig.InputParameter(1)
         s_inp.control_interface = ruckig.ControlInterface.Velocity
         s_inp.max_acceleration, s_inp.max_jerk = [self.sd_max], [self.sdd_max]
         s_inp.target_acceleration = [0.0]
         self._s_inp, self._s_otg, self._s_traj = s_inp, ruckig.Ruckig(1), ruckig.Trajectory(1)
+        # the nominal segments, planned once: segment i goes from waypoint i to waypoint i + 1. A closed cycle
+        # (last waypoint = first) may be played again from the start (a cyclic program does): the outlook
+        # past the end then continues with the first segment.
+        self._nominal = [self._plan_segment(wp[i], i + 1) for i in range(len(wp) - 1)]
+        self._closed = len(wp) > 1 and bool(np.allclose(wp[0], wp[-1]))
 
         self.mode = "play"
         self.tau_s, self.s, self.sd = 0.0, 0.0, 0.0  # path time, scale, its derivative (1/s)
         self._goal = 1  # index of the waypoint the current segment goes to
-        self._seg = self._plan_segment(wp[0], self._goal) if len(wp) > 1 else None
+        self._seg = self._nominal[0] if self._nominal else None
         if self._seg is None:
             self.mode = "done"
         self._q, self._dq, self._ddq = wp[0].copy(), np.zeros(7), np.zeros(7)
         self._dq_nom = _ZERO7
-        self._stop_traj, self._stop_t0 = None, 0.0
+        self._stop_traj, self._stop_t0, self._stop_env = None, 0.0, None
         self._t_ns: int | None = None
         self._scale, self._scale_t_ns = 0.0, None
 
     # -- public ------------------------------------------------------------------------------------------------
     def nominal_velocity_radps(self) -> np.ndarray:
-        """q'(tau) (7,) rad/s, read-only: the joint velocity at scale 1 here (feed it to ``SafetyMonitor.tick``)."""
+        """q'(tau) (7,) rad/s, read-only: the joint velocity at scale 1 here."""
         return self._dq_nom
+
+    def outlook(self) -> MotionOutlook:
+        """What the arm can do next (see ``MotionOutlook``): feed it to ``SafetyMonitor.tick``."""
+        t_ns = 0 if self._t_ns is None else self._t_ns
+        horizon = self.params.outlook_s
+        state = (self._q, self._dq, self._ddq)
+        if self.mode == "play":
+            rows = self._window_rows(self._seg, self.tau_s, horizon)
+            return MotionOutlook(t_ns, "play", state, self.s, self.sd, self.ramp, self._dq_nom, rows, horizon)
+        if self.mode == "done":
+            return MotionOutlook(t_ns, "done", state, 0.0, 0.0, self.ramp, _ZERO7, _NO_ROWS, horizon)
+        rows = self._window_rows(self._seg, 0.0, horizon)  # the segment a resume plays (planned at the stop)
+        if self.mode == "stopping":
+            elapsed = (t_ns - self._stop_t0) * 1e-9
+            return MotionOutlook(t_ns, "stopping", state, 0.0, 0.0, self.ramp, _ZERO7, rows, horizon,
+                                 self._stop_env, elapsed, max(self._stop_env.duration_s - elapsed, 0.0))
+        return MotionOutlook(t_ns, "stopped", state, 0.0, 0.0, self.ramp, _ZERO7, rows, horizon)
 
     def step(self, t_ns: int, scale: ScaleDecision | float | None) -> JointCommand:
         """Advance to ``t_ns`` and return the joint command. ``scale``: the latest decision (its t_ns is used
@@ -121,7 +239,7 @@ class TrajectoryPlayer:
         self._t_ns = t_ns
 
         if self.mode == "stopped" and target > 0.0:
-            self._resume()
+            self.mode, self.tau_s, self.s, self.sd = "play", 0.0, 0.0, 0.0  # from rest on the replanned segment
         if self.mode == "play":
             if target <= 0.0:
                 # The stop starts from the last commanded state, i.e. at the previous tick.
@@ -134,19 +252,48 @@ class TrajectoryPlayer:
         return JointCommand(t_ns, frozen(self._q), frozen(self._dq), frozen(self._ddq), self.mode)
 
     # -- internals ---------------------------------------------------------------------------------------------
-    def _plan_segment(self, q_from, goal_index: int):
-        inp = self._seg_inp
-        inp.current_position = list(q_from)
-        inp.current_velocity = [0.0] * 7
-        inp.current_acceleration = [0.0] * 7
-        inp.target_position = list(self.waypoints[goal_index])
-        inp.target_velocity = [0.0] * 7
-        inp.target_acceleration = [0.0] * 7
-        traj = self._rk.Trajectory(7)
-        res = self._seg_otg.calculate(inp, traj)
-        if res not in (self._rk.Result.Working, self._rk.Result.Finished):
-            raise RobotBridgeError(f"Ruckig could not plan the segment to waypoint {goal_index}: {res}")
-        return traj
+    def _plan_segment(self, q_from, goal_index: int) -> _Segment:
+        q_from = np.array(q_from, dtype=float)
+        delta = self.waypoints[goal_index] - q_from
+        moving = np.abs(delta) > 0.0
+        traj = self._rk.Trajectory(1)
+        if np.abs(delta).max() > _ARRIVED_RAD:
+            # sigma's limits: the tightest joint's limit over its share of the displacement
+            v, a, j = (float(np.min(lim[moving] / np.abs(delta[moving]))) for lim in self._seg_limits)
+            inp = self._seg_inp
+            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+            res = self._seg_otg.calculate(inp, traj)
+            if res not in (self._rk.Result.Working, self._rk.Result.Finished):
+                raise RobotBridgeError(f"Ruckig could not plan the segment to waypoint {goal_index}: {res}")
+            # the first three phases accelerate: the speed peaks at their end
+            peak_tau = min(float(sum(traj.profiles[0][0].t[:3])), traj.duration)
+            duration = float(traj.duration)
+        else:  # at the waypoint already (a repeated one, or a stop that ended on it): nothing to play
+            peak_tau = duration = 0.0
+        frozen(delta)
+        peak_dq = frozen(traj.at_time(peak_tau)[1][0] * delta) if duration > 0.0 else _ZERO7
+        return _Segment(frozen(q_from), delta, traj, duration, peak_tau, peak_dq)
+
+    def _segment_after(self, goal: int) -> tuple[_Segment | None, int]:
+        """The nominal segment played after the one to waypoint ``goal`` (None at the end of an open path)."""
+        if goal + 1 < len(self.waypoints):
+            return self._nominal[goal], goal + 1
+        if self._closed:
+            return self._nominal[0], 1
+        return None, goal
+
+    def _window_rows(self, seg: _Segment, tau: float, horizon: float) -> np.ndarray:
+        """Rows bounding q' over [tau, tau + horizon] of path time, from ``seg`` on (see MotionOutlook)."""
+        rows, goal, left = [], self._goal, horizon
+        while seg is not None:
+            end = tau + left
+            rows.append(seg.max_velocity(tau, min(end, seg.duration)))
+            left = end - seg.duration
+            if left <= 0.0:
+                break
+            seg, goal = self._segment_after(goal)
+            tau = 0.0
+        return np.array(rows) if rows else _NO_ROWS
 
     def _advance(self, dt: float, target: float) -> None:
         if dt > 0.0 and self.s == target and self.sd == 0.0:
@@ -165,11 +312,11 @@ class TrajectoryPlayer:
                 self._finish()
                 return
             self.tau_s -= self._seg.duration
+            self._seg = self._nominal[self._goal]
             self._goal += 1
-            self._seg = self._plan_segment(self.waypoints[self._goal - 1], self._goal)
         q, qd, qdd = self._seg.at_time(max(self.tau_s, 0.0))
-        qd, qdd = frozen(np.asarray(qd)), np.asarray(qdd)
-        self._q = np.asarray(q)
+        qd = frozen(qd)
+        self._q = q
         if self.s == 1.0 and self.sd == 0.0:  # full speed, steady (most of the time): the same numbers
             self._dq, self._ddq = qd, qdd
         else:
@@ -188,6 +335,10 @@ class TrajectoryPlayer:
         if traj is None:  # cannot happen for a state this player produced; fail loudly rather than jump
             raise RobotBridgeError("Ruckig could not plan the stop")
         self.mode, self._stop_traj, self._stop_t0 = "stopping", traj, t_ns
+        self._stop_env = StopEnvelope(traj)
+        # The stop leaves the planned path a little: a resume replans the current segment from where the
+        # stop ends, from rest (planned now, so that the outlook can show it while stopping).
+        self._seg = self._plan_segment(np.asarray(traj.at_time(traj.duration)[0]), self._goal)
         self.s = self.sd = 0.0
         self._dq_nom = _ZERO7
 
@@ -201,8 +352,3 @@ class TrajectoryPlayer:
             return
         q, qd, qdd = traj.at_time(el)
         self._q, self._dq, self._ddq = np.asarray(q), np.asarray(qd), np.asarray(qdd)
-
-    def _resume(self) -> None:
-        # The stop left the planned path a little: replan the current segment from here, from rest.
-        self._seg = self._plan_segment(self._q, self._goal)
-        self.mode, self.tau_s, self.s, self.sd = "play", 0.0, 0.0, 0.0

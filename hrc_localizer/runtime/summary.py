@@ -18,7 +18,13 @@ Contract keys:
     deadline_misses   missed 1 kHz + 20 Hz deadlines (skipped ticks); per loop in `deadline_misses_by_loop`
     tick_p99_us       p99 wall time of one whole 20 Hz localisation tick including logging (us)
 Additions: per-reason scale fractions, estimate accuracy against truth, monitor tick p99, speed-up over
-real time, realtime lateness, robot faults, cycles.
+real time, realtime lateness, robot faults, cycles, and the stops:
+    stops             stop events: the monitor's decision went from a positive scale to 0 (starting at 0 is
+                      not one); `stops_by_reason` counts them by the decision's reason
+    nuisance_stops    stops whose cause was not the separation (the reason is not one of `SSM_REASONS`: the
+                      hand input was stale, lost, invalid, the robot state was, ...) while the TRUE hand was
+                      outside the true protective distance (as for `violations`, Z_d = 0) at the stop: the
+                      truth did not ask for it. null without truth (arm scenarios)
 """
 from __future__ import annotations
 
@@ -29,6 +35,7 @@ import numpy as np
 
 MOVING_RADPS = 1e-3
 BOUND_M = 2.5  # no S_p with the Panda's limits exceeds this: skip the stop simulation beyond it
+SSM_REASONS = ("separation_violated", "ssm_stop", "ssm_speed_limit")  # stops the separation itself asked for
 
 
 def _pct(x, q) -> float | None:
@@ -43,20 +50,40 @@ def _interp_truth(t_ns: np.ndarray, truth_t: np.ndarray, truth_p: np.ndarray) ->
     return p, inside
 
 
+class _TrueSeparation:
+    """The true hand against the robot's actual state: distance and S_p with no position uncertainty."""
+
+    def __init__(self, panda, ssm, monitor_params) -> None:
+        from robot_bridge.separation import SeparationQuery
+        from robot_bridge.stopping import StopPlanner
+
+        self.ssm = ssm
+        self.query = SeparationQuery(panda, monitor_params.hand_radius_m, "capsules")
+        self.stops = StopPlanner(panda)
+
+    def distance_m(self, q, hand):
+        return self.query.compute(q, hand)
+
+    def protective_distance_m(self, closest, q, dq, ddq) -> float:
+        """S_p (Z_d = 0) for the robot's state; a stop that cannot be simulated counts as 0.5 s, no travel."""
+        from robot_bridge.ssm import protective_distance_m
+
+        stop = self.stops.simulate(q, dq, ddq)
+        v_r = float(closest.approach_row @ dq)
+        s_s = max(0.0, float(closest.approach_row @ stop.travel_rad)) if stop.ok else 0.0
+        t_s = stop.duration_s if stop.ok else 0.5
+        return protective_distance_m(v_r, t_s, s_s, 0.0, self.ssm)
+
+
 def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) -> dict:
     """Violations and minimum true separation (see module doc)."""
-    from robot_bridge.separation import SeparationQuery
-    from robot_bridge.ssm import protective_distance_m
-    from robot_bridge.stopping import StopPlanner
-
-    query = SeparationQuery(panda, monitor_params.hand_radius_m, "capsules")
-    stops = StopPlanner(panda)
+    truth = _TrueSeparation(panda, ssm, monitor_params)
     hand, inside = _interp_truth(t_ns, truth_t, truth_p)
     moving = np.abs(dq).max(axis=1) > MOVING_RADPS
     d_min, n_viol, first, margin, contacts = math.inf, 0, None, math.inf, 0
     worst = None
     for i in np.flatnonzero(inside):
-        c = query.compute(q[i], hand[i])
+        c = truth.distance_m(q[i], hand[i])
         d = c.distance_m
         if d < d_min:
             d_min = d
@@ -65,11 +92,7 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) 
         contacts += d <= 0.0
         if d >= BOUND_M:
             continue
-        stop = stops.simulate(q[i], dq[i], ddq[i])
-        v_r = float(c.approach_row @ dq[i])
-        s_s = max(0.0, float(c.approach_row @ stop.travel_rad)) if stop.ok else 0.0
-        t_s = stop.duration_s if stop.ok else 0.5
-        s_p = protective_distance_m(v_r, t_s, s_s, 0.0, ssm)
+        s_p = truth.protective_distance_m(c, q[i], dq[i], ddq[i])
         margin = min(margin, d - s_p)
         if d < s_p:
             n_viol += 1
@@ -82,6 +105,30 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) 
             "worst_violation": None if worst is None else {"t_s": worst[0] / 1e9, "shortfall_m": worst[1]},
             "contacts": contacts, "min_margin_m": None if not math.isfinite(margin) else float(margin),
             "moving_fraction": float(moving.mean()) if len(moving) else 0.0}
+
+
+def stop_counts(stops, *, panda=None, ssm=None, monitor_params=None, t_ns=None, q=None, dq=None, ddq=None,
+                truth_t=None, truth_p=None) -> dict:
+    """`stops`, `stops_by_reason` and `nuisance_stops` (see module doc) of the monitor's stop events
+    (`StopEvent(t_ns, reason)`); nuisance_stops needs the trace and truth (None without truth)."""
+    by_reason = Counter(e.reason for e in stops)
+    out = {"stops": len(stops), "stops_by_reason": dict(sorted(by_reason.items())), "nuisance_stops": None}
+    if truth_t is None or not len(truth_t):
+        return out
+    truth = _TrueSeparation(panda, ssm, monitor_params)
+    nuisance = 0
+    for e in stops:
+        if e.reason in SSM_REASONS:
+            continue
+        i = int(np.searchsorted(t_ns, e.t_ns))
+        if i >= len(t_ns) or t_ns[i] != e.t_ns or not truth_t[0] <= e.t_ns <= truth_t[-1]:
+            continue  # a stop outside the truth cannot be judged
+        hand, _ = _interp_truth(np.array([e.t_ns]), truth_t, truth_p)
+        c = truth.distance_m(q[i], hand[0])
+        if c.distance_m >= BOUND_M or c.distance_m >= truth.protective_distance_m(c, q[i], dq[i], ddq[i]):
+            nuisance += 1
+    out["nuisance_stops"] = nuisance
+    return out
 
 
 def accuracy(est_t, est_p, est_status, truth_t, truth_p, skip_s: float = 1.0) -> dict:
@@ -114,11 +161,14 @@ def summarize(trace, *, panda, monitor, program, nominal_cycle_s: float | None, 
         out.update({"violations": None, "min_separation_m": None,
                     "safety_note": "arm scenario: the tag rides on the end effector, there is no human; the monitor's "
                                    "scale is computed and recorded but not applied" if scripted else "no truth"})
+        out.update(stop_counts(monitor.stops))
     else:
         zeros = np.zeros((len(t_ns), 7))
         ddq = np.array([z if z is not None else np.zeros(7) for z in trace.ddq]) if trace.ddq else zeros
-        out.update(true_safety(panda, monitor.ssm, monitor.params, t_ns, np.asarray(trace.q), np.asarray(trace.dq),
-                               ddq, truth_t, truth_p))
+        q, dq = np.asarray(trace.q), np.asarray(trace.dq)
+        out.update(true_safety(panda, monitor.ssm, monitor.params, t_ns, q, dq, ddq, truth_t, truth_p))
+        out.update(stop_counts(monitor.stops, panda=panda, ssm=monitor.ssm, monitor_params=monitor.params, t_ns=t_ns,
+                               q=q, dq=dq, ddq=ddq, truth_t=truth_t, truth_p=truth_p))
     out["scaled_fraction"] = float(np.mean((s > 0) & (s < 1))) if len(s) else 0.0
     out["stopped_fraction"] = float(np.mean(s <= 0)) if len(s) else 0.0
     out["clear_fraction"] = float(np.mean(s >= 1)) if len(s) else 0.0

@@ -22,11 +22,11 @@ def loop(hand_at, n_ticks, params=MonitorParams(resume_hold_ns=50 * MS)):
     log = []
     for _ in range(n_ticks):
         js = robot.read_state()
-        decision, sep = monitor.tick(js.t_ns, hand_at(js.t_ns), js, player.nominal_velocity_radps())
+        decision, sep = monitor.tick(js.t_ns, hand_at(js.t_ns), js, player.outlook())
         cmd = player.step(js.t_ns, decision)
         robot.command(cmd)
         log.append((js, decision, sep, cmd))
-    return robot, log
+    return robot, log, monitor
 
 
 def test_hand_that_stops_being_observed_stops_the_arm_within_the_budget():
@@ -37,15 +37,19 @@ def test_hand_that_stops_being_observed_stops_the_arm_within_the_budget():
     def hand_at(t):
         return HandObservation(min(t, last_seen_ns), obs.p_m, obs.cov_m2)
 
-    robot, log = loop(hand_at, 1700)
-    budget = MonitorParams().hand_age_budget_ns
+    robot, log, _ = loop(hand_at, 1900)
+    limit = SafetyMonitor(PANDA).hand_age_limit_ns  # the age budget plus the reaction time S_p assumes
     assert robot.faults == []  # the strict simulated Panda saw no limit violation
     moving = [js for js, d, *_ in log if js.t_ns < last_seen_ns and np.any(js.dq_radps != 0)]
     assert moving, "the arm should move while the hand is tracked"
-    after = [(js, d) for js, d, *_ in log if js.t_ns > last_seen_ns + budget]
-    assert all(d.scale == 0.0 and d.reason == "hand_stale" for _, d in after)
-    # zero velocity within the budget plus FACTS' worst-case jerk-limited stop (0.292 s from full speed)
-    at_rest = [js for js, _ in after if js.t_ns > last_seen_ns + budget + 300 * MS]
+    # detected at the age budget: the scale is reduced (stale) at once, and 0 (gone) a reaction time later
+    budget = MonitorParams().hand_age_budget_ns
+    stale = [d for js, d, *_ in log if last_seen_ns + budget < js.t_ns <= last_seen_ns + limit]
+    assert stale and all(0.0 < d.scale <= MonitorParams().stale_scale_cap for d in stale)
+    after = [(js, d) for js, d, *_ in log if js.t_ns > last_seen_ns + limit]
+    assert all(d.scale == 0.0 and d.reason == "hand_timeout" for _, d in after)
+    # zero velocity within the limit plus the worst-case jerk-limited stop (0.292 s from full speed)
+    at_rest = [js for js, _ in after if js.t_ns > last_seen_ns + limit + 300 * MS]
     assert at_rest and all(np.all(js.dq_radps == 0.0) for js in at_rest)
 
 
@@ -54,7 +58,7 @@ def test_an_approaching_hand_slows_then_stops_the_arm_without_violation_or_limit
         x = max(3.0 - 0.5 * t * 1e-9, 0.5)
         return HandObservation(t, [x, 0.0, 0.5], np.eye(3) * 0.03**2)
 
-    robot, log = loop(hand_at, 6000)
+    robot, log, _ = loop(hand_at, 6000)
     assert robot.faults == []
     reasons = {d.reason for _, d, *_ in log}
     assert "ssm_speed_limit" in reasons or "separation_violated" in reasons
@@ -68,3 +72,45 @@ def test_simulated_panda_refuses_a_jump():
     q = PANDA.q_ready + np.r_[0.01, np.zeros(6)]
     with pytest.raises(RobotBridgeError, match="velocity|acceleration|jerk"):
         robot.command(JointCommand(0, q, np.zeros(7), np.zeros(7)))
+
+
+def twenty_hz(x_m, lost_epochs_ms):
+    """A hand still at (x_m, 0, 0.5), observed as the runtime does: a localiser tick 5 ms after each 20 Hz
+    epoch, its age counted from the newest UWB range; the frames of ``lost_epochs_ms`` never arrive."""
+    state = {"obs": None, "last_ms": 0}
+
+    def hand_at(t):
+        k = t // MS
+        if k % 50 == 5 or state["obs"] is None:
+            epoch = k - k % 50
+            if epoch not in lost_epochs_ms:
+                state["last_ms"] = epoch
+            state["obs"] = HandObservation(t, [x_m, 0.0, 0.5], np.eye(3) * 0.05**2, t - state["last_ms"] * MS)
+        return state["obs"]
+
+    return hand_at
+
+
+LOST = {1500, 1550}  # two frames in a row: the age reaches 154 ms, past the 150 ms budget
+
+
+@pytest.mark.parametrize("x_m", [1.6, 2.0])
+def test_two_lost_uwb_frames_slow_the_arm_and_do_not_stop_it(x_m):
+    # S_p with Z_d grown by v_h * age (0.3 m at 150 ms) still permits motion at both distances
+    robot, log, monitor = loop(twenty_hz(x_m, LOST), 3000, MonitorParams())
+    assert robot.faults == [] and monitor.stops == []
+    gap = [(d, sep) for js, d, sep, _ in log if 1500 * MS <= js.t_ns < 1700 * MS]
+    assert max(sep.input_age_ms for _, sep in gap) > MonitorParams().hand_age_budget_ns / MS  # it was stale
+    assert all(d.scale > 0.0 for d, _ in gap)
+    before = log[1490][1].scale
+    assert min(d.scale for d, _ in gap) < before  # slowed: by the stale cap or by the grown Z_d
+    if x_m == 2.0:
+        assert "hand_stale" in {d.reason for d, _ in gap}
+
+
+def test_the_slow_down_horizon_is_what_lets_the_arm_ride_through_them():
+    # at 1.6 m the grown Z_d asks for a lower scale than the arm has: without the reserve (horizon 0) the
+    # ramp cannot get there in time and the arm stops (planned, while S_p holds), with it the arm slows
+    robot, log, monitor = loop(twenty_hz(1.6, LOST), 3000, MonitorParams(slow_down_horizon_ns=0))
+    assert robot.faults == []
+    assert [e.reason for e in monitor.stops if e.t_ns < 1700 * MS] == ["ssm_stop"]

@@ -5,8 +5,11 @@ from hypothesis import strategies as st
 
 from robot_bridge.monitor import MonitorParams, SafetyMonitor
 from robot_bridge.panda_model import load_panda
+from robot_bridge.port import SimulatedPanda
 from robot_bridge.records import HandObservation, JointState
 from robot_bridge.separation import PayloadCapsule, SeparationQuery
+from robot_bridge.ssm import SsmParams
+from robot_bridge.trajectory import PlayerParams, TrajectoryPlayer
 
 PANDA = load_panda()
 MS = 1_000_000
@@ -69,7 +72,7 @@ BAD = [
     (hand(0, [2, 0, 0], cov=np.full((3, 3), np.nan)), "hand_covariance_invalid"),
     (hand(0, [2, 0, 0], status="lost"), "hand_lost"),
     (hand(0, [2, 0, 0], status="weird"), "hand_status_unknown"),
-    (hand(0, [2, 0, 0], age=200 * MS), "hand_stale"),
+    (hand(0, [2, 0, 0], age=400 * MS), "hand_timeout"),
     (None, "hand_missing"),
 ]
 
@@ -99,18 +102,24 @@ def test_degraded_status_caps_the_scale():
     assert (d.scale, d.reason) == (0.5, "hand_degraded")
 
 
-def test_stale_hand_grows_z_d_and_stops_within_the_budget():
+def test_stale_hand_grows_z_d_slows_past_the_budget_and_stops_past_the_budget_plus_t_r():
     p = MonitorParams(resume_hold_ns=0)
     m = SafetyMonitor(PANDA, params=p)
+    assert m.hand_age_limit_ns == p.hand_age_budget_ns + round(m.ssm.t_r_s * 1e9)
     obs = hand(0, [2.5, 0.0, 0.5])
-    zd = []
-    for k in range(0, 200):
+    zd, out = [], []
+    for k in range(0, 400):
         d, sep = m.tick(k * MS, obs, still(k * MS))
         zd.append(sep.z_d_m)
-        if k * MS > p.hand_age_budget_ns:
-            assert (d.scale, d.reason) == (0.0, "hand_stale")
+        out.append(d)
     # v_h * age: 2 m/s * 100 ms = 0.2 m more uncertainty after 100 ticks
     assert zd[100] - zd[0] == pytest.approx(0.2, abs=1e-9)
+    budget_ms, limit_ms = p.hand_age_budget_ns // MS, m.hand_age_limit_ns // MS
+    assert all(d.scale == 1.0 for d in out[:budget_ms + 1])
+    # stale: capped, still the SSM factor with the grown Z_d (here far enough to allow the cap)
+    assert all((d.scale, d.reason) == (p.stale_scale_cap, "hand_stale") for d in out[budget_ms + 1:limit_ms + 1])
+    assert all((d.scale, d.reason) == (0.0, "hand_timeout") for d in out[limit_ms + 1:])
+    assert [e.reason for e in m.stops] == ["hand_timeout"] and m.stops[0].t_ns == (limit_ms + 1) * MS
 
 
 def test_hysteresis_waits_before_resuming_and_does_not_chatter():
@@ -139,5 +148,68 @@ def test_monitor_never_raises_on_garbage():
     m = SafetyMonitor(PANDA)
     d, _ = m.tick(0, HandObservation(0, [1, 2], [[1]], 0, "ok"), still(0))
     assert d.scale == 0.0
-    d, _ = m.tick(0, hand(0, [2, 0, 0]), still(0), nominal_dq_radps=[np.nan] * 7)
+    d, _ = m.tick(0, hand(0, [2, 0, 0]), still(0), motion=[np.nan] * 7)
     assert d.scale == 0.0
+
+
+def test_stops_are_the_transitions_to_zero_with_their_reason():
+    m = SafetyMonitor(PANDA, params=NO_HOLD)
+    far, near = [2.5, 0.0, 0.5], [0.55, 0.0, 0.5]
+    seq = [far, near, near, far, far, None, far, near]  # None: no hand at all
+    for k, p in enumerate(seq):
+        m.tick(k * MS, None if p is None else hand(k * MS, p), still(k * MS))
+    assert [(e.t_ns // MS, e.reason) for e in m.stops] == [(1, "separation_violated"), (5, "hand_missing"),
+                                                           (7, "separation_violated")]
+    assert m.stop_counts() == {"separation_violated": 2, "hand_missing": 1}
+    # starting at 0 (before the first good tick) is not a stop
+    assert SafetyMonitor(PANDA).stops == []
+
+
+def test_sensing_latency_adds_to_the_age_z_d_and_the_reaction_time():
+    lat = 0.02
+    late = SafetyMonitor(PANDA, ssm=SsmParams(sensing_latency_s=lat), params=NO_HOLD)
+    plain = SafetyMonitor(PANDA, params=NO_HOLD)
+    obs, js = hand(0, [1.5, 0.3, 0.5], age=10 * MS), JointState(0, PANDA.q_ready, DQ * 0.3)
+    (_, s_late), (_, s_plain) = late.tick(0, obs, js, DQ), plain.tick(0, obs, js, DQ)
+    assert s_late.input_age_ms == pytest.approx(s_plain.input_age_ms + lat * 1e3)
+    assert s_late.z_d_m == pytest.approx(s_plain.z_d_m + late.ssm.v_h_mps * lat)
+    # and S_p grows by more than the Z_d growth: T_r grows too (v_h and v_r times the latency)
+    assert s_late.protective_distance_m > s_plain.protective_distance_m + late.ssm.v_h_mps * lat * 1.9
+    assert late.hand_age_limit_ns == plain.hand_age_limit_ns + round(lat * 1e9)
+
+
+def test_a_rise_waits_for_the_s_p_that_assumed_less():
+    # Without the slow-down reserve the scale is the largest S_p allows; when the hand then moves away the
+    # allowed scale jumps up, but for a reaction time the decisions stay below what the S_p of those ticks
+    # assumed the arm could reach ("rise_limited"), then rise.
+    params = MonitorParams(resume_hold_ns=0, rise_band=0.0, slow_down_horizon_ns=0)
+    m = SafetyMonitor(PANDA, params=params)
+    player = TrajectoryPlayer(PANDA, [PANDA.q_ready, PANDA.q_ready + np.array([1.2, 0.3, -0.5, 0.5, 0.8, 0.4, 1.0])])
+    robot = SimulatedPanda(PANDA, PANDA.q_ready)
+    out = []
+    for k in range(900):
+        p = [1.2, 0.0, 0.5] if k < 600 else [3.0, 0.0, 0.5]
+        js = robot.read_state()
+        d, _ = m.tick(k * MS, hand(k * MS, p), js, player.outlook())
+        robot.command(player.step(k * MS, d))
+        out.append(d)
+    held = [d for d in out[600:] if d.reason == "rise_limited"]
+    assert held and out[599].scale < 1.0
+    react_ms = round(m.ssm.t_react_s * 1e3)
+    assert all(d.t_ns < (600 + react_ms) * MS for d in held)
+    assert out[600 + react_ms + 5].scale > max(d.scale for d in held)
+    assert out[-1].scale == 1.0 and out[-1].reason == "clear"
+
+
+def test_an_outlook_shorter_than_the_reaction_time_stops_the_arm():
+    player = TrajectoryPlayer(PANDA, [PANDA.q_ready, PANDA.q_ready + 0.5], PlayerParams(outlook_s=0.1))
+    d, _ = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, hand(0, [2.0, 0.0, 0.5]), still(0), player.outlook())
+    assert (d.scale, d.reason) == (0.0, "outlook_too_short")
+
+
+@pytest.mark.parametrize("age_ms, scale, reason", [(149, 1.0, "clear"), (151, 0.5, "hand_stale"),
+                                                  (300, 0.5, "hand_stale"), (301, 0.0, "hand_timeout")])
+def test_the_hand_age_budget_caps_and_the_budget_plus_t_r_stops(age_ms, scale, reason):
+    d, sep = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, hand(0, [2.5, 0.0, 0.5], age=age_ms * MS), still(0))
+    assert (d.scale, d.reason) == (scale, reason)
+    assert sep.z_d_m == pytest.approx(SsmParams().z_d_k * 0.05 + 2.0 * age_ms * 1e-3)

@@ -106,3 +106,48 @@ def test_the_constant_speed_shortcut_is_ruckigs_own_step():
         otg.calculate(inp, traj)
         t2, s2, sd2 = traj.at_time(dt)
         assert (t2[0], s2[0], sd2[0]) == (tau + dt * s, s, 0.0)
+
+
+def random_programme(seed):
+    rng = np.random.default_rng(seed)
+    wp = [PANDA.q_ready]
+    while len(wp) < 4:
+        q = PANDA.q_ready + rng.uniform(-1.0, 1.0, 7) * np.array([1.5, 0.6, 1.0, 0.8, 1.5, 0.8, 1.5])
+        if PANDA.within_limits(q):
+            wp.append(q)
+    return np.array(wp + [PANDA.q_ready])
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**16), prog=pieces)
+def test_the_outlook_bounds_every_nominal_velocity_ahead_and_segments_are_straight(seed, prog):
+    # For every tick and every later tick whose path time lies within the outlook's horizon (on the same
+    # path: no stop in between), q'(tau') = c * row for some row and c in [0, 1]: so for any direction g,
+    # g . q'(tau') <= max(0, max_k g . row_k), which is what the monitor relies on.
+    wp = random_programme(seed)
+    player = TrajectoryPlayer(PANDA, wp)
+    scales = [1.0] * 200 + [v for v, n in prog for _ in range(n)]
+    outlooks, states = [], []
+    for k, s in enumerate(scales):
+        outlooks.append(player.outlook())
+        player.step(k * 1_000_000, s)
+        states.append((player.mode, player.tau_s, player._goal, player.nominal_velocity_radps().copy()))
+    g = np.random.default_rng(seed).normal(size=(16, 7))  # directions to test the bound with
+    checked = 0
+    for k, o in enumerate(outlooks):
+        if o.mode != "play":
+            continue
+        bound = np.maximum((g @ o.path_rows.T).max(axis=1), 0.0)
+        for j in range(k, min(k + 150, len(states))):
+            mode, *_ , nominal = states[j]
+            if mode != "play":
+                break  # a stop leaves the path: the outlook said nothing about what follows
+            assert np.all(g @ nominal <= bound + 1e-9), (k, j)
+            checked += 1
+    assert checked > 0
+    # straight lines: played at scale 1, every commanded position lies on a chord between waypoints
+    chords = [(a, b - a) for a, b in zip(wp[:-1], wp[1:])]
+    for cmd in run(TrajectoryPlayer(PANDA, wp), [1.0] * 8000)[::20]:
+        off = [np.linalg.norm(cmd.q_rad - a - np.clip(np.dot(cmd.q_rad - a, d) / np.dot(d, d), 0, 1) * d)
+               for a, d in chords]
+        assert min(off) < 1e-9
