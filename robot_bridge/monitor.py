@@ -89,6 +89,9 @@ def _nan_separation(t_ns: int, age_ms: float = math.nan) -> SeparationResult:
                             input_age_ms=age_ms)
 
 
+_APPROACH_RESIDUE_MPS = 1e-3  # approach speeds below this (1 mm/s) are rounding and stillness, not a direction
+
+
 class _Ssm(NamedTuple):
     """What the ISO/TS 15066 factor found at one tick, for the S_p of the final decision."""
 
@@ -344,10 +347,12 @@ class SafetyMonitor:
                 return None
             joint = fit_braking(peak_speed, nom.duration_s, max(0.0, float(nom.travel_rad.dot(peak)) / peak_speed))
         braking = joint.per_scale(n)
-        s_now = ctx.outlook.scale
+        s_now, w = ctx.outlook.scale, ctx.w_path
         if s_now > 0.0:
-            w = ctx.w_path
-            braking = braking.covering(s_now, ctx.stop_time_s, ctx.stop_distance_m / w if w > 0.0 else 0.0)
+            # the stop's travel toward the hand per unit of approach: only where the approach is not a
+            # rounding residue (dividing by one would make a stop of hours out of a micrometre)
+            distance = ctx.stop_distance_m / w if w * s_now >= _APPROACH_RESIDUE_MPS else 0.0
+            braking = braking.covering(s_now, ctx.stop_time_s, distance)
         return braking
 
     # -- what S_p assumes for the decision -----------------------------------------------------------------

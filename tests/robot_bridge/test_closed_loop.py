@@ -114,3 +114,25 @@ def test_the_slow_down_horizon_is_what_lets_the_arm_ride_through_them():
     robot, log, monitor = loop(twenty_hz(1.6, LOST), 3000, MonitorParams(slow_down_horizon_ns=0))
     assert robot.faults == []
     assert [e.reason for e in monitor.stops if e.t_ns < 1700 * MS] == ["ssm_stop"]
+
+
+@pytest.mark.parametrize("outlook", [True, False])
+def test_a_cycle_that_ends_and_starts_again_does_not_stop_the_arm(outlook):
+    # A cyclic program replaces its player at the end of every cycle; the arm arrives at rest up to
+    # rounding (velocities of 1e-15 rad/s): with the player's outlook or with a bare nominal velocity, that
+    # is no reason to stop (a rounding residue once made a stop model of hours out of it)
+    cycle = [PANDA.q_ready, PANDA.q_ready + np.array([0.6, 0.3, -0.3, 0.4, 0.5, 0.3, 0.6]), PANDA.q_ready]
+    robot, monitor = SimulatedPanda(PANDA, PANDA.q_ready), SafetyMonitor(PANDA)
+    player, cycles = TrajectoryPlayer(PANDA, cycle), 0
+    far = HandObservation(0, [2.0, -1.0, 0.9], np.eye(3) * 0.05**2)
+    for k in range(6000):
+        js = robot.read_state()
+        hand = HandObservation(js.t_ns, far.p_m, far.cov_m2)
+        decision, _ = monitor.tick(js.t_ns, hand, js, player.outlook() if outlook else player.nominal_velocity_radps())
+        cmd = player.step(js.t_ns, decision)
+        if cmd.mode == "done":
+            cycles += 1
+            player = TrajectoryPlayer(PANDA, cycle)
+            player.step(js.t_ns, decision)
+        robot.command(cmd)
+    assert cycles >= 2 and monitor.stops == [] and robot.faults == []
