@@ -294,8 +294,9 @@ class SafetyMonitor:
         horizon = self.ssm.t_react_s + max(t_ns - outlook.t_ns, 0) * 1e-9
         ramp = outlook.ramp
         delay = self.params.decision_period_ns * 1e-9 + max(t_ns - outlook.t_ns, 0) * 1e-9 + ramp.reversal_s
-        # the path ahead must cover the reaction time and a slow-down from full scale
-        if outlook.horizon_s < max(horizon, delay + 0.5 / ramp.sd_max):
+        # the outlook must cover the reaction time and the slow-down (it lasts at most delay + 1 / s'_max)
+        slow_down_s = min(self.params.slow_down_horizon_ns * 1e-9, delay + 1.0 / ramp.sd_max)
+        if outlook.horizon_s < max(horizon, slow_down_s):
             return 0.0, "outlook_too_short", ctx
         rows = outlook.path_rows
         approach = rows.dot(row)  # approach speed per unit of scale of each row, m/s

@@ -16,7 +16,7 @@ the monitor simulates); after standstill a positive scale plays the current segm
 arm stopped and ramps s up from 0, so the resume is smooth.
 
 ``outlook()`` tells the safety monitor what the arm can do next (``MotionOutlook``): the scale state and its
-ramp limits, velocities bounding the nominal path over the next ``outlook_s`` of path time, and while stopping
+ramp limits, velocities bounding the nominal path it can play within the next ``outlook_s``, and while stopping
 the bounds of the rest of the stop and the segment a resume would play. With it the monitor's S_p assumes
 the fastest motion the player can actually produce within the reaction time.
 """
@@ -45,16 +45,17 @@ _ARRIVED_RAD = 1e-9
 class PlayerParams:
     """vel/acc/jerk_fraction: nominal trajectory limits as fractions of the Panda limits. scale_margin: safety
     factor on the derived limits of s' (1/s) and s'' (1/s^2). heartbeat_budget_ns: a scale older than this
-    counts as 0 (stop). outlook_s: path time (s) the outlook covers; it must cover the monitor's reaction time
-    (T_r plus the sensing latency) and the path a ramp of s from 1 to 0 covers (1 / (2 s'_max) = 0.21 s with
-    the defaults, plus a few ms before it starts)."""
+    counts as 0 (stop). outlook_s: time (s) the outlook covers: the path the player can play within it (at
+    most outlook_s * min(1, s + s'_max outlook_s)) is bounded by its rows. It must cover the monitor's
+    reaction time (T_r plus the sensing latency) and its slow-down horizon plus a few ms (0.156 s with the
+    defaults); 0.2 s leaves room for 45 ms of sensing latency, and a longer horizon only costs speed."""
 
     vel_fraction: float = 0.8
     acc_fraction: float = 0.4
     jerk_fraction: float = 0.4
     scale_margin: float = 0.9
     heartbeat_budget_ns: int = 10_000_000
-    outlook_s: float = 0.25
+    outlook_s: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ("vel_fraction", "acc_fraction", "jerk_fraction", "scale_margin"):
@@ -112,9 +113,9 @@ class MotionOutlook(NamedTuple):
     commanded then, which a stop ordered now starts from (a robot's measured velocity lags it: a finite
     difference of positions). scale, scale_rate: s and s' (1/s) (0 unless playing).
     ramp: the ``ScaleRamp`` s follows. nominal_dq_radps (7,): q'(tau), the joint velocity at scale 1 now.
-    path_rows (K, 7) and horizon_s: every nominal joint velocity q'(tau') over the next horizon_s of path time
-    (from tau; while stopping or stopped, from the start of the segment a resume plays) is c * path_rows[k]
-    for some row k and some c in [0, 1]. stop: while stopping, the ``StopEnvelope`` of the stop being played
+    path_rows (K, 7) and horizon_s: every nominal joint velocity q'(tau') on the path the player can play
+    within the next horizon_s seconds (from tau; while stopping or stopped, from the start of the segment a
+    resume plays) is c * path_rows[k] for some row k and some c in [0, 1]. stop: while stopping, the ``StopEnvelope`` of the stop being played
     (None otherwise), stop_elapsed_s: time since it started, stop_remaining_s: time to standstill.
     """
 
@@ -211,12 +212,14 @@ class TrajectoryPlayer:
         t_ns = 0 if self._t_ns is None else self._t_ns
         horizon = self.params.outlook_s
         state = (self._q, self._dq, self._ddq)
+        # the path time playable within the horizon: s rises at most s'_max, and never above 1
+        path = horizon * min(1.0, (self.s if self.mode == "play" else 0.0) + self.sd_max * horizon)
         if self.mode == "play":
-            rows = self._window_rows(self._seg, self.tau_s, horizon)
+            rows = self._window_rows(self._seg, self.tau_s, path)
             return MotionOutlook(t_ns, "play", state, self.s, self.sd, self.ramp, self._dq_nom, rows, horizon)
         if self.mode == "done":
             return MotionOutlook(t_ns, "done", state, 0.0, 0.0, self.ramp, _ZERO7, _NO_ROWS, horizon)
-        rows = self._window_rows(self._seg, 0.0, horizon)  # the segment a resume plays (planned at the stop)
+        rows = self._window_rows(self._seg, 0.0, path)  # the segment a resume plays (planned at the stop)
         if self.mode == "stopping":
             elapsed = (t_ns - self._stop_t0) * 1e-9
             return MotionOutlook(t_ns, "stopping", state, 0.0, 0.0, self.ramp, _ZERO7, rows, horizon,

@@ -188,7 +188,7 @@ def test_a_rise_waits_for_the_s_p_that_assumed_less():
     robot = SimulatedPanda(PANDA, PANDA.q_ready)
     out = []
     for k in range(900):
-        p = [1.2, 0.0, 0.5] if k < 600 else [3.0, 0.0, 0.5]
+        p = [1.16, 0.0, 0.5] if k < 600 else [3.0, 0.0, 0.5]
         js = robot.read_state()
         d, _ = m.tick(k * MS, hand(k * MS, p), js, player.outlook())
         robot.command(player.step(k * MS, d))

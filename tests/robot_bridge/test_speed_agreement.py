@@ -34,7 +34,7 @@ from robot_bridge.port import SimulatedPanda
 from robot_bridge.records import HandObservation
 from robot_bridge.separation import SeparationQuery
 from robot_bridge.ssm import SsmParams
-from robot_bridge.trajectory import TrajectoryPlayer
+from robot_bridge.trajectory import PlayerParams, TrajectoryPlayer
 
 PANDA = load_panda()
 MS = 1_000_000
@@ -59,7 +59,9 @@ def closed_loop(seed, closed, latency_s, start_m, speed_mps, go_s, stop_fraction
     rng = np.random.default_rng(seed)
     wp = waypoints(rng, closed)
     monitor = SafetyMonitor(PANDA, SsmParams(sensing_latency_s=latency_s), params)
-    player, robot = TrajectoryPlayer(PANDA, wp), SimulatedPanda(PANDA, wp[0])
+    # the outlook covers the reaction time and the slow-down horizon (a slow-down to rest needs 0.45 s)
+    outlook_s = max(0.2, params.slow_down_horizon_ns * 1e-9 + 0.01)
+    player, robot = TrajectoryPlayer(PANDA, wp, PlayerParams(outlook_s=outlook_s)), SimulatedPanda(PANDA, wp[0])
     ang = rng.uniform(-math.pi, math.pi)
     start = np.array([start_m * math.cos(ang), start_m * math.sin(ang), rng.uniform(0.1, 1.2)])
     goal = np.array([0.3 * math.cos(ang), 0.3 * math.sin(ang), rng.uniform(0.2, 0.8)])
