@@ -2,7 +2,9 @@
 
 The same planner serves the safety monitor (to *simulate* the stop for T_s and S_s) and the trajectory player
 (to *execute* it), so the stop that S_p assumes is the stop the robot performs. Phase synchronisation keeps
-the joint velocities proportional while braking, so the arm stays on its current joint-space direction.
+the joint velocities proportional while braking where Ruckig can; it falls back to time synchronisation, and
+then the stop leaves the joint-space line a little and a joint can briefly speed up: ``StopEnvelope`` bounds
+every velocity of a planned stop exactly.
 """
 
 from __future__ import annotations
