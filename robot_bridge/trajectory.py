@@ -88,11 +88,6 @@ class ScaleRamp(NamedTuple):
         """Time to turn the full rising rate into the full falling rate: 2 s'_max / s''_max."""
         return 2.0 * self.sd_max / self.sdd_max
 
-    def peak(self, s: float, sd: float, target: float, horizon_s: float) -> float:
-        """The largest s over the next ``horizon_s`` (s) from (s, sd) while the target is at most ``target``:
-        s never rises above the higher of its target and s + overshoot(sd), nor faster than sd_max."""
-        return max(s + self.overshoot(sd), min(target, s + self.sd_max * horizon_s))
-
 
 def scale_limits(panda: PandaModel, p: PlayerParams) -> ScaleRamp:
     """(s'_max in 1/s, s''_max in 1/s^2) keeping joint acceleration and jerk within the Panda limits."""

@@ -131,7 +131,7 @@ def test_the_outlook_bounds_every_nominal_velocity_ahead_and_segments_are_straig
     for k, s in enumerate(scales):
         outlooks.append(player.outlook())
         player.step(k * 1_000_000, s)
-        states.append((player.mode, player.tau_s, player._goal, player.nominal_velocity_radps().copy()))
+        states.append((player.mode, player.nominal_velocity_radps().copy()))
     g = np.random.default_rng(seed).normal(size=(16, 7))  # directions to test the bound with
     checked = 0
     for k, o in enumerate(outlooks):
@@ -139,7 +139,7 @@ def test_the_outlook_bounds_every_nominal_velocity_ahead_and_segments_are_straig
             continue
         bound = np.maximum((g @ o.path_rows.T).max(axis=1), 0.0)
         for j in range(k, min(k + 150, len(states))):
-            mode, *_ , nominal = states[j]
+            mode, nominal = states[j]
             if mode != "play":
                 break  # a stop leaves the path: the outlook said nothing about what follows
             assert np.all(g @ nominal <= bound + 1e-9), (k, j)
