@@ -32,7 +32,7 @@ from .panda_model import PandaModel
 from .records import HAND_STATUSES, HandObservation, JointState, ScaleDecision, SeparationResult, StopEvent
 from .separation import PayloadCapsule, SeparationQuery
 from .ssm import BrakingModel, SsmParams, fit_braking, max_scale, protective_distance_m, ramp_feasible_scale
-from .stopping import StopEnvelope, StopPlanner
+from .stopping import StopPlanner
 from .trajectory import MotionOutlook, PlayerParams, scale_limits
 
 
@@ -141,6 +141,7 @@ class SafetyMonitor:
         self._check: tuple[str, float] = ("", math.nan)
         self._assumed: deque[tuple[int, float]] = deque()  # (t_ns, largest scale S_p assumed), rising values
         self._previous = 0.0  # the last decision's scale (starting at 0 is not a stop)
+        self._nominal_stop: tuple[bytes, BrakingModel | None] = (b"", None)  # (row, its stop fitted in joint space)
         self.stops: list[StopEvent] = []
 
     def stop_counts(self) -> dict[str, int]:
@@ -264,8 +265,9 @@ class SafetyMonitor:
         s = min(max(float(nominal.dot(dq)) / nn, 0.0), 1.0) if nn > 0.0 else 0.0
         # mode "nominal": only this velocity is known, not the path ahead nor whether a 0 starts a stop; the
         # scale's rate is unknown too: assume the fastest rise (its largest overshoot)
+        rows = nominal[None, :]
         return MotionOutlook(t_ns, "nominal", (None, dq, None), s, self._default_ramp.sd_max, self._default_ramp,
-                             nominal, nominal[None, :], math.inf)
+                             nominal, rows, rows, math.inf)
 
     def _ssm_factor(self, t_ns, hand_p, z_d, js: JointState, motion, age_ms):
         """(scale, reason, context or None): context None only when no stop could be simulated."""
@@ -308,7 +310,7 @@ class SafetyMonitor:
             if c.distance_m - s_p_now < self.ssm.v_h_mps * delay:  # S_p fails before the next decision acts
                 return 0.0, "ssm_stop", ctx
             return 1.0, "clear", ctx._replace(s_max=1.0)
-        braking = self._braking(ctx, rows, norms, n)
+        braking = self._braking(ctx, outlook.peak_rows[int(np.argmax(norms))], n)
         if braking is None:
             return 0.0, "stop_model_failed", ctx
         s_now = outlook.scale + ramp.overshoot(outlook.scale_rate)
@@ -329,24 +331,29 @@ class SafetyMonitor:
             return 0.0, "ssm_stop", ctx
         return s, ("clear" if s >= 1.0 else "ssm_speed_limit"), ctx
 
-    def _braking(self, ctx: _Ssm, rows, norms, n: float) -> BrakingModel | None:
+    def _braking(self, ctx: _Ssm, peak: np.ndarray, n: float) -> BrakingModel | None:
         """The robot's stop per unit of scale (T_s(s) = T_d + s / alpha), None if no stop could be simulated.
 
         Fitted in joint space along the stop's direction (rad/s) to the stop simulated from the current state,
-        or while the arm barely approaches, from the fastest nominal joint speed ahead; then per unit of scale
-        with n (the fastest joint speed per unit of scale ahead), and raised to cover the stop from the
-        current state (a model fitted elsewhere must not under-estimate it)."""
+        or while the arm barely approaches, to a stop from ``peak`` (the top speed of the fastest segment
+        ahead: a slow stop never reaches the full deceleration, and a segment's peak is the same for all its
+        ticks, so its stop is simulated once); then per unit of scale with n (the fastest joint speed per
+        unit of scale ahead), and raised to cover the stop from the current state (a model fitted elsewhere
+        must not under-estimate it)."""
         dq, q = ctx.dq, ctx.q
         speed = float(np.sqrt(dq.dot(dq)))
         if ctx.v_r >= self.params.approach_fit_min_mps and speed > 0.0:
             joint = fit_braking(speed, ctx.stop_time_s, max(0.0, float(ctx.stop_travel_rad.dot(dq)) / speed))
         else:
-            k = int(np.argmax(norms))  # a stop from the top speed: a slow one never reaches the full deceleration
-            peak, peak_speed = rows[k], float(norms[k])
-            nom = self._stops.simulate(q, peak, np.zeros(7))
-            if not nom.ok:
-                return None
-            joint = fit_braking(peak_speed, nom.duration_s, max(0.0, float(nom.travel_rad.dot(peak)) / peak_speed))
+            key = peak.tobytes()
+            if key != self._nominal_stop[0]:
+                peak_speed = float(np.sqrt(peak.dot(peak)))
+                nom = self._stops.simulate(q, peak, np.zeros(7))  # (the profile does not depend on q)
+                if not nom.ok or peak_speed <= 0.0:
+                    return None
+                travel = max(0.0, float(nom.travel_rad.dot(peak)) / peak_speed)
+                self._nominal_stop = (key, fit_braking(peak_speed, nom.duration_s, travel))
+            joint = self._nominal_stop[1]
         braking = joint.per_scale(n)
         s_now, w = ctx.outlook.scale, ctx.w_path
         if s_now > 0.0:
@@ -424,13 +431,10 @@ class SafetyMonitor:
     def _stop_speed(self, ssm: _Ssm) -> float:
         """Fastest approach (m/s) during the stop a 0 decision starts now."""
         o = ssm.outlook
-        if o is None or o.mode == "nominal":  # no player outlook: the current speed
+        if o is None or o.stop_now is None:  # no player outlook: the current speed
             return max(ssm.v_r, 0.0)
-        q, dq, ddq = o.command  # the stop starts from the player's state (once per stop)
-        traj = self._stops.plan(q, dq, ddq)
-        if traj is None:
-            return math.inf
-        return self._box_speed(ssm.closest.approach_row, *StopEnvelope(traj).box(0.0, dq))
+        # the stop the player starts from its commanded state (planned once, shared with the player)
+        return self._box_speed(ssm.closest.approach_row, *o.stop_now().box(0.0, o.command[1]))
 
     @staticmethod
     def _box_speed(row: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:

@@ -102,7 +102,8 @@ class StopEnvelope:
     phase the velocity is a parabola, so its extremes are at the phase ends or where the acceleration crosses
     0: a stop can overshoot its start speed while the jerk limit turns a rising acceleration, and can cross 0
     when it starts braking hard at a low speed. After ``monotone_from_s`` every DoF only falls toward 0, so the
-    box is the current velocity and 0 (widened by 1e-9 rad/s of rounding). Built once per stop (it reads the profiles: tens of us)."""
+    box is the current velocity and 0 (widened by 1e-9 rad/s of rounding). Built once per stop (it reads the
+    profiles: about 30 us)."""
 
     def __init__(self, traj):
         self.duration_s = float(traj.duration)
@@ -111,10 +112,11 @@ class StopEnvelope:
         monotone_from = 0.0
         for dof in traj.profiles[0]:
             rows, t0 = [], 0.0
-            for part in (dof.brake, dof):
-                for k, d in enumerate(part.t):
+            for part in ((dof.brake, dof) if dof.brake.duration > 0.0 else (dof,)):
+                durations, v, a, j = part.t, part.v, part.a, part.j  # each read converts a list: once
+                for k, d in enumerate(durations):
                     if d > 0.0:
-                        rows.append((t0, d, part.v[k], part.a[k], part.j[k]))
+                        rows.append((t0, d, v[k], a[k], j[k]))
                         t0 += d
             suffix, lo, hi, falling_from = [], 0.0, 0.0, t0
             for start, d, v, a, j in reversed(rows):

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -110,8 +110,11 @@ class MotionOutlook(NamedTuple):
     ramp: the ``ScaleRamp`` s follows. nominal_dq_radps (7,): q'(tau), the joint velocity at scale 1 now.
     path_rows (K, 7) and horizon_s: every nominal joint velocity q'(tau') on the path the player can play
     within the next horizon_s seconds (from tau; while stopping or stopped, from the start of the segment a
-    resume plays) is c * path_rows[k] for some row k and some c in [0, 1]. stop: while stopping, the ``StopEnvelope`` of the stop being played
+    resume plays) is c * path_rows[k] for some row k and some c in [0, 1]; peak_rows[k] is the fastest
+    velocity of row k's segment (a stop fitted from it is fitted once per segment). stop: while stopping, the ``StopEnvelope`` of the stop being played
     (None otherwise), stop_elapsed_s: time since it started, stop_remaining_s: time to standstill.
+    stop_now: while playing, a function giving the ``StopEnvelope`` of the stop a 0 would start from this
+    state (planned on the first call only, and then the very stop the player plays; None otherwise).
     """
 
     t_ns: int
@@ -122,10 +125,12 @@ class MotionOutlook(NamedTuple):
     ramp: ScaleRamp
     nominal_dq_radps: np.ndarray
     path_rows: np.ndarray
+    peak_rows: np.ndarray
     horizon_s: float
     stop: StopEnvelope | None = None
     stop_elapsed_s: float = 0.0
     stop_remaining_s: float = 0.0
+    stop_now: Callable[[], StopEnvelope] | None = None
 
 
 class _Segment(NamedTuple):
@@ -194,6 +199,7 @@ class TrajectoryPlayer:
         self._q, self._dq, self._ddq = wp[0].copy(), np.zeros(7), np.zeros(7)
         self._dq_nom = _ZERO7
         self._stop_traj, self._stop_t0, self._stop_env = None, 0.0, None
+        self._planned_stop = None  # (the state's dq array, trajectory, envelope): a stop planned for this state
         self._t_ns: int | None = None
         self._scale, self._scale_t_ns = 0.0, None
 
@@ -210,16 +216,17 @@ class TrajectoryPlayer:
         # the path time playable within the horizon: s rises at most s'_max, and never above 1
         path = horizon * min(1.0, (self.s if self.mode == "play" else 0.0) + self.sd_max * horizon)
         if self.mode == "play":
-            rows = self._window_rows(self._seg, self.tau_s, path)
-            return MotionOutlook(t_ns, "play", state, self.s, self.sd, self.ramp, self._dq_nom, rows, horizon)
+            rows, peaks = self._window_rows(self._seg, self.tau_s, path)
+            return MotionOutlook(t_ns, "play", state, self.s, self.sd, self.ramp, self._dq_nom, rows, peaks,
+                                 horizon, stop_now=self._stop_from_here)
         if self.mode == "done":
-            return MotionOutlook(t_ns, "done", state, 0.0, 0.0, self.ramp, _ZERO7, _NO_ROWS, horizon)
-        rows = self._window_rows(self._seg, 0.0, path)  # the segment a resume plays (planned at the stop)
+            return MotionOutlook(t_ns, "done", state, 0.0, 0.0, self.ramp, _ZERO7, _NO_ROWS, _NO_ROWS, horizon)
+        rows, peaks = self._window_rows(self._seg, 0.0, path)  # the segment a resume plays (planned at the stop)
         if self.mode == "stopping":
             elapsed = (t_ns - self._stop_t0) * 1e-9
-            return MotionOutlook(t_ns, "stopping", state, 0.0, 0.0, self.ramp, _ZERO7, rows, horizon,
+            return MotionOutlook(t_ns, "stopping", state, 0.0, 0.0, self.ramp, _ZERO7, rows, peaks, horizon,
                                  self._stop_env, elapsed, max(self._stop_env.duration_s - elapsed, 0.0))
-        return MotionOutlook(t_ns, "stopped", state, 0.0, 0.0, self.ramp, _ZERO7, rows, horizon)
+        return MotionOutlook(t_ns, "stopped", state, 0.0, 0.0, self.ramp, _ZERO7, rows, peaks, horizon)
 
     def step(self, t_ns: int, scale: ScaleDecision | float | None) -> JointCommand:
         """Advance to ``t_ns`` and return the joint command. ``scale``: the latest decision (its t_ns is used
@@ -280,18 +287,20 @@ class TrajectoryPlayer:
             return self._nominal[0], 1
         return None, goal
 
-    def _window_rows(self, seg: _Segment, tau: float, horizon: float) -> np.ndarray:
-        """Rows bounding q' over [tau, tau + horizon] of path time, from ``seg`` on (see MotionOutlook)."""
-        rows, goal, left = [], self._goal, horizon
+    def _window_rows(self, seg: _Segment, tau: float, horizon: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rows bounding q' over [tau, tau + horizon] of path time, from ``seg`` on, and their segments'
+        peak velocities (see MotionOutlook)."""
+        rows, peaks, goal, left = [], [], self._goal, horizon
         while seg is not None:
             end = tau + left
             rows.append(seg.max_velocity(tau, min(end, seg.duration)))
+            peaks.append(seg.peak_dq)
             left = end - seg.duration
             if left <= 0.0:
                 break
             seg, goal = self._segment_after(goal)
             tau = 0.0
-        return np.array(rows) if rows else _NO_ROWS
+        return (np.array(rows), np.array(peaks)) if rows else (_NO_ROWS, _NO_ROWS)
 
     def _advance(self, dt: float, target: float) -> None:
         if dt > 0.0 and self.s == target and self.sd == 0.0:
@@ -328,12 +337,20 @@ class TrajectoryPlayer:
         self._dq, self._ddq, self._dq_nom = np.zeros(7), np.zeros(7), _ZERO7
         self.s = self.sd = 0.0
 
+    def _stop_from_here(self) -> StopEnvelope:
+        """The envelope of the stop from the current state, planned once (the monitor asks for it before a
+        0, and ``_begin_stop`` then plays that stop)."""
+        if self._planned_stop is None or self._planned_stop[0] is not self._dq:
+            traj = self._stops.plan(self._q, self._dq, self._ddq)
+            if traj is None:  # cannot happen for a state this player produced; fail loudly rather than jump
+                raise RobotBridgeError("Ruckig could not plan the stop")
+            self._planned_stop = (self._dq, traj, StopEnvelope(traj))
+        return self._planned_stop[2]
+
     def _begin_stop(self, t_ns: int) -> None:
-        traj = self._stops.plan(self._q, self._dq, self._ddq)
-        if traj is None:  # cannot happen for a state this player produced; fail loudly rather than jump
-            raise RobotBridgeError("Ruckig could not plan the stop")
+        self._stop_env = self._stop_from_here()
+        traj = self._planned_stop[1]
         self.mode, self._stop_traj, self._stop_t0 = "stopping", traj, t_ns
-        self._stop_env = StopEnvelope(traj)
         # The stop leaves the planned path a little: a resume replans the current segment from where the
         # stop ends, from rest (planned now, so that the outlook can show it while stopping).
         self._seg = self._plan_segment(np.asarray(traj.at_time(traj.duration)[0]), self._goal)
