@@ -51,10 +51,12 @@ class MonitorParams:
     then starts that much later. slow_down_horizon_ns: how long a worst-case approach (the hand at v_h, or
     Z_d growing at v_h while the input is stale) a slow-down absorbs: the scale stays low enough that slowing
     down at the player's rate keeps S_p satisfied for this long (or to rest, if that comes first), so such
-    an approach needs no stop; a longer one ends in a stop while S_p still holds ("ssm_stop"). 150 ms is the
-    reaction time T_r: it absorbs two lost 20 Hz frames (the age then exceeds its usual peak by 100 ms) and
-    estimate jumps of v_h * 150 ms = 0.3 m. Longer buys fewer stops with a slower arm near the hand
-    (0.45 s: every slow-down reaches rest), 0 the fastest arm and a stop whenever the scale cannot keep up.
+    an approach needs no stop; a longer one ends in a stop while S_p still holds ("ssm_stop"). 75 ms is one
+    and a half 20 Hz frame periods: a lost frame (the age then exceeds its usual peak by 50 ms) or an estimate
+    jump of v_h * 75 ms = 0.15 m is ridden out by slowing. Chosen on seed 2 of the drill tasks among 0, 40,
+    50, 75, 100, 150 and 450 ms: shorter stops the arm far more often (each stop costs its resume hold),
+    longer keeps it slow near the hand (150 ms doubled the task time of task3; 0.45 s: every slow-down
+    reaches rest), see docs/robot_bridge.md.
     Hysteresis: the scale falls at once, but rises only by at least ``rise_band`` (or to 1); after a 0 it
     resumes only when the allowed scale stayed >= ``resume_min_scale`` for ``resume_hold_ns``.
     """
@@ -69,7 +71,7 @@ class MonitorParams:
     degraded_scale_cap: float = 0.5
     approach_fit_min_mps: float = 0.02
     decision_period_ns: int = 1_000_000
-    slow_down_horizon_ns: int = 150_000_000
+    slow_down_horizon_ns: int = 75_000_000
     rise_band: float = 0.05
     resume_min_scale: float = 0.1
     resume_hold_ns: int = 200_000_000

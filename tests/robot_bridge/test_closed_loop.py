@@ -94,7 +94,7 @@ def twenty_hz(x_m, lost_epochs_ms):
 LOST = {1500, 1550}  # two frames in a row: the age reaches 154 ms, past the 150 ms budget
 
 
-@pytest.mark.parametrize("x_m", [1.6, 2.0])
+@pytest.mark.parametrize("x_m", [1.7, 2.0])
 def test_two_lost_uwb_frames_slow_the_arm_and_do_not_stop_it(x_m):
     # S_p with Z_d grown by v_h * age (0.3 m at 150 ms) still permits motion at both distances
     robot, log, monitor = loop(twenty_hz(x_m, LOST), 3000, MonitorParams())
@@ -108,12 +108,16 @@ def test_two_lost_uwb_frames_slow_the_arm_and_do_not_stop_it(x_m):
         assert "hand_stale" in {d.reason for d, _ in gap}
 
 
-def test_the_slow_down_horizon_is_what_lets_the_arm_ride_through_them():
-    # at 1.6 m the grown Z_d asks for a lower scale than the arm has: without the reserve (horizon 0) the
-    # ramp cannot get there in time and the arm stops (planned, while S_p holds), with it the arm slows
-    robot, log, monitor = loop(twenty_hz(1.6, LOST), 3000, MonitorParams(slow_down_horizon_ns=0))
+@pytest.mark.parametrize("x_m, horizon_ms, stops", [(1.7, 0, ["ssm_stop"]), (1.7, 75, []),
+                                                   (1.6, 75, ["ssm_stop"]), (1.6, 150, [])])
+def test_the_slow_down_horizon_is_what_lets_the_arm_ride_through_them(x_m, horizon_ms, stops):
+    # the grown Z_d asks for a lower scale than the arm has: without reserve (horizon 0) the ramp cannot get
+    # there in time and the arm stops (planned, while S_p holds); the default 75 ms rides it out at 1.7 m
+    # but not at 1.6 m, where the arm already runs at 0.59 of its speed and the growth lasts 100 ms; 150 ms
+    # rides it out there too
+    robot, log, monitor = loop(twenty_hz(x_m, LOST), 3000, MonitorParams(slow_down_horizon_ns=horizon_ms * MS))
     assert robot.faults == []
-    assert [e.reason for e in monitor.stops if e.t_ns < 1700 * MS] == ["ssm_stop"]
+    assert [e.reason for e in monitor.stops if e.t_ns < 1700 * MS] == stops
 
 
 @pytest.mark.parametrize("outlook", [True, False])
