@@ -25,9 +25,8 @@ real time, realtime lateness, robot faults, cycles, and the stops:
                       hand input was stale, lost, invalid, the robot state was, ...) while the TRUE hand was
                       outside the true protective distance (as for `violations`, Z_d = 0) at the stop: the
                       truth did not ask for it. null without truth (arm scenarios)
-    stops_truth_clear stops of any reason with the true hand outside the true protective distance: also the
-                      separation stops that the uncertainty (Z_d, grown while the input was stale) asked for
-                      and the truth did not; compare a run with input faults against one without
+                      (separation stops that a grown Z_d asked for are not counted: compare the stops of a
+                      run with input faults against the same run without)
 """
 from __future__ import annotations
 
@@ -115,22 +114,22 @@ def stop_counts(stops, *, panda=None, ssm=None, monitor_params=None, t_ns=None, 
     """`stops`, `stops_by_reason` and `nuisance_stops` (see module doc) of the monitor's stop events
     (`StopEvent(t_ns, reason)`); nuisance_stops needs the trace and truth (None without truth)."""
     by_reason = Counter(e.reason for e in stops)
-    out = {"stops": len(stops), "stops_by_reason": dict(sorted(by_reason.items())), "nuisance_stops": None,
-           "stops_truth_clear": None}
+    out = {"stops": len(stops), "stops_by_reason": dict(sorted(by_reason.items())), "nuisance_stops": None}
     if truth_t is None or not len(truth_t):
         return out
     truth = _TrueSeparation(panda, ssm, monitor_params)
-    nuisance = clear = 0
+    nuisance = 0
     for e in stops:
+        if e.reason in SSM_REASONS:
+            continue
         i = int(np.searchsorted(t_ns, e.t_ns))
         if i >= len(t_ns) or t_ns[i] != e.t_ns or not truth_t[0] <= e.t_ns <= truth_t[-1]:
             continue  # a stop outside the truth cannot be judged
         hand, _ = _interp_truth(np.array([e.t_ns]), truth_t, truth_p)
         c = truth.distance_m(q[i], hand[0])
         if c.distance_m >= BOUND_M or c.distance_m >= truth.protective_distance_m(c, q[i], dq[i], ddq[i]):
-            clear += 1
-            nuisance += e.reason not in SSM_REASONS
-    out["nuisance_stops"], out["stops_truth_clear"] = nuisance, clear
+            nuisance += 1
+    out["nuisance_stops"] = nuisance
     return out
 
 

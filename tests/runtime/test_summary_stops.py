@@ -28,16 +28,14 @@ def test_input_stops_with_the_true_hand_far_are_nuisance_and_separation_stops_ne
     assert far["stops"] == 3
     assert far["stops_by_reason"] == {"hand_lost": 1, "hand_stale": 1, "ssm_stop": 1}
     assert far["nuisance_stops"] == 2  # the two input stops; the ssm_stop is the separation's own
-    assert far["stops_truth_clear"] == 3  # though the truth did not ask for that one either
 
 
 def test_input_stops_with_the_true_hand_inside_s_p_are_not_nuisance():
     ee = PANDA.ee_position_m(PANDA.q_ready)
-    near = counts(EVENTS, ee + [0.0, 0.0, 0.35])
-    assert near["nuisance_stops"] == 0 and near["stops_truth_clear"] == 0
+    assert counts(EVENTS, ee + [0.0, 0.0, 0.35])["nuisance_stops"] == 0
 
 
 def test_without_truth_there_is_no_nuisance_count():
     out = stop_counts(EVENTS)
     assert out == {"stops": 3, "stops_by_reason": {"hand_lost": 1, "hand_stale": 1, "ssm_stop": 1},
-                   "nuisance_stops": None, "stops_truth_clear": None}
+                   "nuisance_stops": None}
