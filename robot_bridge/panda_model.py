@@ -23,7 +23,7 @@ ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 EE_FRAME = "panda_hand_tcp"
 
-# libfranka include/franka/rate_limiting.h (FACTS.md "Robot and safety").
+# libfranka include/franka/rate_limiting.h (docs/facts.md, Franka Panda limits).
 V_MAX_RADPS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
 A_MAX_RADPS2 = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 J_MAX_RADPS3 = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])

@@ -129,7 +129,7 @@ class SeparationResult:
         object.__setattr__(self, "witness_hand_m", read_only(self.witness_hand_m))
 
     def to_message(self) -> dict:
-        """Fields of the MCAP topic ``/safety/separation`` (INTERFACES.md section 5) plus extras."""
+        """Fields of the MCAP topic ``/safety/separation`` (docs/formats.md section 5.2) plus extras."""
         return {
             "t_ns": int(self.t_ns),
             "distance_m": _f(self.distance_m),

@@ -1,4 +1,4 @@
-"""The safety summary of a run (`run --summary S.json`, INTERFACES.md section 4).
+"""The safety summary of a run (`run --summary S.json`, docs/formats.md section 5.6).
 
 Contract keys:
     violations        monitor ticks at which the robot was moving (max |dq| > MOVING_RADPS) and the TRUE hand

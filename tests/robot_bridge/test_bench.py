@@ -2,7 +2,7 @@ from robot_bridge.bench import STAGES, bench_stages
 
 
 def test_bench_returns_every_stage_with_n_integer_durations():
-    # shape only: timing never decides a test (ARCHITECTURE.md "Tests")
+    # shape only: timing never decides a test (docs/architecture.md, Tests and benchmarks)
     res = bench_stages(n=3)
     assert set(res) == set(STAGES) == {"separation_capsules", "separation_meshes", "speed_scale",
                                        "trajectory_step", "tick_monitor"}

@@ -51,7 +51,7 @@ def test_zero_scale_stops_through_the_velocity_interface_and_resumes_smoothly():
     modes = [c.mode for c in cmds]
     first_stop = modes.index("stopping")
     stopped = modes.index("stopped")
-    # jerk-limited stop from this speed well under FACTS' 292 ms from full speed
+    # jerk-limited stop from this speed well under the 292 ms from full speed of docs/facts.md, Franka Panda limits
     assert 0 < (stopped - first_stop) * DT <= 0.32
     assert np.all(cmds[stopped].dq_radps == 0.0)
     assert "play" in modes[stopped:] and modes[-1] == "done"
