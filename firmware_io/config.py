@@ -16,6 +16,11 @@ from firmware_io.parsers.registry import PROTOCOLS
 from firmware_io.records import reduce_frozen
 
 BITS_PER_BYTE_8N1 = 10.0  # start bit, 8 data bits, stop bit
+# A USB-serial adapter holds a short packet up to its latency timer before the host sees it (FTDI's default
+# timer is 16 ms; CP210x and CH340 deliver within a few ms): with the frame's own transmission time and the
+# firmware's buffering, 20 ms bounds what a typical tag or barometer bridge adds unless it was measured.
+DEFAULT_LATENCY_S = 0.020
+MAX_LATENCY_S = 1.0  # a device slower than this cannot feed a safety loop with a 150 ms hand budget
 
 
 class ConfigError(ParseError):
@@ -36,6 +41,9 @@ class DeviceConfig:
     read_timeout_s   how long one blocking read waits before the reader loops (bounds stop latency)
     reconnect_s  pause between attempts to reopen a port that vanished
     read_size    the most bytes taken per read
+    latency_s    time from a measurement to its bytes reaching the host (s): firmware buffering, the
+                 frame's transmission, the USB-serial adapter's latency timer; the host receive time does
+                 not show it, so the safety monitor adds it to the hand's age and reaction time
 
     Watchdog limits are per sensor stream (one tag port carries uwb, imu and baro_tag), not per port,
     so they live in `watchdog.WatchdogParams`, not here.
@@ -50,6 +58,7 @@ class DeviceConfig:
     read_timeout_s: float = 0.05
     reconnect_s: float = 0.5
     read_size: int = 4096
+    latency_s: float = DEFAULT_LATENCY_S
 
     __reduce__ = reduce_frozen
 
@@ -66,6 +75,9 @@ class DeviceConfig:
             raise ConfigError(f"{where}: location must be 'tag' or 'base', got {self.location!r}")
         if self.read_timeout_s <= 0 or self.reconnect_s < 0 or self.read_size <= 0:
             raise ConfigError(f"{where}: read_timeout_s and read_size must be > 0, reconnect_s >= 0")
+        if not (isinstance(self.latency_s, (int, float)) and 0.0 <= self.latency_s <= MAX_LATENCY_S):
+            raise ConfigError(f"{where}: latency_s must be a number of seconds in [0, {MAX_LATENCY_S}], "
+                              f"got {self.latency_s!r}")
 
     @classmethod
     def from_table(cls, name: str, table: Mapping[str, Any]) -> "DeviceConfig":

@@ -140,7 +140,7 @@ class Cell:
                 lines.append(f"location = {_toml_str(d.location)}")
             if d.anchor_map:
                 lines.append("anchor_map = { " + ", ".join(f"{_toml_str(k)} = {_toml_str(v)}" for k, v in d.anchor_map.items()) + " }")
-            for key in ("read_timeout_s", "reconnect_s", "read_size"):
+            for key in ("read_timeout_s", "reconnect_s", "read_size", "latency_s"):
                 if getattr(d, key) != _DEVICE_DEFAULTS[key]:
                     lines.append(f"{key} = {getattr(d, key)!r}")
             lines.append("")

@@ -35,8 +35,10 @@ BASE_PORT = "base"
 def simulated_device_configs(anchor_ids: Sequence[str]) -> tuple[DeviceConfig, ...]:
     """The simulated tag (protocol `tag`, anchors numbered 0.. in cell order) and base barometer."""
     amap = {str(i): a for i, a in enumerate(anchor_ids)}
-    return (DeviceConfig(name=TAG_PORT, port="sim://tag", baud=SIM_BAUD, protocol="tag", anchor_map=amap),
-            DeviceConfig(name=BASE_PORT, port="sim://base", baud=SIM_BAUD, protocol="base"))
+    # latency 0: a simulated frame arrives at its last sample plus its transmission time, there is no adapter
+    return (DeviceConfig(name=TAG_PORT, port="sim://tag", baud=SIM_BAUD, protocol="tag", anchor_map=amap,
+                         latency_s=0.0),
+            DeviceConfig(name=BASE_PORT, port="sim://base", baud=SIM_BAUD, protocol="base", latency_s=0.0))
 
 
 @dataclass(frozen=True)

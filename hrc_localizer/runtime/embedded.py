@@ -17,8 +17,10 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 from hrc_localizer.runtime import compose
+from hrc_localizer.runtime.inputs import sensing_latency_s
 from hrc_localizer.runtime.params import RuntimeParams
 from hrc_localizer.runtime.spec import RunSpec
+from robot_bridge.ssm import SsmParams
 
 ALL_STREAMS = ("uwb", "imu", "baro_tag", "baro_base")
 
@@ -57,6 +59,7 @@ class EmbeddedSafety:
             raise InputError("the cell has no [robot] table: the monitor needs the robot's base pose",
                              file=cell.source or None)
         spec = RunSpec(cell_toml=cell.to_toml(), estimator=methods.resolve(method, cell, model), devices=(),
+                       ssm=SsmParams(sensing_latency_s=sensing_latency_s(cell.devices)),
                        program=program_for("embedded"), runtime=params, mode="live",
                        record_streams=tuple(streams))
         return cls(spec, emit)

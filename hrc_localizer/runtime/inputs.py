@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from hrc_localizer.runtime.params import RuntimeParams
+from robot_bridge.ssm import SsmParams
 from hrc_localizer.runtime.spec import RunSpec
 
 
@@ -61,10 +62,20 @@ class RunInputs:
     joints: Any = None
 
 
+HAND_STREAMS = frozenset({"uwb", "imu", "baro_tag"})  # the streams the hand's position is estimated from
+
+
+def sensing_latency_s(devices) -> float:
+    """The largest transport latency (s) of the devices feeding the hand's estimate: the monitor adds it to
+    the hand's age and to T_r (`SsmParams.sensing_latency_s`); 0 without such devices."""
+    return max((d.latency_s for d in devices if HAND_STREAMS & set(d.streams)), default=0.0)
+
+
 def _spec(opts: RunOptions, cell, devices, program, duration_ns: int) -> RunSpec:
     from hrc_localizer import methods
     return RunSpec(cell_toml=cell.to_toml(), estimator=methods.resolve(opts.method, cell, opts.model),
                    devices=tuple(devices), program=program, runtime=opts.params,
+                   ssm=SsmParams(sensing_latency_s=sensing_latency_s(devices or cell.devices)),
                    scenario="live" if opts.live else opts.scenario, seed=None if opts.live else opts.seed,
                    mode=opts.mode, duration_s=duration_ns / 1e9, faults=tuple(opts.faults),
                    overrides_json=json.dumps(opts.overrides, sort_keys=True), command=tuple(sys.argv[1:]),
