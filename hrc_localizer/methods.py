@@ -147,14 +147,29 @@ def _learned(kind: str, cell: Cell, path: str):
     return make_learned(kind, cell, path)
 
 
+def _model_file(spec: EstimatorSpec) -> str | None:
+    """The model file to load for `spec`: its recorded path, or, when no file is there (a recording made in
+    another checkout or on another machine), the shipped model with the recorded sha256."""
+    if spec.model_path is None or Path(spec.model_path).is_file():
+        return spec.model_path
+    from hrc_localizer.learned.manifest import models_dir, shipped_model_with_sha256
+    found = shipped_model_with_sha256(spec.model_sha256)
+    if found is None:
+        raise InputError(f"the recorded model file is missing and no model in {models_dir()} has its sha256 "
+                         f"{spec.model_sha256}", file=spec.model_path)
+    return str(found)
+
+
 def build(spec: EstimatorSpec, cell: Cell) -> Estimator:
     """The estimator `spec` names; `InputError` when what loads is not what the spec recorded (another model
-    file, another estimator)."""
+    file, another estimator). A recorded model path that holds no file is looked up by its sha256 among the
+    shipped models (`_model_file`)."""
+    model_path = _model_file(spec)
     if spec.requested == RECOMMENDED:
-        est = _build_recommended(cell, spec.model_path)
-        sha = est.learned.sha256 if spec.model_path is not None else None
+        est = _build_recommended(cell, model_path)
+        sha = est.learned.sha256 if model_path is not None else None
     elif spec.requested in LEARNED:
-        est = _learned(spec.requested, cell, spec.model_path)
+        est = _learned(spec.requested, cell, model_path)
         sha = est.sha256
     else:
         est, sha = ESTIMATORS[spec.requested][0](cell), None

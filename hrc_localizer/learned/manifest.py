@@ -148,6 +148,20 @@ class ModelChoice:
     why: str
 
 
+def shipped_model_with_sha256(sha256: str, directory: str | Path | None = None) -> Path | None:
+    """The model in `directory` (default: `models_dir()`) whose manifest records `sha256` and whose file has
+    it, or None: how a recording made in another checkout (its spec names the model by an absolute path
+    there) finds the very same model here."""
+    d = Path(directory) if directory is not None else models_dir()
+    for onnx in sorted(d.glob("*.onnx")) if d.is_dir() else ():
+        try:
+            if read_manifest(onnx).sha256 == sha256 and sha256_file(onnx) == sha256:
+                return onnx
+        except InputError:
+            continue
+    return None
+
+
 def _anchor_distance_m(m: Manifest, cell: Cell) -> float:
     """Largest distance (m) of a cell anchor from its trained position."""
     return max(math.dist(a.position_m, m.cell["anchors"][a.id]) for a in cell.anchors)

@@ -69,3 +69,20 @@ def test_models_are_package_data_of_hrc_localizer(monkeypatch):
     root = package.parent
     data = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["hrc_localizer"]
     assert "models/*" in data
+
+
+def test_a_recorded_model_path_that_is_gone_is_found_by_its_sha256(paper_cell, tmp_path):
+    # a recording names its model by an absolute path in the checkout that made it (a committed golden
+    # recording, a run from another machine): here that path holds nothing, the shipped model has its sha256
+    import dataclasses
+    from hrc_localizer import methods
+    from hrc_localizer.errors import InputError
+    from hrc_localizer.learned.manifest import shipped_model_with_sha256
+    spec = methods.resolve(None, paper_cell)
+    gone = dataclasses.replace(spec, model_path=str(tmp_path / "elsewhere" / "geo-lstm-paper-lab.onnx"))
+    assert shipped_model_with_sha256(spec.model_sha256) == models_dir() / "geo-lstm-paper-lab.onnx"
+    assert methods.build(gone, paper_cell).learned.sha256 == spec.model_sha256
+    unknown = dataclasses.replace(gone, model_sha256="0" * 64)
+    assert shipped_model_with_sha256(unknown.model_sha256) is None
+    with pytest.raises(InputError, match="recorded model file is missing and no model .* has its sha256 0000"):
+        methods.build(unknown, paper_cell)
