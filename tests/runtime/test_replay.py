@@ -15,7 +15,7 @@ import pytest
 from hrc_localizer.runtime.recording import Recorder, RecordingInfo, iter_recording, part_paths
 from hrc_localizer.runtime.replay import replay
 
-from tests.runtime.conftest import run_cli
+from tests.runtime.conftest import copy_recording, run_cli
 
 
 def test_replay_check_passes_on_a_fresh_recording(task2_run, capsys):
@@ -112,19 +112,6 @@ def test_the_localizer_process_reproduces_the_inline_stage_exactly(tmp_path):
 
 # --- what a check covers, and recordings it cannot use -------------------------------------------------
 
-def _copy(src, dst, keep=lambda topic, lt: True, insert=None):
-    """Copy a recording message by message; `insert(topic, lt)` may return messages to write before one."""
-    info = RecordingInfo()
-    msgs = list(iter_recording(src, info))
-    with Recorder(dst, info.metadata) as w:
-        for topic, lt, pt, data in msgs:
-            for extra in (insert(topic, lt) if insert else ()):
-                w.write(*extra)
-            if keep(topic, lt):
-                w.write(topic, lt, pt, data)
-    return msgs
-
-
 def test_a_recording_gap_is_reported_and_checked_up_to(task2_run, tmp_path, capsys):
     from hrc_localizer.runtime import topics as T
     rec, _ = task2_run
@@ -144,7 +131,7 @@ def test_a_recording_gap_is_reported_and_checked_up_to(task2_run, tmp_path, caps
             marker_written.append(T.log_gap_msg(lt, lo, hi, dropped, 1 << 20))
             return [(T.LOG_GAP, lt, lt, marker_written[0])]
         return []
-    _copy(rec, cut, keep, insert)
+    copy_recording(rec, cut, keep, insert)
     res = replay(cut)
     assert res.ok and res.gaps == marker_written and res.gaps[0]["dropped"] == dropped
     assert res.ticks["monitor"] == 3000 and res.compared["/safety/scale"] == 3000  # everything before the gap
