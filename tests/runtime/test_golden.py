@@ -80,7 +80,8 @@ def test_a_changed_monitor_parameter_fails_the_golden_replay(tmp_path, section, 
 def test_a_run_made_today_has_the_golden_spec_and_inputs(golden_rerun):
     stored, today = golden.portable_spec(_metadata(golden.GOLDEN)), golden.portable_spec(_metadata(golden_rerun))
     assert today["cell"] == stored["cell"], "the run's cell changed; " + REGENERATE
-    changed = sorted(k for k in stored["run_spec"] if stored["run_spec"][k] != today["run_spec"].get(k))
+    keys = stored["run_spec"].keys() | today["run_spec"].keys()
+    changed = sorted(k for k in keys if stored["run_spec"].get(k) != today["run_spec"].get(k))
     assert not changed, f"the run spec changed in {changed}; " + REGENERATE
     diff = compare_recordings(golden.GOLDEN, golden_rerun, INPUT_TOPICS)
     assert diff.identical and diff.compared > 0, diff.report() + "\nthe simulator changed; " + REGENERATE
