@@ -35,14 +35,14 @@ def build_metadata(spec: RunSpec) -> dict[str, dict[str, str]]:
     e = spec.estimator
     models = {e.model_kind: e.model_sha256} if e.model_sha256 else {}
     build = {"package": "hrc-localizer", "version": __version__, "python": platform.python_version(),
-             "numpy": np.__version__, "onnxruntime": _version_of("onnxruntime"),
+             "numpy": np.__version__, "onnxruntime": installed_version("onnxruntime"),
              "models": json.dumps(models, sort_keys=True), "source_sha256": source_sha256()}
     for kind, sha in models.items():
         build[f"model_sha256.{kind}"] = sha
     return {**spec.to_metadata(), "build": build, SESSION_RECORD: session_record(spec, __version__)}
 
 
-def _version_of(distribution: str) -> str:
+def installed_version(distribution: str) -> str:
     """An installed distribution's version ("" when it is not installed), read without importing it: a
     learned stage's numbers depend on the ONNX Runtime build (replay allows them a tolerance)."""
     from importlib import metadata

@@ -24,7 +24,6 @@ import math
 import sys
 import tempfile
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -77,14 +76,10 @@ def run_case(case: Case, directory: Path) -> dict:
     return {k: summary.get(k) for k in KEYS}
 
 
-def libraries() -> dict[str, str | None]:
-    """Versions of the libraries whose arithmetic the runs depend on."""
-    def version(name):
-        try:
-            return metadata.version(name)
-        except metadata.PackageNotFoundError:
-            return None
-    return {name: version(name) for name in LIBRARIES}
+def libraries() -> dict[str, str]:
+    """Versions of the libraries whose arithmetic the runs depend on ("" when one is not installed)."""
+    from hrc_localizer.runtime.provenance import installed_version
+    return {name: installed_version(name) for name in LIBRARIES}
 
 
 def differences(got: Any, ref: Any, float_tol: float, path: str = "") -> list[str]:
