@@ -17,6 +17,8 @@ that change in the commit message (golden.py says when regenerating is legitimat
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
 import pytest
 
@@ -32,6 +34,7 @@ from tests.runtime.conftest import copy_recording
 REGENERATE = "deliberate? then `python -m tests.runtime.golden --write`, named in the commit message"
 INPUT_TOPICS = (T.RAW_PREFIX + "tag", T.RAW_PREFIX + "base", T.TRUTH)
 MONITOR_TICKS, LOCALIZER_TICKS = 7000, 140  # 7 s at 1 kHz and 20 Hz
+REAL_GOLDEN = golden.GOLDEN
 
 
 def _metadata(path) -> dict:
@@ -85,3 +88,12 @@ def test_a_run_made_today_has_the_golden_spec_and_inputs(golden_rerun):
     assert not changed, f"the run spec changed in {changed}; " + REGENERATE
     diff = compare_recordings(golden.GOLDEN, golden_rerun, INPUT_TOPICS)
     assert diff.identical and diff.compared > 0, diff.report() + "\nthe simulator changed; " + REGENERATE
+
+
+def test_writing_refuses_a_recording_over_the_size_limit(tmp_path, monkeypatch, capsys):
+    target = tmp_path / "golden" / golden.GOLDEN.name
+    monkeypatch.setattr(golden, "GOLDEN", target)
+    monkeypatch.setattr(golden, "MAX_BYTES", 1000)
+    monkeypatch.setattr(golden, "make", lambda out: Path(shutil.copyfile(REAL_GOLDEN, out)))
+    assert golden.main(["--write"]) == 1
+    assert "more than the 1000 allowed: not written" in capsys.readouterr().out and not target.exists()
