@@ -118,7 +118,7 @@ class AnchorMapParams:
     hold_s: float = 5.0            # a wiring fault does not come and go: a detection is held this long
     startup_s: float = 2.0         # the swaps are fitted at every tick this long after the first fix
     max_swaps_per_tick: int = 14   # the swaps fitted per tick, in turn (bounds a tick's cost; 8 anchors: every 2nd tick)
-    min_swap_epochs: int = 8       # a swap is judged on at least this many ticks (4 gave false alarms on task1-3)
+    min_swap_epochs: int = 12      # a swap is judged on at least this many ticks (fewer gave false alarms: docs/integrity.md)
 
 
 @dataclass(frozen=True)
