@@ -77,7 +77,7 @@ def run(args) -> int:
     from hrc_localizer.runtime.params import RuntimeParams
     from hrc_localizer.runtime.session import RunOptions, run as run_session
     from hrc_localizer.runtime.health import health_warnings
-    from hrc_localizer.runtime.verdict import format_summary
+    from hrc_localizer.runtime.verdict import format_summary, verdict
 
     if args.live or args.log:
         which = "--live" if args.live else "--log"
@@ -141,7 +141,7 @@ def run(args) -> int:
     plot = None
     if opts.plot:
         from hrc_localizer.runtime.incident import overview_plot
-        plot = overview_plot(parts[0], Path(parts[0]).with_suffix(".png"))
+        plot = overview_plot(parts[0], Path(parts[0]).with_suffix(".png"), verdict(summary)[1])
     print(format_summary(summary))
     note(f"recording: {', '.join(str(p) for p in parts)}")
     if args.summary:

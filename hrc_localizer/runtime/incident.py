@@ -2,8 +2,9 @@
 
 Everything comes from the recording as it was logged (nothing is re-computed): the latest sensor samples
 consumed by T and their ages, the estimate and covariance, the watchdog states, the separation, S_p and
-the speed scale with its reason. The plot around T (matplotlib, imported lazily) shows distance vs S_p,
-the scale, the estimate's error against truth (simulation) and the input age.
+the speed scale with its reason. The plot around T and the run's overview plot are `run_plot`'s panels
+(separation with the true distance, scale, estimate error, input age, hand status; slowed and stopped
+spans shaded), titled with the run's scenario, seed, method and verdict.
 
 A T outside the recording (before its first or after its last log time, or after the point where a damaged
 recording became unreadable) is a `ValueError` naming the span that was read. A T inside a recording gap
@@ -17,10 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hrc_localizer.errors import InputError
 from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.recording import read_messages
 
-_SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU, T.LOG_GAP}
+_SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU, T.LOG_GAP,
+           T.JOINT_STATE}
 
 
 def load_series(path, topics=_SERIES):
@@ -45,8 +48,8 @@ def _fmt(x, unit="", nd=3):
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}f}{unit}"
 
 
-def report_at(path, t_s: float) -> tuple[str, dict]:
-    """A text report of the system state at loop time t_s (seconds) and the loaded series."""
+def report_at(path, t_s: float) -> tuple[str, object, dict]:
+    """A text report of the system state at loop time t_s (seconds), the RecordingInfo and the loaded series."""
     info, s = load_series(path)
     t = int(round(t_s * 1e9))
     _check_inside(info, t_s, t)
@@ -101,7 +104,7 @@ def report_at(path, t_s: float) -> tuple[str, dict]:
                      f"input age {_fmt(m['input_age_ms'], ' ms', 1)}")
     if sc:
         lines.append(f"speed scale: {sc[1]['scale']:.3f}, reason {sc[1]['reason']}")
-    return "\n".join(lines), s
+    return "\n".join(lines), info, s
 
 
 def _check_inside(info, t_s: float, t_ns: int) -> None:
@@ -114,79 +117,57 @@ def _check_inside(info, t_s: float, t_ns: int) -> None:
         raise ValueError(f"t = {t_s:g} s is {where}{why}: the recording holds {info.span()}")
 
 
-def _arr(series, *keys):
-    t = np.array([lt for lt, _ in series], dtype=np.int64) / 1e9
-    cols = []
-    for k in keys:
-        cols.append(np.array([np.nan if m.get(k) is None else m[k] for _, m in series], dtype=float))
-    return t, cols
-
-
-def plot(series, png, t_lo: float | None = None, t_hi: float | None = None, mark: float | None = None) -> Path | None:
-    """Distance vs S_p, scale, estimate error and input age over [t_lo, t_hi] (s). None without matplotlib."""
+def plot_title(info, verdict: str | None = None, around_s: float | None = None) -> str:
+    """What the plot shows: scenario (or log, or live) with seed and faults, method, mode and robot, and the
+    run's verdict (`run`) or the time looked at (`replay --at`)."""
     try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return None
-    fig, ax = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
-    ts, (d, spv, age) = _arr(series[T.SEPARATION], "distance_m", "protective_distance_m", "input_age_ms")
-    tsc, (scale,) = _arr(series[T.SCALE], "scale")
-    step = max(1, len(ts) // 20000)
-    ax[0].plot(ts[::step], d[::step], label="distance (estimate)", lw=1)
-    ax[0].plot(ts[::step], spv[::step], label="S_p", lw=1)
-    ax[0].set_ylabel("m")
-    ax[0].legend(loc="upper right")
-    ax[1].plot(tsc[::step], scale[::step], lw=1, color="k")
-    ax[1].set_ylabel("speed scale")
-    ax[1].set_ylim(-0.05, 1.05)
-    ax2 = ax[1].twinx()
-    ax2.plot(ts[::step], age[::step], lw=0.6, color="tab:gray")
-    ax2.set_ylabel("input age (ms)", color="tab:gray")
-    est, truth = series[T.ESTIMATE], series[T.TRUTH]
-    if est and truth:
-        tt = np.array([m["t_ns"] for _, m in truth], float) / 1e9
-        tp = np.array([m["p_m"] for _, m in truth], float)
-        te = np.array([m["t_ns"] for _, m in est], float) / 1e9
-        pe = np.array([[np.nan if v is None else v for v in m["p_m"]] for _, m in est], float)
-        ref = np.stack([np.interp(te, tt, tp[:, i]) for i in range(3)], axis=1)
-        ax[2].plot(te, np.linalg.norm(pe - ref, axis=1), lw=1, label="3D error")
-        sd = np.array([math.sqrt(max(0.0, (m["cov_m2"][0] or 0) + (m["cov_m2"][4] or 0) + (m["cov_m2"][8] or 0)))
-                       for _, m in est])
-        ax[2].plot(te, sd, lw=1, label="sqrt(trace cov)")
-        ax[2].set_ylim(0, max(0.5, float(np.nanpercentile(np.linalg.norm(pe - ref, axis=1), 99)) * 1.2))
-        ax[2].legend(loc="upper right")
-    ax[2].set_ylabel("estimate (m)")
-    ax[2].set_xlabel("loop time (s)")
-    if t_lo is not None:
-        ax[2].set_xlim(t_lo, t_hi)
-    for i, (_lt, g) in enumerate(series.get(T.LOG_GAP, ())):
-        for a in ax:  # what the recorder dropped: no data, not a flat line
-            a.axvspan(g["first_dropped_ns"] / 1e9, g["last_dropped_ns"] / 1e9, color="0.85",
-                      label="not recorded" if (a is ax[0] and i == 0) else None)
-    if mark is not None:
-        for a in ax:
-            a.axvline(mark, color="r", lw=0.8)
-    fig.tight_layout()
-    png = Path(png)
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
+        spec = info.run_spec()
+    except InputError:
+        spec = None
+    if spec is None:
+        what = f"{info.parts[0].name if info.parts else 'recording'} (no run spec)"
+    else:
+        what = " ".join(str(x) for x in (spec.scenario or "run", "" if spec.seed is None else f"seed {spec.seed}") if x)
+        what += f", faults {', '.join(spec.faults)}" if spec.faults else ""
+        what += f" | method {spec.estimator.requested} ({spec.estimator.method}) | {spec.mode}, robot {spec.robot}"
+    tail = f"around t = {around_s:g} s" if around_s is not None else (verdict or "")
+    return what + ("\n" + tail if tail else "")
 
 
-def overview_plot(path, png) -> Path | None:
-    """The whole run (written next to the recording by `run`)."""
+def plot(info, series, png, title: str, t_lo: float | None = None, t_hi: float | None = None,
+         mark: float | None = None) -> Path | None:
+    """The run's panels (`run_plot`) over [t_lo, t_hi] (s), with the true distance when the recording has
+    truth and a human (not the arm scenarios). None without matplotlib."""
+    from hrc_localizer.runtime.compose import build_panda
+    from hrc_localizer.runtime.run_plot import MIN_BIN_S, draw
+    try:
+        spec = info.run_spec()
+    except InputError:
+        spec = None
+    human = spec is not None and spec.apply_scale and bool(series.get(T.TRUTH))
+    return draw(series, png, title=title, panda=build_panda(spec) if human else None,
+                hand_radius_m=spec.monitor.hand_radius_m if spec else 0.0,
+                age_budget_ms=spec.monitor.hand_age_budget_ns / 1e6 if spec else None,
+                min_bin_s=spec.runtime.localizer_period_ns / 1e9 if spec else MIN_BIN_S,
+                t_lo=t_lo, t_hi=t_hi, mark=mark)
+
+
+def overview_plot(path, png, verdict: str | None = None) -> Path | None:
+    """The whole run (written next to the recording by `run`), titled with its verdict line."""
     try:
         import matplotlib  # noqa: F401
     except ImportError:
         return None
-    _info, s = load_series(path, {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH})
-    return plot(s, png)
+    info, s = load_series(path, {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.JOINT_STATE, T.LOG_GAP})
+    return plot(info, s, png, plot_title(info, verdict))
 
 
 def incident(path, t_s: float, png=None, window_s: float = 5.0) -> tuple[str, Path | None]:
     """Text report at t_s and the plot of [t_s - window_s, t_s + window_s] (default RUN-at-T.png)."""
-    text, s = report_at(path, t_s)
+    text, info, s = report_at(path, t_s)
     png = Path(png) if png else Path(path).with_name(f"{Path(path).stem}-at-{t_s:g}s.png")
-    return text, plot(s, png, t_s - window_s, t_s + window_s, mark=t_s)
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return text, None
+    return text, plot(info, s, png, plot_title(info, around_s=t_s), t_s - window_s, t_s + window_s, mark=t_s)

@@ -65,6 +65,7 @@ class CyclicProgram:
         self._make = lambda: TrajectoryPlayer(panda, cycle_rad, params)
         lead_in = start_q_rad is not None and np.max(np.abs(np.asarray(start_q_rad) - cycle_rad[0])) > AT_WAYPOINT_TOL_RAD
         self._leading_in = lead_in
+        self.cycle_rad = cycle_rad
         self.player = TrajectoryPlayer(panda, np.stack([start_q_rad, cycle_rad[0]]), params) if lead_in else self._make()
         self.cycles_done = 0
         self.cycle_end_ns: list[int] = []
@@ -87,16 +88,73 @@ class CyclicProgram:
         return cmd
 
 
-def nominal_cycle_s(panda, cycle_rad: np.ndarray, period_ns: int = 1_000_000, limit_s: float = 600.0) -> float:
-    """Time of one cycle at scale 1 from rest (the "without human" task time), seconds."""
+def _nominal_trace(panda, cycle_rad: np.ndarray, period_ns: int, limit_s: float) -> tuple[float, np.ndarray]:
+    """(time of one cycle at scale 1 from rest, s; the commanded joint positions of every tick (T, 7))."""
     from robot_bridge.trajectory import TrajectoryPlayer
     p = TrajectoryPlayer(panda, cycle_rad)
-    t = 0
+    t, q = 0, []
     while t < limit_s * 1e9:
-        if p.step(t, 1.0).mode == "done":
-            return t / 1e9
+        cmd = p.step(t, 1.0)
+        q.append(cmd.q_rad)
+        if cmd.mode == "done":
+            return t / 1e9, np.asarray(q)
         t += period_ns
     raise ValueError("cycle does not finish")
+
+
+def nominal_cycle_s(panda, cycle_rad: np.ndarray, period_ns: int = 1_000_000, limit_s: float = 600.0) -> float:
+    """Time of one cycle at scale 1 from rest (the "without human" task time), seconds."""
+    return _nominal_trace(panda, cycle_rad, period_ns, limit_s)[0]
+
+
+def _arrivals(cycle_rad: np.ndarray, q_rad: np.ndarray, tol_rad: float) -> list[int]:
+    """The tick at which the joint trace q_rad (T, 7) first came within tol_rad (every joint) of each
+    waypoint, in order (each after the one before it), for as many waypoints as it reached."""
+    q = np.asarray(q_rad, dtype=float).reshape(-1, 7)
+    out: list[int] = []
+    for wp in cycle_rad:
+        start = out[-1] if out else 0
+        near = np.flatnonzero(np.abs(q[start:] - wp).max(axis=1) <= tol_rad)
+        if not len(near):
+            break
+        out.append(start + int(near[0]))
+    return out
+
+
+def waypoints_reached(cycle_rad: np.ndarray, q_rad: np.ndarray, tol_rad: float = AT_WAYPOINT_TOL_RAD) -> int:
+    """How many of the cycle's waypoints the joint trace q_rad (T, 7) reached, in order. The segments are
+    rest to rest: the arm is at a waypoint only where a segment ends."""
+    return len(_arrivals(cycle_rad, q_rad, tol_rad))
+
+
+def nominal_departures_s(panda, cycle_rad: np.ndarray, period_ns: int = 1_000_000,
+                         tol_rad: float = AT_WAYPOINT_TOL_RAD) -> list[float]:
+    """When the cycle played at scale 1 leaves each waypoint (s: its last tick within tol_rad of it; the
+    cycle's end for the last). The nominal time still ahead of an arm at waypoint k is at most
+    nominal_cycle_s - departures[k]: what follows is the same path, at full speed from the start."""
+    done_s, q = _nominal_trace(panda, cycle_rad, period_ns, 600.0)
+    arrivals = _arrivals(cycle_rad, q, tol_rad)
+    if len(arrivals) != len(cycle_rad):
+        raise ValueError("the nominal cycle does not pass its own waypoints")
+    out = []
+    for k, first in enumerate(arrivals):
+        away = np.flatnonzero(np.abs(q[first:] - cycle_rad[k]).max(axis=1) > tol_rad)
+        out.append((first + int(away[0]) - 1) * period_ns / 1e9 if len(away) else done_s)
+    return out
+
+
+def cycle_time_left_s(panda, cycle_rad: np.ndarray, q_rad: np.ndarray, period_ns: int = 1_000_000) -> float:
+    """A lower bound of the time (s) an arm that has not completed its first cycle still needs for it: the
+    nominal time of the path after the end of the segment it is on (that segment counted as done as soon
+    as its start waypoint is reached), played at scale 1. An arm that never reached the first waypoint (a
+    lead-in) has the whole cycle ahead."""
+    reached = waypoints_reached(cycle_rad, q_rad)
+    if reached == 0:
+        return nominal_cycle_s(panda, cycle_rad, period_ns)
+    if reached >= len(cycle_rad):
+        return 0.0
+    departures = nominal_departures_s(panda, cycle_rad, period_ns)
+    return max(0.0, departures[-1] - departures[reached])
 
 
 class ScriptedPanda:

@@ -14,7 +14,10 @@ Contract keys:
     stopped_fraction  fraction of monitor ticks with scale == 0
     task_time_ratio   time to complete the robot's work with the human present / without: (end time of
                       the last completed cycle) / (completed cycles x nominal cycle time at scale 1); null
-                      when no cycle completed (then `task_time_ratio_lower_bound` = run time / nominal cycle)
+                      when no cycle completed: then `task_time_ratio_lower_bound` = (run time + the nominal
+                      time of the cycle still ahead) / nominal cycle time: the first cycle cannot end before
+                      the run's end plus the path after the segment the arm is on, at full speed
+                      (`programs.cycle_time_left_s`), so the ratio is at least that
     deadline_misses   missed 1 kHz + 20 Hz deadlines (skipped ticks); per loop in `deadline_misses_by_loop`
     tick_p99_us       p99 wall time of one whole 20 Hz localisation tick including logging (us)
 Additions: per-reason scale fractions, estimate accuracy against truth, monitor tick p99, speed-up over
@@ -34,6 +37,8 @@ import math
 from collections import Counter
 
 import numpy as np
+
+from hrc_localizer.runtime.programs import cycle_time_left_s
 
 MOVING_RADPS = 1e-3
 BOUND_M = 2.5  # no S_p with the Panda's limits exceeds this: skip the stop simulation beyond it
@@ -185,7 +190,8 @@ def summarize(trace, *, panda, monitor, program, nominal_cycle_s: float | None, 
             out["task_time_ratio"] = (program.cycle_end_ns[-1] / 1e9) / (done * nominal_cycle_s)
         else:
             out["task_time_ratio"] = None
-            out["task_time_ratio_lower_bound"] = loop_s / nominal_cycle_s
+            left_s = cycle_time_left_s(panda, program.cycle_rad, np.asarray(trace.q))
+            out["task_time_ratio_lower_bound"] = (loop_s + left_s) / nominal_cycle_s
     else:
         out["task_time_ratio"] = None
     out["deadline_misses"] = int(sum(trace.misses.values()))

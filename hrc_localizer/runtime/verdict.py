@@ -57,9 +57,15 @@ def verdict(summary: dict) -> tuple[bool, str]:
     return ok, "; ".join([f"verdict: {head}"] + problems + warnings + notes)
 
 
+def _value(summary: dict, key: str, fmt: str) -> str:
+    if key == "task_time_ratio" and summary.get(key) is None and summary.get("task_time_ratio_lower_bound"):
+        return f">= {summary['task_time_ratio_lower_bound']:.2f} (no cycle completed)"
+    return _cell(summary.get(key), fmt)
+
+
 def format_summary(summary: dict) -> str:
-    """The key numbers, aligned, then the verdict line."""
+    """The key numbers, aligned, then the verdict line. A run that completed no cycle shows the task time
+    ratio's lower bound."""
     width = max(len(label) for _k, label, _f in _ROWS)
-    lines = [f"  {label:<{width}}  {_cell(summary.get(key), fmt)}" for key, label, fmt in _ROWS
-             if key in summary]
+    lines = [f"  {label:<{width}}  {_value(summary, key, fmt)}" for key, label, fmt in _ROWS if key in summary]
     return "\n".join(lines + [verdict(summary)[1]])

@@ -35,3 +35,9 @@ def test_a_stream_that_never_delivered_or_ended_stale_is_warned_about():
                                        "uwb: never delivered (stale for the whole run)"]
     assert sensor_health(states)["baro_tag"] == {"ok": 0.75, "stale": 0.25}
     assert health_warnings([{"uwb": "ok"}, {"uwb": "gap"}]) == []
+
+
+def test_a_run_without_a_completed_cycle_shows_the_lower_bound_of_its_task_time():
+    text = format_summary({**GOOD, "task_time_ratio": None, "task_time_ratio_lower_bound": 1.472})
+    assert "task time with the worker / without" in text and ">= 1.47 (no cycle completed)" in text
+    assert ">=" not in format_summary({**GOOD, "task_time_ratio": 1.31})
