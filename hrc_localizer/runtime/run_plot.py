@@ -77,8 +77,9 @@ def _times_s(series) -> np.ndarray:
 
 
 def status_at(t_s: np.ndarray, status_series) -> np.ndarray:
-    """The hand status in effect at each time: the latest `/runtime/status` logged at or before it."""
-    st_t = _times_s(status_series)
+    """The hand status in effect at each monitor tick time: the latest `/runtime/status` logged at or
+    before it (in a robot-paced run on the robot's time: its log time less `host_minus_tick_ns`)."""
+    st_t = np.array([lt - m.get("host_minus_tick_ns", 0) for lt, m in status_series], dtype=np.int64) / 1e9
     words = np.array([NO_ESTIMATE] + [m["hand_status"] for _lt, m in status_series], dtype=object)
     return words[np.searchsorted(st_t, t_s, side="right")]
 
@@ -196,7 +197,7 @@ def envelope(t_s: np.ndarray, y: np.ndarray, lo: float, hi: float, bins: int = P
 def _say_if_empty(ax, values, text: str) -> None:
     """A panel without a single finite value says why instead of showing empty axes."""
     if not np.isfinite(np.asarray(values, dtype=float)).any():
-        ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.3")
+        ax.text(0.5, 0.3, text, transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.3")
 
 
 def draw(series, png, *, title: str, panda=None, hand_radius_m: float = 0.0, age_budget_ms: float | None = None,

@@ -1,7 +1,7 @@
 """The composition root of `run`: takes the command line's `RunOptions` (made into a `RunSpec` and the
-run's devices by `inputs`), starts the helper processes, runs the loop, and writes the summary. Only the
-CLI imports this module; everything a run is built from comes from `compose` and the spec, which replay
-reads back.
+run's devices by `inputs`), starts the helper processes, runs the loop, and writes the summary. The CLI
+(`run`, and `campaign` for its worst runs) and the loop benchmark import this module; everything a run is
+built from comes from `compose` and the spec, which replay reads back.
 
 Three processes: this one runs the 1 kHz loop (monitor, program, robot port); the localizer process
 (`localizer_process`: devices, parsers, estimator) and the MCAP writer process (`mcap_writer`) start first

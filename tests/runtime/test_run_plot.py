@@ -46,6 +46,8 @@ def test_status_in_effect_is_the_latest_logged_at_or_before_the_tick():
     status = [(10, {"hand_status": "ok"}), (20, {"hand_status": "degraded"})]
     assert list(status_at(np.array([5, 10, 15, 20, 99]) / 1e9, status)) == [NO_ESTIMATE, "ok", "ok", "degraded",
                                                                            "degraded"]
+    robot_paced = [(12, {"hand_status": "ok", "host_minus_tick_ns": 4})]  # logged on the host's clock
+    assert list(status_at(np.array([7, 8]) / 1e9, robot_paced)) == [NO_ESTIMATE, "ok"]
 
 
 def test_envelope_keeps_extremes_and_breaks_lines_over_missing_data():
