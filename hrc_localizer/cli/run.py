@@ -25,9 +25,15 @@ deadline_misses, tick_p99_us, and more. `replay RUN.mcap --check` re-runs the re
 
 
 
+# the scenarios named here are checked against scenarios.list_scenarios() by the tests (importing the
+# simulator to build the help text would cost every command a second or two)
+SCENARIO_HELP = ("task1|task2|task3 (drill tasks), arm1|arm2|arm3 (the tag on the arm), handover|reach-in|lunge|"
+                 "occluded-approach|dropout-near (near field); `hrc-localizer simulate --list` describes them")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--scenario", help="task1|task2|task3 (drill tasks) or arm1|arm2|arm3")
+    what.add_argument("--scenario", help=SCENARIO_HELP)
     what.add_argument("--live", action="store_true",
                       help="the cell's [devices] on their serial ports, in real time (needs --cell)")
     what.add_argument("--log", metavar="LOG.csv",

@@ -38,3 +38,12 @@ def test_log_and_live_need_a_cell(flag, tmp_path, capsys):
     args = [flag, str(tmp_path / "log.csv")] if flag == "--log" else [flag]
     assert main(["run", *args, "--out", str(tmp_path / "r.mcap")]) == EXIT_BAD_INPUT
     assert "needs --cell" in capsys.readouterr().err
+
+
+def test_run_help_names_every_scenario():
+    import re
+
+    import scenarios
+    from hrc_localizer.cli.run import SCENARIO_HELP
+    named = set(re.findall(r"[a-z][a-z0-9-]*[0-9a-z]", SCENARIO_HELP))
+    assert set(scenarios.list_scenarios()) <= named, set(scenarios.list_scenarios()) - named
