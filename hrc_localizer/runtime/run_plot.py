@@ -25,6 +25,7 @@ and tested; `draw` only draws (matplotlib, imported lazily).
 from __future__ import annotations
 
 import math
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -200,6 +201,91 @@ def _say_if_empty(ax, values, text: str) -> None:
         ax.text(0.5, 0.3, text, transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.3")
 
 
+@dataclass(frozen=True)
+class _Span:
+    """The plotted interval (s) and its resolution: `bins` envelope bins, spans closer than `join_s` joined."""
+
+    lo: float
+    hi: float
+    bins: int
+    join_s: float
+
+
+def _separation_panel(ax, mon: MonitorSeries, true_t, true_d, span: _Span) -> None:
+    tb, d_lo, _d_hi = envelope(mon.t_s, mon.distance_m, span.lo, span.hi, span.bins)
+    _tb, _s_lo, sp_hi = envelope(mon.t_s, mon.protective_m, span.lo, span.hi, span.bins)
+    ax.plot(tb, d_lo, lw=1, color="tab:blue", label="distance the monitor judged (estimate)")
+    if len(true_d):
+        ax.plot(true_t, true_d, lw=1, color="k", label="TRUE distance (from the recorded truth)")
+    ax.plot(tb, sp_hi, lw=1, color="tab:purple", label="S_p (protective distance required)")
+    shown = np.r_[d_lo, true_d]
+    top = max(float(np.nanmax(shown)), 0.5) * 1.25 if np.isfinite(shown).any() else 2.0
+    ax.set_ylim(0.0, top)
+    ax.set_ylabel("m")
+    _say_if_empty(ax, d_lo, "no distance: the monitor never had a usable estimate of the hand")
+    ax.legend(loc="upper right", fontsize=8)
+    if np.nanmax(np.r_[sp_hi, 0.0]) > top:
+        ax.text(0.005, 0.97, "S_p above the axis where it leaves it", transform=ax.transAxes, fontsize=7,
+                va="top", color="tab:purple")
+
+
+def _scale_panel(ax, mon: MonitorSeries, stopped, span: _Span) -> None:
+    tb, sc_lo, sc_hi = envelope(mon.t_s, mon.scale, span.lo, span.hi, span.bins)
+    ax.fill_between(tb, sc_lo, sc_hi, color="k", alpha=0.25, lw=0, step="mid")
+    ax.plot(tb, sc_lo, lw=1, color="k", drawstyle="steps-mid")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_ylabel("speed scale")
+    for start, end in stopped:  # a stop wide enough to hold a word says why
+        if end - start >= LABEL_MIN_FRACTION * (span.hi - span.lo) and span.lo <= (start + end) / 2 <= span.hi:
+            ax.text((start + end) / 2, 0.5, dominant_reason(mon, start, end), fontsize=7, ha="center",
+                    va="center", color="tab:red")
+
+
+def _estimate_panel(ax, est: EstimateSeries) -> None:
+    if np.isfinite(est.error_m).any():
+        ax.plot(est.t_s, est.error_m, lw=1, color="tab:blue", label="3D error vs truth")
+    ax.plot(est.t_s, est.sigma_m, lw=1, color="tab:orange", label="1-sigma, largest axis")
+    ax.set_yscale("log")
+    _say_if_empty(ax, est.sigma_m, "no estimate (none made, or every one lost)")
+    ax.set_ylabel("estimate (m)")
+    ax.legend(loc="upper right", fontsize=8)
+
+
+def _age_panel(ax, mon: MonitorSeries, budget_ms: float | None, span: _Span) -> None:
+    from matplotlib.ticker import FormatStrFormatter, NullFormatter
+    tb, _a_lo, age_hi = envelope(mon.t_s, mon.input_age_ms, span.lo, span.hi, span.bins)
+    ax.plot(tb, age_hi, lw=1, color="0.3", label="input age (largest in a bin)")
+    if budget_ms is not None:
+        ax.axhline(budget_ms, color="tab:red", lw=0.8, ls="--", label=f"budget {budget_ms:g} ms")
+    if np.isfinite(age_hi).any():  # log: a silent port's seconds and the normal tens of ms on one axis
+        ax.set_yscale("log")
+        ax.set_ylim(1.0, max(float(np.nanmax(age_hi)), budget_ms or 0.0) * 2.0)
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_ylabel("input age (ms)")
+    _say_if_empty(ax, age_hi, "no hand input the monitor could judge")
+    ax.legend(loc="upper right", fontsize=8)
+
+
+def _status_band(ax, mon: MonitorSeries, period_s: float, span: _Span) -> None:
+    for word, colour in STATUS_COLOURS.items():
+        runs = spans(mon.t_s, mon.hand_status == word, period_s)
+        ax.broken_barh([(a, b - a) for a, b in runs], (0, 1), color=colour)
+    ax.set_yticks([])
+    ax.set_ylabel("hand", rotation=0, ha="right", va="center")
+    ax.set_xlabel("loop time (s)")
+    ax.set_xlim(span.lo, span.hi)
+
+
+def _key(has_gaps: bool) -> list:
+    from matplotlib.patches import Patch
+    key = [Patch(color=SLOWED_COLOUR, alpha=0.5, label="slowed (0 < scale < 1)"),
+           Patch(color=STOPPED_COLOUR, alpha=0.5, label="stopped (scale 0)")]
+    key += [Patch(color=GAP_COLOUR, label="not recorded")] if has_gaps else []
+    return key + [Patch(color=c, label=f"hand {w if w != NO_ESTIMATE else 'no estimate yet'}")
+                  for w, c in STATUS_COLOURS.items()]
+
+
 def draw(series, png, *, title: str, panda=None, hand_radius_m: float = 0.0, age_budget_ms: float | None = None,
          min_bin_s: float = MIN_BIN_S, t_lo: float | None = None, t_hi: float | None = None,
          mark: float | None = None) -> Path | None:
@@ -210,97 +296,37 @@ def draw(series, png, *, title: str, panda=None, hand_radius_m: float = 0.0, age
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        from matplotlib.patches import Patch
     except ImportError:
         return None
     mon = monitor_series(series)
-    est = estimate_series(series)
-    td_t, td = true_distance(series, panda, hand_radius_m) if panda is not None else (np.zeros(0), np.zeros(0))
     if not len(mon.t_s):
         raise ValueError("the recording has no monitor ticks to plot")
+    true_t, true_d = true_distance(series, panda, hand_radius_m) if panda is not None else (np.zeros(0),) * 2
     period = float(np.median(np.diff(mon.t_s))) if len(mon.t_s) > 1 else 1e-3
     lo = float(mon.t_s[0]) if t_lo is None else t_lo
     hi = float(mon.t_s[-1]) + period if t_hi is None else t_hi
-    bins = max(1, min(PLOT_BINS, int((hi - lo) / min_bin_s)))
-    join = (hi - lo) / PLOT_BINS
+    span = _Span(lo, hi, max(1, min(PLOT_BINS, int((hi - lo) / min_bin_s))), (hi - lo) / PLOT_BINS)
+    slowed = spans(mon.t_s, (mon.scale > 0) & (mon.scale < 1), period, span.join_s)
+    stopped = spans(mon.t_s, mon.scale <= 0, period, span.join_s)
+    gaps = [(g["first_dropped_ns"] / 1e9, g["last_dropped_ns"] / 1e9) for _lt, g in series.get(T.LOG_GAP, ())]
 
     fig, ax = plt.subplots(5, 1, figsize=(11, 9.5), sharex=True,
                            gridspec_kw={"height_ratios": [3.2, 1.3, 1.8, 1.3, 0.45]})
-    sep_ax, scale_ax, est_ax, age_ax, band_ax = ax
-    import textwrap
     fig.suptitle("\n".join(textwrap.fill(line, TITLE_WIDTH) for line in title.splitlines()), fontsize=10,
                  ha="left", x=0.01)
-
-    tb, d_lo, _d_hi = envelope(mon.t_s, mon.distance_m, lo, hi, bins)
-    _tb, _s_lo, sp_hi = envelope(mon.t_s, mon.protective_m, lo, hi, bins)
-    sep_ax.plot(tb, d_lo, lw=1, color="tab:blue", label="distance the monitor judged (estimate)")
-    if len(td):
-        sep_ax.plot(td_t, td, lw=1, color="k", label="TRUE distance (simulator's hand)")
-    sep_ax.plot(tb, sp_hi, lw=1, color="tab:purple", label="S_p (protective distance required)")
-    top = np.nanmax(np.r_[d_lo, td, 0.5]) * 1.25 if np.isfinite(np.r_[d_lo, td]).any() else 2.0
-    sep_ax.set_ylim(0.0, top)
-    sep_ax.set_ylabel("m")
-    _say_if_empty(sep_ax, d_lo, "no distance: the monitor never had a usable estimate of the hand")
-    sep_ax.legend(loc="upper right", fontsize=8)
-    if np.nanmax(np.r_[sp_hi, 0.0]) > top:
-        sep_ax.text(0.005, 0.97, "S_p above the axis where it leaves it", transform=sep_ax.transAxes, fontsize=7,
-                    va="top", color="tab:purple")
-
-    tb, sc_lo, sc_hi = envelope(mon.t_s, mon.scale, lo, hi, bins)
-    scale_ax.fill_between(tb, sc_lo, sc_hi, color="k", alpha=0.25, lw=0, step="mid")
-    scale_ax.plot(tb, sc_lo, lw=1, color="k", drawstyle="steps-mid", label="lowest scale in a bin")
-    scale_ax.set_ylim(-0.05, 1.05)
-    scale_ax.set_ylabel("speed scale")
-
-    if np.isfinite(est.error_m).any():
-        est_ax.plot(est.t_s, est.error_m, lw=1, color="tab:blue", label="3D error vs truth")
-    est_ax.plot(est.t_s, est.sigma_m, lw=1, color="tab:orange", label="1-sigma, largest axis")
-    est_ax.set_yscale("log")
-    _say_if_empty(est_ax, est.sigma_m, "no estimate (none made, or every one lost)")
-    est_ax.set_ylabel("estimate (m)")
-    est_ax.legend(loc="upper right", fontsize=8)
-
-    tb, _a_lo, age_hi = envelope(mon.t_s, mon.input_age_ms, lo, hi, bins)
-    age_ax.plot(tb, age_hi, lw=1, color="0.3", label="input age (largest in a bin)")
-    if age_budget_ms is not None:
-        age_ax.axhline(age_budget_ms, color="tab:red", lw=0.8, ls="--", label=f"budget {age_budget_ms:g} ms")
-    if np.isfinite(age_hi).any():  # log: a silent port's seconds and the normal tens of ms on one axis
-        from matplotlib.ticker import FormatStrFormatter, NullFormatter
-        age_ax.set_yscale("log")
-        age_ax.set_ylim(1.0, max(np.nanmax(age_hi), age_budget_ms or 0.0) * 2.0)
-        age_ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
-        age_ax.yaxis.set_minor_formatter(NullFormatter())
-    age_ax.set_ylabel("input age (ms)")
-    _say_if_empty(age_ax, age_hi, "no hand input the monitor could judge")
-    age_ax.legend(loc="upper right", fontsize=8)
-
-    for word, colour in STATUS_COLOURS.items():
-        runs = spans(mon.t_s, mon.hand_status == word, period)
-        band_ax.broken_barh([(a, b - a) for a, b in runs], (0, 1), color=colour)
-    band_ax.set_yticks([])
-    band_ax.set_ylabel("hand", rotation=0, ha="right", va="center")
-    band_ax.set_xlabel("loop time (s)")
-    band_ax.set_xlim(lo, hi)
-
-    slowed = spans(mon.t_s, (mon.scale > 0) & (mon.scale < 1), period, join)
-    stopped = spans(mon.t_s, mon.scale <= 0, period, join)
-    for start, end in stopped:
-        if end - start >= LABEL_MIN_FRACTION * (hi - lo) and lo <= (start + end) / 2 <= hi:
-            scale_ax.text((start + end) / 2, 0.5, dominant_reason(mon, start, end), fontsize=7, ha="center",
-                          va="center", color="tab:red")
-    gaps = [(g["first_dropped_ns"] / 1e9, g["last_dropped_ns"] / 1e9) for _lt, g in series.get(T.LOG_GAP, ())]
+    _separation_panel(ax[0], mon, true_t, true_d, span)
+    _scale_panel(ax[1], mon, stopped, span)
+    _estimate_panel(ax[2], estimate_series(series))
+    _age_panel(ax[3], mon, age_budget_ms, span)
+    _status_band(ax[4], mon, period, span)
     for a in ax[:-1]:
         for colour, runs in ((SLOWED_COLOUR, slowed), (STOPPED_COLOUR, stopped), (GAP_COLOUR, gaps)):
             for start, end in runs:
                 a.axvspan(start, end, color=colour, alpha=1.0 if colour == GAP_COLOUR else SHADE_ALPHA, lw=0)
         if mark is not None:
             a.axvline(mark, color="k", lw=0.8, ls=":")
-    key = [Patch(color=SLOWED_COLOUR, alpha=0.5, label="slowed (0 < scale < 1)"),
-           Patch(color=STOPPED_COLOUR, alpha=0.5, label="stopped (scale 0)")]
-    key += [Patch(color=GAP_COLOUR, label="not recorded")] if gaps else []
-    key += [Patch(color=c, label=f"hand {w if w != NO_ESTIMATE else 'no estimate yet'}")
-            for w, c in STATUS_COLOURS.items()]
-    fig.legend(handles=key, loc="lower center", ncol=len(key), fontsize=8, frameon=False)
+    handles = _key(bool(gaps))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.035, 1, 0.97))
     png = Path(png)
     fig.savefig(png, dpi=90)
