@@ -25,9 +25,15 @@ deadline_misses, tick_p99_us, and more. `replay RUN.mcap --check` re-runs the re
 
 
 
+# the scenarios named here are checked against scenarios.list_scenarios() by the tests (importing the
+# simulator to build the help text would cost every command a second or two)
+SCENARIO_HELP = ("task1|task2|task3 (drill tasks), arm1|arm2|arm3 (the tag on the arm), handover|reach-in|lunge|"
+                 "occluded-approach|dropout-near (near field); `hrc-localizer simulate --list` describes them")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--scenario", help="task1|task2|task3 (drill tasks) or arm1|arm2|arm3")
+    what.add_argument("--scenario", help=SCENARIO_HELP)
     what.add_argument("--live", action="store_true",
                       help="the cell's [devices] on their serial ports, in real time (needs --cell)")
     what.add_argument("--log", metavar="LOG.csv",
@@ -77,7 +83,7 @@ def run(args) -> int:
     from hrc_localizer.runtime.params import RuntimeParams
     from hrc_localizer.runtime.session import RunOptions, run as run_session
     from hrc_localizer.runtime.health import health_warnings
-    from hrc_localizer.runtime.verdict import format_summary
+    from hrc_localizer.runtime.verdict import format_summary, verdict
 
     if args.live or args.log:
         which = "--live" if args.live else "--log"
@@ -141,7 +147,7 @@ def run(args) -> int:
     plot = None
     if opts.plot:
         from hrc_localizer.runtime.incident import overview_plot
-        plot = overview_plot(parts[0], Path(parts[0]).with_suffix(".png"))
+        plot = overview_plot(parts[0], Path(parts[0]).with_suffix(".png"), verdict(summary)[1])
     print(format_summary(summary))
     note(f"recording: {', '.join(str(p) for p in parts)}")
     if args.summary:
