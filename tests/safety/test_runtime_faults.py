@@ -16,6 +16,7 @@ import hrc_localizer.runtime.localizer_process as lp
 from hrc_localizer.runtime.replay import replay
 from hrc_localizer.runtime.session import RunOptions, run
 from robot_bridge.monitor import MonitorParams
+from robot_bridge.ssm import SsmParams
 
 STALL_S = 1.0
 PERIOD_MS = 1.0
@@ -55,14 +56,21 @@ def test_a_stalled_localizer_stops_the_arm_within_the_age_budget(monkeypatch, tm
     first, n = starts[k], lengths[k]
     assert n * PERIOD_MS / 1e3 > 0.5 * STALL_S       # the stall is in the trace
     seen_s = tr.est_t_ns[judged[first]] / 1e9        # that estimate's time
-    budget_s = MonitorParams().hand_age_budget_ns / 1e9
+    # the policy (robot_bridge.monitor): past the age budget the scale is capped (stale), past the budget plus
+    # the reaction time S_p assumes the hand is gone and the arm stops; the age is at least the time since
+    # the estimate (+ a tick of rounding)
+    params = MonitorParams()
+    budget_s = params.hand_age_budget_ns / 1e9
+    limit_s = budget_s + SsmParams().t_react_s
     window = np.arange(first, first + n)
-    late = window[t[window] > seen_s + budget_s + 0.002]  # its age past the budget (+ a tick of rounding)
+    stale = window[t[window] > seen_s + budget_s + 0.002]
+    gone = window[t[window] > seen_s + limit_s + 0.002]
     scale = np.asarray(tr.scale)
     print(f"\nlocalizer stalled: {n} monitor ticks on one estimate ({n * PERIOD_MS / 1e3:.2f} s); "
-          f"{len(late)} past the age budget, max scale there {scale[late].max():.3f}, "
-          f"reasons {sorted({tr.reason[i] for i in late})}")
-    assert len(late) > 200 and scale[late].max() == 0.0
+          f"{len(stale)} past the age budget (max scale {scale[stale].max():.3f}), {len(gone)} past the hard limit "
+          f"(max scale {scale[gone].max():.3f}), reasons {sorted({tr.reason[i] for i in gone})}")
+    assert len(gone) > 200 and scale[gone].max() == 0.0
+    assert scale[stale].max() <= params.stale_scale_cap
     assert summary["violations"] == 0
 
 
