@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 import os
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -70,7 +70,6 @@ class PandaModel:
 
     model: object  # pin.Model (7 arm joints, fingers locked, base pose applied)
     capsules: object  # pin.GeometryModel: 13 coal.Capsule objects
-    meshes: object  # pin.GeometryModel: visual meshes (BVH), for comparison/benchmarks only
     capsule_links: tuple[str, ...]  # link (frame) name of each capsule, same order as capsules
     base_position_m: tuple[float, float, float]
     base_rpy_deg: tuple[float, float, float]
@@ -82,10 +81,20 @@ class PandaModel:
     q_ready: np.ndarray
     ee_frame_id: int
     _data: object
+    finger_opening_m: float = 0.04
+    _lazy: dict = field(default_factory=dict, repr=False)  # the visual meshes, once loaded
 
     @property
     def nq(self) -> int:
         return 7
+
+    @property
+    def meshes(self):
+        """pin.GeometryModel of the visual meshes (BVH), for comparison/benchmarks only. Loaded on first use:
+        reading the mesh files takes 0.5-0.9 s, which no run needs (the monitor uses the capsules)."""
+        if "meshes" not in self._lazy:
+            self._lazy["meshes"] = _visual_meshes(self.base_position_m, self.base_rpy_deg, self.finger_opening_m)
+        return self._lazy["meshes"]
 
     def ee_position_m(self, q_rad) -> np.ndarray:
         """World position (3,) in m of the hand TCP frame (``panda_hand_tcp``) at joint angles q (7,) rad."""
@@ -136,22 +145,48 @@ def load_panda(base_position_m=(0.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 0.0),
     return _load(*key)
 
 
-@functools.lru_cache(maxsize=8)
-def _load(base_position_m, base_rpy_deg, finger_opening_m) -> PandaModel:
-    import coal
+def _reduced(geometry_type, finger_opening_m: float):
+    """(the 7-joint model, its geometry of `geometry_type`): the URDF's model with the fingers locked at
+    `finger_opening_m` (m), before the base pose is applied."""
     import pinocchio as pin
 
     urdf = collision_urdf_path()
-    full, col_full, vis_full = pin.buildModelsFromUrdf(urdf, package_dirs=[share_dir()])
+    full = pin.buildModelFromUrdf(urdf)
+    geometry = pin.buildGeomFromUrdf(full, urdf, geometry_type, package_dirs=[share_dir()])
     q_ref = pin.neutral(full)
     lock = []
     for name in FINGER_JOINTS:
         jid = full.getJointId(name)
         q_ref[full.joints[jid].idx_q] = finger_opening_m
         lock.append(jid)
-    model, (col, vis) = pin.buildReducedModel(full, [col_full, vis_full], lock, q_ref)
+    model, (reduced,) = pin.buildReducedModel(full, [geometry], lock, q_ref)
     if model.nq != 7:
         raise RobotBridgeError(f"expected a 7-joint Panda after locking the fingers, got nq={model.nq}")
+    return model, reduced
+
+
+def _place_geometry(g_model, base) -> None:
+    """Everything attached to the universe joint moves with the base (SE3 `base`)."""
+    for g in g_model.geometryObjects:
+        if g.parentJoint == 0:
+            g.placement = base * g.placement
+
+
+@functools.lru_cache(maxsize=8)
+def _visual_meshes(base_position_m, base_rpy_deg, finger_opening_m):
+    import pinocchio as pin
+
+    _model, vis = _reduced(pin.GeometryType.VISUAL, finger_opening_m)
+    _place_geometry(vis, base_placement(base_position_m, base_rpy_deg))
+    return vis
+
+
+@functools.lru_cache(maxsize=8)
+def _load(base_position_m, base_rpy_deg, finger_opening_m) -> PandaModel:
+    import coal
+    import pinocchio as pin
+
+    model, col = _reduced(pin.GeometryType.COLLISION, finger_opening_m)
 
     # Bake the base pose in: everything attached to the universe joint moves with the base.
     base = base_placement(base_position_m, base_rpy_deg)
@@ -161,10 +196,7 @@ def _load(base_position_m, base_rpy_deg, finger_opening_m) -> PandaModel:
     for f in model.frames:
         if f.parentJoint == 0 and f.name != "universe":
             f.placement = base * f.placement
-    for g_model in (col, vis):
-        for g in g_model.geometryObjects:
-            if g.parentJoint == 0:
-                g.placement = base * g.placement
+    _place_geometry(col, base)
 
     capsules = pin.GeometryModel()
     links = []
@@ -177,13 +209,14 @@ def _load(base_position_m, base_rpy_deg, finger_opening_m) -> PandaModel:
         capsules.addGeometryObject(cap)
         links.append(model.frames[g.parentFrame].name)
     if len(links) != 13:
-        raise RobotBridgeError(f"expected 13 collision capsules in {urdf}, found {len(links)}")
+        raise RobotBridgeError(f"expected 13 collision capsules in {collision_urdf_path()}, found {len(links)}")
 
     lo = _ro(model.lowerPositionLimit)
     hi = _ro(model.upperPositionLimit)
     return PandaModel(
-        model=model, capsules=capsules, meshes=vis, capsule_links=tuple(links),
+        model=model, capsules=capsules, capsule_links=tuple(links),
         base_position_m=base_position_m, base_rpy_deg=base_rpy_deg,
         q_min=lo, q_max=hi, v_max=_ro(V_MAX_RADPS), a_max=_ro(A_MAX_RADPS2), j_max=_ro(J_MAX_RADPS3),
         q_ready=_ro(Q_READY_RAD), ee_frame_id=int(model.getFrameId(EE_FRAME)), _data=model.createData(),
+        finger_opening_m=finger_opening_m,
     )

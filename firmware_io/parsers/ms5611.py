@@ -21,6 +21,8 @@ Both are exact functions of (PROM, D1, D2), so replay from raw words reproduces 
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 from firmware_io.errors import ParseError
@@ -134,6 +136,13 @@ def raw_words_for(c: tuple[int, ...] | list[int], pressure_pa: float, temp_c: fl
     Both outputs are monotonic in their word, which makes bisection exact."""
     if len(c) == 8:
         c = c[1:7]
+    return _raw_words(tuple(c), float(pressure_pa), float(temp_c))
+
+
+# simulated barometers report a few dozen distinct (pressure, temperature) pairs per run (whole pascals,
+# hundredths of a degree): each pair's words are found once (26 compensations each)
+@functools.lru_cache(maxsize=4096)
+def _raw_words(c: tuple[int, ...], pressure_pa: float, temp_c: float) -> tuple[int, int]:
     d2 = _bisect(lambda x: compensate(c, 0, x).temp_c, temp_c)
     d1 = _bisect(lambda x: compensate(c, x, d2).pressure_pa, pressure_pa)
     return d1, d2
