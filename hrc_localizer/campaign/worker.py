@@ -13,10 +13,11 @@ RESULT_KEYS = ("violations", "contacts", "min_separation_m", "min_margin_m", "fi
 
 
 def execute(task: RunTask) -> dict:
-    """Simulate the task's world and run it headless; the result row (RESULT_KEYS, the task, wall time)."""
+    """Simulate the task's world and run it headless; the result row (RESULT_KEYS, the task, wall and CPU
+    time: not deterministic, kept for throughput figures)."""
     from hrc_localizer.runtime.headless import run_headless
     from hrc_localizer.runtime.inputs import RunOptions, inputs_for
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     method = None if task.method == "recommended" else task.method
     inputs = inputs_for(RunOptions(scenario=task.scenario, seed=task.run_seed, method=method,
                                    duration_s=task.duration_s, overrides=dict(task.overrides), plot=False))
@@ -25,4 +26,5 @@ def execute(task: RunTask) -> dict:
            "run_seed": task.run_seed, "overrides": task.overrides, "duration_s": inputs.duration_ns / 1e9}
     row.update({k: summary.get(k) for k in RESULT_KEYS})
     row["wall_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - c0
     return row

@@ -24,15 +24,22 @@ Real recordings (every log.csv with a cell file beside it under --datasets):
                    the targets per recording -> DIR/results.json, DIR/table.md (also printed)
   parameter-folds  how the recommended estimator's parameters were chosen: a candidate grid scored on every
                    recording and simulated tuning seeds, leave-one-recording-out (docs/real-data.md)
+
+Runtime speed (docs/benchmark.md, "Runtime speed"):
+  runtime-speed    headless runs of the near-field scenarios (x real time by CPU time, per-tick costs), the
+                   README demo end to end in a subprocess, and campaign throughput on a Dask LocalCluster,
+                   against the speed targets -> DIR/results.json, DIR/table.md (also printed)
 """
 
 REAL_SUITES = ("real-logs", "parameter-folds")
+SPEED_SUITE = "runtime-speed"
 
 
 def add_arguments(p) -> None:
     from hrc_localizer.benchmark import DEFAULT_SEEDS, METHODS, SUITES
     from hrc_localizer.benchmark.real_logs import DEFAULT_DATASETS
-    p.add_argument("--suite", required=True, choices=list(SUITES) + list(REAL_SUITES), help="which suite to run")
+    p.add_argument("--suite", required=True, choices=list(SUITES) + list(REAL_SUITES) + [SPEED_SUITE],
+                   help="which suite to run")
     p.add_argument("--datasets", default=str(DEFAULT_DATASETS),
                    help="real suites: directory searched for log.csv + cell files (default: ../shared/datasets)")
     p.add_argument("--recordings", default="", metavar="A,B",
@@ -48,6 +55,13 @@ def add_arguments(p) -> None:
     p.add_argument("--allow-training-seeds", action="store_true",
                    help="run on seeds a model trained on (warns loudly; numbers are then not held out)")
     p.add_argument("--no-plots", action="store_true", help="skip errors.png and trajectories.png")
+    speed = p.add_argument_group("runtime-speed")
+    speed.add_argument("--runs", type=int, default=10, help="headless runs, spread over the near-field scenarios (default 10)")
+    speed.add_argument("--duration", type=float, default=20.0, help="simulated seconds per headless and campaign run (default 20)")
+    speed.add_argument("--demo-duration", type=float, default=60.0,
+                       help="seconds of the recorded task2 run (default 60, the README demo; 0 skips it)")
+    speed.add_argument("--campaign-runs", type=int, default=40, help="campaign runs on Dask (default 40; 0 skips it)")
+    speed.add_argument("--workers", type=int, default=2, help="Dask workers of the campaign (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -84,9 +98,33 @@ def _run_real(args, command: str) -> int:
     return 0
 
 
+def _run_speed(args, command: str) -> int:
+    from hrc_localizer.benchmark import runtime_speed as rs
+    if args.runs < 0 or args.campaign_runs < 0 or args.demo_duration < 0:
+        raise InputError("--runs, --campaign-runs and --demo-duration must be >= 0")
+    if not args.duration > 0 or args.workers <= 0:
+        raise InputError("--duration must be > 0 s and --workers >= 1")
+    if args.campaign_runs:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise InputError("the campaign part runs on Dask: pip install 'hrc-localizer[campaign]' "
+                             "(or --campaign-runs 0)") from None
+    cfg = rs.SpeedConfig(rs.nearfield_scenarios(), headless_runs=args.runs, duration_s=args.duration,
+                         demo_duration_s=args.demo_duration, campaign_runs=args.campaign_runs, workers=args.workers)
+    res = rs.run_runtime_speed(cfg, args.out, note=(lambda _s: None) if args.quiet else note)
+    paths = rs.write_outputs(args.out, res, command)
+    print("\n".join(rs.table_lines(res)))
+    for path in paths.values():
+        note(f"wrote {path}")
+    return 0
+
+
 def run(args) -> int:
     from hrc_localizer.benchmark import benchmark, parse_seeds
     command = f"hrc-localizer benchmark {' '.join(shlex.quote(a) for a in sys.argv[2:])}"
+    if args.suite == SPEED_SUITE:
+        return _run_speed(args, command)
     if args.suite in REAL_SUITES:
         return _run_real(args, command)
     seeds = parse_seeds(args.seeds)
