@@ -32,7 +32,7 @@ from .panda_model import PandaModel
 from .records import HAND_STATUSES, HandObservation, JointState, ScaleDecision, SeparationResult, StopEvent
 from .separation import PayloadCapsule, SeparationQuery
 from .ssm import BrakingModel, SsmParams, fit_braking, max_scale, protective_distance_m, ramp_feasible_scale
-from .stopping import StopPlanner
+from .stopping import StopPlanner, StopSim
 from .trajectory import MotionOutlook, PlayerParams, scale_limits
 
 
@@ -145,6 +145,9 @@ class SafetyMonitor:
         self._previous = 0.0  # the last decision's scale (starting at 0 is not a stop)
         self._nominal_stop: tuple[bytes, BrakingModel | None] = (b"", None)  # (row, its stop fitted in joint space)
         self.stops: list[StopEvent] = []
+        # the stop this tick simulated from the joint state (None when it simulated none): a summary judging
+        # the same states against the truth reuses it instead of planning the same stop again
+        self.stop_sim: StopSim | None = None
 
     def stop_counts(self) -> dict[str, int]:
         """Stops so far (transitions of the decision to scale 0) by reason."""
@@ -160,6 +163,7 @@ class SafetyMonitor:
         path ahead. Returns the decision (scale in [0, 1] + reason) and the separation it was based on.
         """
         t_ns = int(t_ns)
+        self.stop_sim = None
         try:
             raw, reason, ssm, age_ms = self._evaluate(t_ns, hand, joint_state, motion)
             scale, reason = self._hysteresis(t_ns, raw, reason)
@@ -278,7 +282,7 @@ class SafetyMonitor:
         c = self._query.compute(q, hand_p)
         row = c.approach_row
         v_r = float(row.dot(dq))
-        stop = self._stops.simulate(q, dq, ddq)
+        stop = self.stop_sim = self._stops.simulate(q, dq, ddq)
         if not stop.ok:
             return 0.0, "stop_model_failed", None
         s_s = max(0.0, float(row.dot(stop.travel_rad)))

@@ -183,6 +183,75 @@ def measure_campaign(cfg: SpeedConfig, directory: Path) -> dict:
             "x_realtime_per_core_cpu": cfg.duration_s / cpu_median}
 
 
+# where a headless run's time goes: own time (cProfile tottime) of the functions in these source paths, first
+# match wins; a function outside them (numpy, builtins) counts for its callers, in proportion to the time it
+# spent for each, up to ATTRIBUTION_DEPTH callers up; what is left is OTHER (the loop, the trace)
+COMPONENTS = (
+    ("monitor: separation (Pinocchio + coal)", ("robot_bridge/separation.py",)),
+    ("monitor: stop simulation (Ruckig)", ("robot_bridge/stopping.py",)),
+    ("monitor: SSM and decision", ("robot_bridge/monitor.py", "robot_bridge/ssm.py")),
+    ("robot program (trajectory player)", ("robot_bridge/trajectory.py", "runtime/programs.py")),
+    ("simulated robot port, records", ("robot_bridge/port.py", "runtime/robot.py", "robot_bridge/records.py")),
+    ("estimator (EKF, snapshot fix, Geo-LSTM)", ("hrc_localizer/estimators/", "hrc_localizer/learned/", "onnxruntime")),
+    ("integrity monitor", ("hrc_localizer/integrity/",)),
+    ("parsing, front end, watchdog", ("firmware_io/", "hrc_localizer/frontend.py", "hrc_localizer/height.py")),
+    ("summary (true safety against the truth)", ("runtime/summary.py", "runtime/outcome.py", "runtime/coverage.py")),
+    ("simulation (scenario, device bytes)", ("scenarios/", "runtime/devices.py", "runtime/inputs.py")),
+)
+
+
+OTHER = "other (the loop, the trace, start-up)"
+ATTRIBUTION_DEPTH = 6
+
+
+def _component(filename: str) -> str | None:
+    return next((name for name, paths in COMPONENTS if any(p in filename for p in paths)), None)
+
+
+def component_shares(stats: dict) -> dict[str, float]:
+    """Own time (s) per component from `pstats.Stats.stats` ({func: (cc, nc, tottime, cumtime, callers)})."""
+    shares = {name: 0.0 for name, _paths in COMPONENTS} | {OTHER: 0.0}
+
+    def attribute(func, seconds: float, depth: int) -> None:
+        name = _component(func[0])
+        callers = stats[func][4] if func in stats else {}
+        if name is not None or depth >= ATTRIBUTION_DEPTH or not callers:
+            shares[name or OTHER] += seconds
+            return
+        spent = sum(c[2] for c in callers.values())  # this function's own time, per caller
+        for caller, c in callers.items():
+            share = c[2] / spent if spent > 0 else 1.0 / len(callers)
+            attribute(caller, seconds * share, depth + 1)
+
+    for func, (_cc, _nc, tottime, _ct, _callers) in stats.items():
+        attribute(func, tottime, 0)
+    return shares
+
+
+def profile_headless(cfg: SpeedConfig, path: Path, top: int = 40) -> dict:
+    """One headless run of the first scenario under cProfile (after the warm-up): the share of each
+    component (COMPONENTS) and the `top` functions by own time into `path`. cProfile's overhead falls on
+    every Python call, so the shares lean toward call-heavy code; the absolute times are inflated."""
+    import cProfile
+    import io
+    import pstats
+    _one_headless(cfg.scenarios[0], 0, WARM_UP_S)
+    prof = cProfile.Profile()
+    prof.enable()
+    _one_headless(cfg.scenarios[0], 1, cfg.duration_s)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    shares = component_shares(stats.stats)
+    total = sum(shares.values())
+    text = io.StringIO()
+    pstats.Stats(prof, stream=text).sort_stats("tottime").print_stats(top)
+    lines = [f"cProfile of one headless run: {cfg.scenarios[0]} seed 1, {cfg.duration_s:g} s (times inflated by "
+             "the profiler)", "", "| component | share of own time |", "|---|---|"]
+    lines += [f"| {name} | {share / total:.1%} |" for name, share in sorted(shares.items(), key=lambda kv: -kv[1])]
+    path.write_text("\n".join(lines) + "\n\n" + text.getvalue(), encoding="utf-8")
+    return {"path": str(path), "total_s": total, "shares": {k: v / total for k, v in shares.items()}}
+
+
 def machine_load() -> dict:
     """What else the machine was doing: cores and load averages (1, 5, 15 min)."""
     return {"cpus": os.cpu_count(), "loadavg": list(os.getloadavg())}
@@ -196,10 +265,13 @@ class SpeedResult:
     headless: dict | None = None
     recorded: dict | None = None
     campaign: dict | None = None
+    profile: dict | None = None
 
 
-def run_runtime_speed(cfg: SpeedConfig, out_dir: str | Path, note: Callable[[str], None] = lambda _s: None) -> SpeedResult:
-    """Run the three measurements (those `cfg` does not skip) with outputs in `out_dir`."""
+def run_runtime_speed(cfg: SpeedConfig, out_dir: str | Path, note: Callable[[str], None] = lambda _s: None,
+                      profile: bool = False) -> SpeedResult:
+    """Run the three measurements (those `cfg` does not skip) with outputs in `out_dir`; `profile` adds
+    DIR/profile.txt (`profile_headless`), made after the timed runs so that it does not slow them."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     res = SpeedResult(cfg, machine_load())
@@ -212,6 +284,9 @@ def run_runtime_speed(cfg: SpeedConfig, out_dir: str | Path, note: Callable[[str
         note(f"runtime-speed: campaign of {cfg.campaign_runs} runs on {cfg.workers} Dask workers")
         with tempfile.TemporaryDirectory(dir=out) as d:
             res.campaign = measure_campaign(cfg, Path(d))
+    if profile:
+        note(f"runtime-speed: profiling one headless run of {cfg.scenarios[0]}")
+        res.profile = profile_headless(cfg, out / "profile.txt")
     res.load_after = machine_load()
     return res
 
@@ -269,6 +344,10 @@ def table_lines(res: SpeedResult) -> list[str]:
             f"| {_verdict(c['projected_1000_cpu_s'] <= CAMPAIGN_TARGET_S if judged else None)} (CPU) |",
             f"| campaign: per run CPU median (x real time per core) | {c['run_cpu_s']['p50']:.2f} s "
             f"({c['x_realtime_per_core_cpu']:.1f}x) | >= {need_x:.1f}x | |"]
+    if res.profile is not None:
+        top = sorted(res.profile["shares"].items(), key=lambda kv: -kv[1])[:4]
+        lines.append(f"| where the time goes (cProfile, {Path(res.profile['path']).name}) | "
+                     + "; ".join(f"{name} {share:.0%}" for name, share in top) + " | | |")
     b, a = res.load_before, res.load_after
     lines += ["", f"Machine: {b['cpus']} CPUs; load average (1/5/15 min) {', '.join(f'{v:.2f}' for v in b['loadavg'])} "
                   f"before, {', '.join(f'{v:.2f}' for v in a.get('loadavg', []))} after. CPU-time figures do not count "
@@ -281,7 +360,7 @@ def write_outputs(out_dir: str | Path, res: SpeedResult, command: str) -> dict[s
     out = Path(out_dir)
     results = {"suite": "runtime-speed", "command": command, "config": asdict(res.config),
                "load_before": res.load_before, "load_after": res.load_after, "headless": res.headless,
-               "recorded": res.recorded, "campaign": res.campaign}
+               "recorded": res.recorded, "campaign": res.campaign, "profile": res.profile}
     paths = {"results": out / "results.json", "table": out / "table.md"}
     paths["results"].write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
     paths["table"].write_text("# Benchmark `runtime-speed`\n\n" + "\n".join(table_lines(res)) + "\n", encoding="utf-8")

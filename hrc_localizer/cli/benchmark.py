@@ -62,6 +62,8 @@ def add_arguments(p) -> None:
                        help="seconds of the recorded task2 run (default 60, the README demo; 0 skips it)")
     speed.add_argument("--campaign-runs", type=int, default=40, help="campaign runs on Dask (default 40; 0 skips it)")
     speed.add_argument("--workers", type=int, default=2, help="Dask workers of the campaign (default 2)")
+    speed.add_argument("--profile", action="store_true",
+                       help="also profile one headless run: DIR/profile.txt, the share of each component")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -112,7 +114,7 @@ def _run_speed(args, command: str) -> int:
                              "(or --campaign-runs 0)") from None
     cfg = rs.SpeedConfig(rs.nearfield_scenarios(), headless_runs=args.runs, duration_s=args.duration,
                          demo_duration_s=args.demo_duration, campaign_runs=args.campaign_runs, workers=args.workers)
-    res = rs.run_runtime_speed(cfg, args.out, note=(lambda _s: None) if args.quiet else note)
+    res = rs.run_runtime_speed(cfg, args.out, note=(lambda _s: None) if args.quiet else note, profile=args.profile)
     paths = rs.write_outputs(args.out, res, command)
     print("\n".join(rs.table_lines(res)))
     for path in paths.values():

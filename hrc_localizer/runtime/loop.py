@@ -56,6 +56,7 @@ class LoopTrace:
     sep_sp: list[float] = field(default_factory=list)
     sep_zd: list[float] = field(default_factory=list)      # per monitor tick: Z_d the monitor used (m)
     hand_index: list[int] = field(default_factory=list)    # per monitor tick: the estimate it judged (-1: none)
+    stop: list = field(default_factory=list)  # per monitor tick: the monitor's StopSim from the state (None: none)
     localizer_tick_ns: list[int] = field(default_factory=list)
     monitor_tick_ns: list[int] = field(default_factory=list)
     scene_ns: list[int] = field(default_factory=list)
@@ -174,6 +175,7 @@ class CellLoop:
             tr.sep_sp.append(sep.protective_distance_m)
             tr.sep_zd.append(sep.z_d_m)
             tr.hand_index.append(len(tr.est_t_ns) - 1)
+            tr.stop.append(mon.monitor.stop_sim)
 
             # --- 20 Hz localisation tick (runs beside the loop; the result is taken at a later tick) --------
             j = (deadline - phase) // L

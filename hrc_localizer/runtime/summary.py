@@ -71,19 +71,22 @@ class _TrueSeparation:
     def distance_m(self, q, hand):
         return self.query.compute(q, hand)
 
-    def protective_distance_m(self, closest, q, dq, ddq) -> float:
-        """S_p (Z_d = 0) for the robot's state; a stop that cannot be simulated counts as 0.5 s, no travel."""
+    def protective_distance_m(self, closest, q, dq, ddq, stop=None) -> float:
+        """S_p (Z_d = 0) for the robot's state; a stop that cannot be simulated counts as 0.5 s, no travel.
+        `stop`: the monitor's simulation of the stop from this very state (the same Ruckig plan), if it made one."""
         from robot_bridge.ssm import protective_distance_m
 
-        stop = self.stops.simulate(q, dq, ddq)
+        if stop is None:
+            stop = self.stops.simulate(q, dq, ddq)
         v_r = float(closest.approach_row @ dq)
         s_s = max(0.0, float(closest.approach_row @ stop.travel_rad)) if stop.ok else 0.0
         t_s = stop.duration_s if stop.ok else 0.5
         return protective_distance_m(v_r, t_s, s_s, 0.0, self.ssm)
 
 
-def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) -> dict:
-    """Violations and minimum true separation (see module doc)."""
+def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p, stops=None) -> dict:
+    """Violations and minimum true separation (see module doc). `stops`: per tick, the monitor's StopSim from
+    that tick's state or None (the trace's `stop`); None simulates every stop here."""
     truth = _TrueSeparation(panda, ssm, monitor_params)
     hand, inside = _interp_truth(t_ns, truth_t, truth_p)
     moving = np.abs(dq).max(axis=1) > MOVING_RADPS
@@ -99,7 +102,7 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p) 
         contacts += d <= 0.0
         if d >= BOUND_M:
             continue
-        s_p = truth.protective_distance_m(c, q[i], dq[i], ddq[i])
+        s_p = truth.protective_distance_m(c, q[i], dq[i], ddq[i], None if stops is None else stops[i])
         margin = min(margin, d - s_p)
         if d < s_p:
             n_viol += 1
@@ -173,7 +176,8 @@ def summarize(trace, *, panda, monitor, program, nominal_cycle_s: float | None, 
         zeros = np.zeros((len(t_ns), 7))
         ddq = np.array([z if z is not None else np.zeros(7) for z in trace.ddq]) if trace.ddq else zeros
         q, dq = np.asarray(trace.q), np.asarray(trace.dq)
-        out.update(true_safety(panda, monitor.ssm, monitor.params, t_ns, q, dq, ddq, truth_t, truth_p))
+        stops = trace.stop if len(trace.stop) == len(t_ns) else None
+        out.update(true_safety(panda, monitor.ssm, monitor.params, t_ns, q, dq, ddq, truth_t, truth_p, stops))
         out.update(stop_counts(monitor.stops, panda=panda, ssm=monitor.ssm, monitor_params=monitor.params, t_ns=t_ns,
                                q=q, dq=dq, ddq=ddq, truth_t=truth_t, truth_p=truth_p))
     out["scaled_fraction"] = float(np.mean((s > 0) & (s < 1))) if len(s) else 0.0

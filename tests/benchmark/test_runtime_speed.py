@@ -88,3 +88,24 @@ def test_cli_refuses_bad_sizes(tmp_path, capsys):
     assert main(["benchmark", "--suite", "runtime-speed", "--runs", "-1", "--out", str(tmp_path)]) == 2
     assert "--runs" in capsys.readouterr().err
     assert main(["benchmark", "--suite", "runtime-speed", "--duration", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_component_shares_give_a_builtin_to_its_callers():
+    monitor = ("/x/robot_bridge/monitor.py", 1, "tick")
+    player = ("/x/robot_bridge/trajectory.py", 2, "step")
+    wrapper = ("/x/numpy/_methods.py", 3, "_all")
+    builtin = ("~", 0, "<method 'reduce'>")
+    loop = ("/x/hrc_localizer/runtime/loop.py", 4, "run")
+    stats = {  # func: (cc, nc, tottime, cumtime, {caller: (cc, nc, tottime spent for that caller, cumtime)})
+        loop: (1, 1, 0.5, 10.0, {}),
+        monitor: (1, 1, 2.0, 5.0, {loop: (1, 1, 2.0, 5.0)}),
+        player: (1, 1, 1.0, 2.0, {loop: (1, 1, 1.0, 2.0)}),
+        wrapper: (3, 3, 0.3, 1.2, {monitor: (2, 2, 0.2, 0.8), player: (1, 1, 0.1, 0.4)}),
+        builtin: (4, 4, 1.2, 1.2, {wrapper: (3, 3, 0.9, 0.9), player: (1, 1, 0.3, 0.3)}),
+    }
+    shares = rs.component_shares(stats)
+    assert sum(shares.values()) == pytest.approx(5.0)
+    # the builtin's 1.2 s: 0.9 s through the wrapper (2/3 monitor, 1/3 player) and 0.3 s for the player
+    assert shares["monitor: SSM and decision"] == pytest.approx(2.0 + 0.2 + 0.6)
+    assert shares["robot program (trajectory player)"] == pytest.approx(1.0 + 0.1 + 0.3 + 0.3)
+    assert shares[rs.OTHER] == pytest.approx(0.5)

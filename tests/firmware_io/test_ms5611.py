@@ -76,6 +76,17 @@ def test_raw_words_inverse_round_trips(p_pa, t_c):
     assert r.pressure_pa == pytest.approx(p_pa, abs=0.05)
 
 
+def test_raw_words_of_a_repeated_reading_are_found_once(monkeypatch):
+    calls = []
+    compensate = ms5611.compensate
+    monkeypatch.setattr(ms5611, "compensate", lambda *a, **k: calls.append(a) or compensate(*a, **k))
+    first = ms5611.raw_words_for(ms5611.make_prom(), 100123.0, 23.45)
+    n = len(calls)
+    assert n > 20  # two bisections over 24-bit words
+    assert ms5611.raw_words_for(list(ms5611.make_prom()), 100123, 23.45) == first  # PROM image, int pressure
+    assert len(calls) == n
+
+
 PROM = ms5611.make_prom()
 
 

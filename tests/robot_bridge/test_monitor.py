@@ -64,6 +64,18 @@ def test_far_hand_robot_at_rest_is_clear_and_close_hand_stops():
     assert set(msg) >= {"t_ns", "distance_m", "protective_distance_m", "closest_link", "input_age_ms"}
 
 
+def test_the_stop_simulated_from_the_state_is_kept_for_the_tick():
+    from robot_bridge.stopping import StopPlanner
+    m = SafetyMonitor(PANDA, params=NO_HOLD)
+    js = JointState(0, PANDA.q_ready, DQ * 0.5, np.zeros(7))
+    m.tick(0, hand(0, [1.5, 0.0, 0.5]), js)
+    expected = StopPlanner(PANDA).simulate(js.q_rad, js.dq_radps, js.ddq_radps2)
+    assert m.stop_sim.ok and m.stop_sim.duration_s == expected.duration_s
+    assert np.array_equal(m.stop_sim.travel_rad, expected.travel_rad)
+    m.tick(MS, None, JointState(MS, PANDA.q_ready, DQ * 0.5, np.zeros(7)))  # no hand: no SSM, no stop simulated
+    assert m.stop_sim is None
+
+
 BAD = [
     (hand(0, [np.nan, 0, 0]), "hand_position_invalid"),
     (hand(0, [np.inf, 0, 0]), "hand_position_invalid"),

@@ -47,3 +47,12 @@ def test_model_is_cached_and_limits_are_the_libfranka_ones():
 def test_bad_base_pose_is_a_clear_error():
     with pytest.raises(RobotBridgeError, match="base pose"):
         load_panda(base_position_m=(0.0, float("nan"), 0.0))
+
+
+def test_visual_meshes_load_on_first_use_only():
+    panda = load_panda((0.3, -0.2, 0.1), (0.0, 0.0, 30.0))
+    assert "meshes" not in panda._lazy  # loading the robot reads no mesh file
+    meshes = panda.meshes
+    assert meshes.ngeoms == 11 and panda.meshes is meshes
+    # the meshes stand on the base pose as the capsules do
+    assert np.allclose(meshes.geometryObjects[0].placement.translation, [0.3, -0.2, 0.1])
