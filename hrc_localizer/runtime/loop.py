@@ -175,7 +175,7 @@ class CellLoop:
             tr.sep_sp.append(sep.protective_distance_m)
             tr.sep_zd.append(sep.z_d_m)
             tr.hand_index.append(len(tr.est_t_ns) - 1)
-            tr.stop.append(mon.monitor.stop_sim)
+            tr.stop.append(mon.stop_sim)
 
             # --- 20 Hz localisation tick (runs beside the loop; the result is taken at a later tick) --------
             j = (deadline - phase) // L

@@ -145,13 +145,14 @@ class MonitorStage:
         self.emit = emit
         self.decision = None
         self.separation = None
+        self.stop_sim = None  # the monitor's stop simulated from this tick's state (for the summary), or None
 
     def tick(self, t_ns: int, js, hand):
         """Returns the joint command for the robot (None in scripted mode)."""
         self.emit(T.JOINT_STATE, t_ns, js.t_ns, js)
         nominal = self.program.nominal_velocity_radps() if self.program is not None else None
         dec, sep = self.monitor.tick(t_ns, hand, js, nominal)
-        self.decision, self.separation = dec, sep
+        self.decision, self.separation, self.stop_sim = dec, sep, self.monitor.stop_sim
         self.emit(T.SEPARATION, t_ns, t_ns, sep)
         self.emit(T.SCALE, t_ns, t_ns, dec)
         if self.program is None:

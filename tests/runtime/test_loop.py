@@ -37,6 +37,7 @@ class Stubs:
         class Mon:
             decision = SimpleNamespace(scale=1.0, reason="clear")
             separation = SimpleNamespace(distance_m=1.0, protective_distance_m=0.5, z_d_m=0.1)
+            stop_sim = None
 
             def tick(self, t, js, hand):
                 stub.monitor_t.append(t)
