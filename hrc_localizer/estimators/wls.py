@@ -24,15 +24,18 @@ from hrc_localizer.frontend import TickInputs
 @dataclass(frozen=True)
 class GaussNewtonResult:
     p_m: np.ndarray          # (3,)
-    cov_m2: np.ndarray       # (3, 3)
+    cov_m2: np.ndarray | None  # (3, 3); None when not asked for
     residuals_m: np.ndarray  # measured - predicted range per anchor used
     converged: bool
-    condition: float         # ratio of largest to smallest eigenvalue of the information matrix
+    condition: float         # ratio of largest to smallest eigenvalue of the information matrix (nan: not asked)
 
 
 def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
-                 z_fixed_m: float | None = None, iterations: int = 10, tol_m: float = 1e-4) -> GaussNewtonResult:
-    """Minimise sum(((|p - a_i| - r_i) / sd_i)^2). With `z_fixed_m` only x, y are free."""
+                 z_fixed_m: float | None = None, iterations: int = 10, tol_m: float = 1e-4,
+                 covariance: bool = True) -> GaussNewtonResult:
+    """Minimise sum(((|p - a_i| - r_i) / sd_i)^2). With `z_fixed_m` only x, y are free. `covariance` False
+    leaves out the covariance and condition (an eigen-decomposition and a pseudo-inverse) of a fit whose
+    position and residuals are all that is needed."""
     p = np.array(p0_m, dtype=float)
     if z_fixed_m is not None:
         p[2] = z_fixed_m
@@ -40,6 +43,7 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
     w = 1.0 / np.square(sd_m)
     converged = False
     info = np.eye(3)
+    ridge = 1e-9 * np.eye(2 if z_fixed_m is not None else 3)  # keeps the solve defined at a singular point
     for _ in range(iterations):
         diff = p - anchors_m
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
@@ -49,7 +53,7 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
         info = jac.T @ (jac * w[:, None])
         grad = jac.T @ (w * res)
         try:
-            step = np.linalg.solve(info + 1e-9 * np.eye(info.shape[0]), grad)
+            step = np.linalg.solve(info + ridge, grad)
         except np.linalg.LinAlgError:
             break
         p[free] += step
@@ -58,6 +62,8 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
             break
     diff = p - anchors_m
     dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", diff, diff)), 1e-6)
+    if not covariance:
+        return GaussNewtonResult(p, None, ranges_m - dist, converged, float("nan"))
     jac = (diff / dist[:, None])[:, free]
     info = jac.T @ (jac * w[:, None])
     eig = np.linalg.eigvalsh(info)
@@ -75,14 +81,15 @@ IRLS_ROUNDS = 3         # reweighting rounds of the robust fix
 def robust_gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
                         z_fixed_m: float | None = None) -> GaussNewtonResult:
     """`gauss_newton` with asymmetric Huber reweighting (IRLS): each round inflates the sd of a range
-    whose normalised residual exceeds the Huber threshold by |e| / k, then refits from the last fit."""
+    whose normalised residual exceeds the Huber threshold by |e| / k, then refits from the last fit (only
+    the last fit's covariance is computed)."""
     sd = np.asarray(sd_m, float)
-    fit = gauss_newton(anchors_m, ranges_m, sd, p0_m, z_fixed_m)
-    for _ in range(IRLS_ROUNDS):
+    fit = gauss_newton(anchors_m, ranges_m, sd, p0_m, z_fixed_m, covariance=IRLS_ROUNDS == 0)
+    for i in range(IRLS_ROUNDS):
         e = fit.residuals_m / sd_m
         k = np.where(e > 0, HUBER_K_LONG, HUBER_K_SHORT)
         sd = np.asarray(sd_m, float) * np.sqrt(np.maximum(np.abs(e) / k, 1.0))
-        fit = gauss_newton(anchors_m, ranges_m, sd, fit.p_m, z_fixed_m)
+        fit = gauss_newton(anchors_m, ranges_m, sd, fit.p_m, z_fixed_m, covariance=i == IRLS_ROUNDS - 1)
     return fit
 
 

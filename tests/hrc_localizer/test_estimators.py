@@ -451,3 +451,17 @@ def test_robust_ekf_health_reports_an_anchor_behind_an_obstacle():
     h = np.array([health[k] for k in sorted(health)])
     assert h[(t > 4.0) & (t < 10.0)].mean() > 0.9
     assert h[(t > 12.0) & (t < 15.0)].mean() < 0.2
+
+
+def test_gauss_newton_without_covariance_finds_the_same_fix():
+    from hrc_localizer.estimators.wls import gauss_newton
+    anchors = np.array([[-2.5, -2.5, 1.9], [2.5, -2.5, 1.9], [2.5, 2.5, 1.9], [-2.5, 2.5, 1.9]])
+    truth = np.array([0.4, -0.3, 1.2])
+    ranges = np.linalg.norm(anchors - truth, axis=1) + np.array([0.03, -0.02, 0.25, 0.01])
+    sd = np.full(4, 0.05)
+    full = gauss_newton(anchors, ranges, sd, truth + 0.2, 1.2)
+    bare = gauss_newton(anchors, ranges, sd, truth + 0.2, 1.2, covariance=False)
+    assert np.array_equal(bare.p_m, full.p_m) and np.array_equal(bare.residuals_m, full.residuals_m)
+    assert bare.converged == full.converged
+    assert bare.cov_m2 is None and np.isnan(bare.condition)
+    assert full.cov_m2.shape == (3, 3) and full.condition >= 1.0
