@@ -10,6 +10,8 @@ RESULT_KEYS = ("violations", "contacts", "min_separation_m", "min_margin_m", "fi
                "scaled_fraction", "stopped_fraction", "clear_fraction", "mean_scale", "task_time_ratio",
                "cycles_completed", "estimate_rmse_m", "estimate_p95_m", "zd_ticks", "zd_outside_fraction",
                "robot_faults", "stops", "nuisance_stops", "moving_fraction", "method")
+# the row's keys that measure the worker rather than the run (they differ from run to run of the same task)
+TIMING_KEYS = ("wall_s", "cpu_s")
 
 
 def execute(task: RunTask) -> dict:

@@ -9,13 +9,13 @@ import pytest
 from hrc_localizer.campaign.plan import plan, run_seed
 from hrc_localizer.campaign.results import ResultStore
 from hrc_localizer.campaign.stats import clopper_pearson_upper
+from hrc_localizer.campaign.worker import TIMING_KEYS
 
 pytest.importorskip("distributed")
-TIMING = ("wall_s",)
 
 
 def _deterministic(row: dict) -> dict:
-    return {k: v for k, v in row.items() if k not in TIMING}
+    return {k: v for k, v in row.items() if k not in TIMING_KEYS}
 
 
 @pytest.fixture(scope="module")
