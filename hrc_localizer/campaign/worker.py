@@ -10,13 +10,16 @@ RESULT_KEYS = ("violations", "contacts", "min_separation_m", "min_margin_m", "fi
                "scaled_fraction", "stopped_fraction", "clear_fraction", "mean_scale", "task_time_ratio",
                "cycles_completed", "estimate_rmse_m", "estimate_p95_m", "zd_ticks", "zd_outside_fraction",
                "robot_faults", "stops", "nuisance_stops", "moving_fraction", "method")
+# the row's keys that measure the worker rather than the run (they differ from run to run of the same task)
+TIMING_KEYS = ("wall_s", "cpu_s")
 
 
 def execute(task: RunTask) -> dict:
-    """Simulate the task's world and run it headless; the result row (RESULT_KEYS, the task, wall time)."""
+    """Simulate the task's world and run it headless; the result row (RESULT_KEYS, the task, wall and CPU
+    time: not deterministic, kept for throughput figures)."""
     from hrc_localizer.runtime.headless import run_headless
     from hrc_localizer.runtime.inputs import RunOptions, inputs_for
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     method = None if task.method == "recommended" else task.method
     inputs = inputs_for(RunOptions(scenario=task.scenario, seed=task.run_seed, method=method,
                                    duration_s=task.duration_s, overrides=dict(task.overrides), plot=False))
@@ -25,4 +28,5 @@ def execute(task: RunTask) -> dict:
            "run_seed": task.run_seed, "overrides": task.overrides, "duration_s": inputs.duration_ns / 1e9}
     row.update({k: summary.get(k) for k in RESULT_KEYS})
     row["wall_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - c0
     return row
