@@ -10,6 +10,10 @@ replay rebuilds the same estimator from it.
 `recommended` is the robust EKF supervised by the robust snapshot fix, and, when a Geo-LSTM trained for this
 cell is available (shipped in hrc_localizer/models/ or given with --model), that network fused under its
 guard (`estimators.fused`, which also says which model was picked and why).
+
+Every estimator's covariance is calibrated before the safety monitor sizes Z_d from it: `uncertainty(spec)`
+is the estimator's `UncertaintyCalibration` from the shipped calibration file (`hrc_localizer/uncertainty`),
+another file, or none (`UNCALIBRATED_CHOICE`: the estimator's own covariance, for fitting a calibration).
 """
 from __future__ import annotations
 
@@ -177,6 +181,20 @@ def build(spec: EstimatorSpec, cell: Cell) -> Estimator:
         raise InputError(f"the estimator built ({est.method}, model sha256 {sha}) is not the one recorded "
                          f"({spec.method}, model sha256 {spec.model_sha256})")
     return est
+
+
+UNCALIBRATED_CHOICE = "none"  # `uncertainty(spec, "none")`: the estimator's covariance as it is
+
+
+def uncertainty(spec: EstimatorSpec, calibration: str | Path | None = None):
+    """The `UncertaintyCalibration` of the estimator `spec` names: from the shipped calibration file
+    (`calibration` None), the file `calibration`, or the identity model (`UNCALIBRATED_CHOICE`). A method
+    the file does not calibrate gets the identity model, recorded as uncalibrated (say so in its
+    description: its Z_d rests on its own covariance). `InputError` for a malformed file."""
+    from hrc_localizer.uncertainty import UncertaintyCalibration, load_calibration
+    if calibration == UNCALIBRATED_CHOICE:
+        return UncertaintyCalibration(spec.method)
+    return (load_calibration() if calibration is None else load_calibration(calibration)).for_method(spec.method)
 
 
 def make_estimator(method: str | None, cell: Cell, model: str | Path | None = None) -> Estimator:

@@ -24,15 +24,22 @@ Real recordings (every log.csv with a cell file beside it under --datasets):
                    the targets per recording -> DIR/results.json, DIR/table.md (also printed)
   parameter-folds  how the recommended estimator's parameters were chosen: a candidate grid scored on every
                    recording and simulated tuning seeds, leave-one-recording-out (docs/real-data.md)
+
+Closed loop (the headless runtime: localizer, monitor, simulated Panda):
+  near-field       task1-3 and the near-field scenarios, plain and with the campaign's faults, 20 s runs:
+                   Z_d coverage, stops, nuisance stops, violations, scaled/stopped fractions, task_time_ratio
+                   per scenario class and method (default recommended,wls) -> DIR/results.json, DIR/table.md
 """
 
 REAL_SUITES = ("real-logs", "parameter-folds")
+SAFETY_SUITE = "near-field"
 
 
 def add_arguments(p) -> None:
     from hrc_localizer.benchmark import DEFAULT_SEEDS, METHODS, SUITES
     from hrc_localizer.benchmark.real_logs import DEFAULT_DATASETS
-    p.add_argument("--suite", required=True, choices=list(SUITES) + list(REAL_SUITES), help="which suite to run")
+    p.add_argument("--suite", required=True, choices=list(SUITES) + list(REAL_SUITES) + [SAFETY_SUITE],
+                   help="which suite to run")
     p.add_argument("--datasets", default=str(DEFAULT_DATASETS),
                    help="real suites: directory searched for log.csv + cell files (default: ../shared/datasets)")
     p.add_argument("--recordings", default="", metavar="A,B",
@@ -42,8 +49,10 @@ def add_arguments(p) -> None:
                         "epochs) and run the recommended estimator with it (needs the training extra)")
     p.add_argument("--seeds", default=f"{DEFAULT_SEEDS[0]}..{DEFAULT_SEEDS[-1]}",
                    help=f"N..M (inclusive) or N,M,K (default {DEFAULT_SEEDS[0]}..{DEFAULT_SEEDS[-1]}: held out)")
-    p.add_argument("--methods", default=",".join(METHODS),
-                   help=f"comma list, subset of {','.join(METHODS)} (default: all)")
+    p.add_argument("--methods", default=None,
+                   help=f"comma list, subset of {','.join(METHODS)} (default: all; near-field: recommended,wls)")
+    p.add_argument("--uncertainty", default=None, metavar="FILE|none",
+                   help="near-field: the uncertainty calibration file (default: the shipped one; none: uncalibrated)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--allow-training-seeds", action="store_true",
                    help="run on seeds a model trained on (warns loudly; numbers are then not held out)")
@@ -84,13 +93,33 @@ def _run_real(args, command: str) -> int:
     return 0
 
 
+def _run_safety(args, command: str) -> int:
+    from hrc_localizer.benchmark import check_seeds, parse_seeds
+    from hrc_localizer.benchmark.safety import METHODS, run_safety
+    seeds = parse_seeds(args.seeds)
+    check_seeds(seeds, args.allow_training_seeds, warn=note)
+    methods = _methods(args.methods) if args.methods else list(METHODS)
+    res = run_safety(seeds, args.out, methods, uncertainty=args.uncertainty, progress=not args.quiet, command=command)
+    failed = [t for t in res["targets"] if t["pass"] is False]
+    for t in failed:
+        note(f"FAIL {t['target']}: {t['value']}")
+    note(f"{len(res['targets']) - len(failed)} of {len(res['targets'])} targets met")
+    for path in res["paths"].values():
+        print(path)
+    return 0
+
+
 def run(args) -> int:
-    from hrc_localizer.benchmark import benchmark, parse_seeds
+    from hrc_localizer.benchmark import METHODS, benchmark, parse_seeds
     command = f"hrc-localizer benchmark {' '.join(shlex.quote(a) for a in sys.argv[2:])}"
     if args.suite in REAL_SUITES:
         return _run_real(args, command)
+    if args.suite == SAFETY_SUITE:
+        return _run_safety(args, command)
+    if args.uncertainty is not None:
+        raise InputError(f"--uncertainty is for the {SAFETY_SUITE} suite")
     seeds = parse_seeds(args.seeds)
-    methods = _methods(args.methods)
+    methods = _methods(args.methods or ",".join(METHODS))
     res = benchmark(args.suite, seeds, args.out, methods, allow_training_seeds=args.allow_training_seeds,
                     plots=not args.no_plots, progress=not args.quiet, command=command, note=note)
     for t in res["targets"]:

@@ -13,11 +13,16 @@ the averaged disagreement of a healthy filter stays below 0.05-0.13 m (99th perc
 is an insurance that costs nothing where the filter is right.
 
 **A learned model that knows when it does not know** (`LearnedGuard`, `EkfWithLearned`). The network's
-output is fused with the supervised filter by covariance intersection (consistent for any correlation:
-the two see the same ranges)
+output is fused with the supervised filter's position by covariance intersection (consistent for any
+correlation: the two see the same ranges)
 
     P^-1 = w P_f^-1 + (1 - w) P_n^-1,   p = P (w P_f^-1 p_f + (1 - w) P_n^-1 p_n),
     w = tr(P_n) / (tr(P_f) + tr(P_n))  (Niehsen 2002)
+
+and the covariance reported admits the shift the network caused: P + d d^T (d = p - p_f). The
+intersection is consistent only while the network's covariance is; out of its training without the guard
+noticing (the near-field scenarios) it was not, and what then moves the estimate off the filter is the
+network's error (`admitting_shift`)
 
 only while the guard says the network is in its element:
 - *inputs like its training*: the tag is in a part of the room the training windows covered (the
@@ -277,7 +282,20 @@ class EkfWithLearned:
             note = f"{self.learned.method} not used: {why}"
             return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, _join(e.reason, note))
         p, cov = covariance_intersection(e.p_m, e.cov_m2, g.p_m, g.cov_m2)
-        return Estimate(e.t_ns, p, cov, e.status, self.method, e.reason)
+        return Estimate(e.t_ns, p, admitting_shift(cov, p, e.p_m), e.status, self.method, e.reason)
+
+
+def admitting_shift(cov_m2: np.ndarray, p_m: np.ndarray, filter_p_m: np.ndarray) -> np.ndarray:
+    """The fused covariance (m^2) widened along the shift d = p - p_f the network caused: cov + d d^T.
+
+    Covariance intersection alone held the near-field scenarios, which the network never saw and its guard
+    did not recognise, at a sigma of 46 mm while the network pulled the estimate off a filter that was right
+    (RMSE 0.105-0.148 m fused against 0.095-0.120 m alone): 2-10 % of monitor ticks had the true hand
+    outside Z_d (seeds 1001-1004; with this, 0-0.5 %). The filter's own covariance about the fused point
+    (P_f + d d^T) covered them too but over-covered the drill tasks, where the network is right (95 %
+    ellipse coverage 0.991; with this 0.953, docs/localizer.md)."""
+    d = np.asarray(p_m, dtype=float) - np.asarray(filter_p_m, dtype=float)
+    return np.asarray(cov_m2, dtype=float) + np.outer(d, d)
 
 
 def guard_for(learned, params: GuardParams = GuardParams()) -> LearnedGuard:

@@ -19,11 +19,12 @@ def build_estimator(spec: RunSpec, cell=None):
 
 
 def build_localizer(spec: RunSpec, emit: Emit) -> LocalizerStage:
-    """Parsers, watchdog, front end, estimator and integrity monitor of the spec's cell and devices."""
+    """Parsers, watchdog, front end, estimator, integrity monitor and uncertainty calibration of the spec's
+    cell and devices."""
     from hrc_localizer.integrity import IntegrityMonitor
     cell = spec.cell()
     return LocalizerStage(cell, build_estimator(spec, cell), spec.devices, spec.runtime, emit, spec.record_streams,
-                          IntegrityMonitor(cell, spec.integrity))
+                          IntegrityMonitor(cell, spec.integrity), spec.uncertainty)
 
 
 def build_panda(spec: RunSpec):

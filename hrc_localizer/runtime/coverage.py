@@ -6,29 +6,56 @@ Counted over monitor ticks with a finite Z_d and truth (a stopped or lost hand h
 holds the robot at 0 regardless of Z_d)."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 
-def zd_coverage(trace) -> dict:
-    """{"zd_ticks": n, "zd_outside_fraction": f, "zd_worst": {"t_s", "error_m", "z_d_m"}} of a `LoopTrace`
-    with truth; {} without truth or estimates."""
+class ZdTicks(NamedTuple):
+    """The monitor ticks coverage counts: time (ns), true error of the judged position (m), the Z_d the
+    monitor used (m), sqrt of the largest eigenvalue of the judged estimate's covariance (m) and the hand
+    status it carried."""
+
+    t_ns: np.ndarray
+    err_m: np.ndarray
+    z_d_m: np.ndarray
+    sigma_m: np.ndarray
+    status: np.ndarray
+
+
+def zd_ticks(trace) -> ZdTicks | None:
+    """The counted ticks of a `LoopTrace` with truth (see module doc); None without truth or estimates."""
     zd = np.asarray(trace.sep_zd, dtype=float)
     idx = np.asarray(trace.hand_index, dtype=np.int64)
     if not len(trace.truth_t_ns) or not len(trace.est_t_ns) or not len(zd):
-        return {}
+        return None
     t = np.asarray(trace.t_ns, dtype=np.int64)
     truth_t = np.asarray(trace.truth_t_ns, dtype=np.int64)
     truth_p = np.asarray(trace.truth_p, dtype=float).reshape(-1, 3)
     inside = (t >= truth_t[0]) & (t <= truth_t[-1]) & (idx >= 0) & np.isfinite(zd)
     if not inside.any():
-        return {}
-    true_p = np.stack([np.interp(t[inside], truth_t, truth_p[:, i]) for i in range(3)], axis=1)
-    judged = np.asarray(trace.est_p, dtype=float).reshape(-1, 3)[idx[inside]]
-    err = np.linalg.norm(true_p - judged, axis=1)
+        return None
+    t, idx = t[inside], idx[inside]
+    true_p = np.stack([np.interp(t, truth_t, truth_p[:, i]) for i in range(3)], axis=1)
+    err = np.linalg.norm(true_p - np.asarray(trace.est_p, dtype=float).reshape(-1, 3)[idx], axis=1)
+    cov = np.asarray(trace.est_cov, dtype=float).reshape(-1, 3, 3)
+    sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, -1], 0.0))[idx]
+    status = np.asarray(trace.est_status)[idx]
     finite = np.isfinite(err)
-    err, z = err[finite], zd[inside][finite]
-    excess = err - z
-    k = int(np.argmax(excess)) if len(excess) else 0
-    return {"zd_ticks": int(len(err)), "zd_outside_fraction": float(np.mean(excess > 0)) if len(err) else 0.0,
-            "zd_worst": None if not len(err) else {"t_s": float(t[inside][finite][k] / 1e9),
-                                                   "error_m": float(err[k]), "z_d_m": float(z[k])}}
+    return ZdTicks(t[finite], err[finite], zd[inside][finite], sigma[finite], status[finite])
+
+
+def zd_coverage(trace) -> dict:
+    """{"zd_ticks": n, "zd_outside_fraction": f, "zd_worst": {"t_s", "error_m", "z_d_m"}} of a `LoopTrace`
+    with truth; {} without truth or estimates."""
+    ticks = zd_ticks(trace)
+    if ticks is None:
+        return {}
+    n = len(ticks.err_m)
+    if not n:
+        return {"zd_ticks": 0, "zd_outside_fraction": 0.0, "zd_worst": None}
+    excess = ticks.err_m - ticks.z_d_m
+    k = int(np.argmax(excess))
+    return {"zd_ticks": n, "zd_outside_fraction": float(np.mean(excess > 0)),
+            "zd_worst": {"t_s": float(ticks.t_ns[k] / 1e9), "error_m": float(ticks.err_m[k]),
+                         "z_d_m": float(ticks.z_d_m[k])}}

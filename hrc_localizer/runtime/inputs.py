@@ -39,6 +39,7 @@ class RunOptions:
     robot: str = "sim"  # "sim": the simulated Panda; "franka": a real Panda at robot_ip (pylibfranka)
     robot_ip: str | None = None
     robot_interface: str = "position"  # the Franka control interface: "position" or "velocity"
+    uncertainty: str | None = None  # calibration file (None: the shipped one; "none": uncalibrated)
 
     @property
     def mode(self) -> str:
@@ -73,7 +74,9 @@ def sensing_latency_s(devices) -> float:
 
 def _spec(opts: RunOptions, cell, devices, program, duration_ns: int) -> RunSpec:
     from hrc_localizer import methods
-    return RunSpec(cell_toml=cell.to_toml(), estimator=methods.resolve(opts.method, cell, opts.model),
+    estimator = methods.resolve(opts.method, cell, opts.model)
+    return RunSpec(cell_toml=cell.to_toml(), estimator=estimator,
+                   uncertainty=methods.uncertainty(estimator, opts.uncertainty),
                    devices=tuple(devices), program=program, runtime=opts.params,
                    ssm=SsmParams(sensing_latency_s=sensing_latency_s(devices or cell.devices)),
                    scenario="live" if opts.live else opts.scenario, seed=None if opts.live else opts.seed,

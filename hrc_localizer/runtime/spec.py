@@ -8,6 +8,8 @@ metadata the recording holds).
       devices          the devices' `DeviceConfig`s (port, protocol, anchor_map, ...); none for a run fed
                        parsed records (`run --log`), whose `record_streams` say what the watchdog watches
       integrity        `IntegrityParams` of the integrity monitor after the estimator
+      uncertainty      the estimator's `UncertaintyCalibration` (factor, floor, where it came from): the
+                       covariance every estimate carries, and the monitor sizes Z_d from, is calibrated by it
       monitor, ssm     robot_bridge's `MonitorParams` and ISO/TS 15066 `SsmParams`
       program          the robot program (`programs.Program`: a waypoint cycle or the scenario's script)
       runtime          `RuntimeParams` (rates, phases, staleness limits, recording)
@@ -18,6 +20,7 @@ metadata the recording holds).
 
 Metadata records (MCAP metadata: name -> {key: string}): `cell` {toml}, `run_spec` {version, json}. A
 recording whose spec version this code does not know is refused with a clear error, never guessed at.
+Version 1 (before the uncertainty calibration) is read with the identity calibration: that is what ran.
 """
 from __future__ import annotations
 
@@ -34,10 +37,12 @@ from hrc_localizer.integrity import IntegrityParams
 from hrc_localizer.methods import EstimatorSpec
 from hrc_localizer.runtime.params import RuntimeParams
 from hrc_localizer.runtime.programs import Program
+from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
 from robot_bridge.monitor import MonitorParams
 from robot_bridge.ssm import SsmParams
 
-RUN_SPEC_VERSION = 1
+RUN_SPEC_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # 1: no `uncertainty` (the estimator's covariance as it was)
 SPEC_RECORD = "run_spec"
 CELL_RECORD = "cell"
 MODES = ("simulated", "realtime", "live")
@@ -95,6 +100,7 @@ class RunSpec:
     devices: tuple[DeviceConfig, ...]
     program: Program
     integrity: IntegrityParams = IntegrityParams()
+    uncertainty: UncertaintyCalibration = IDENTITY
     monitor: MonitorParams = MonitorParams()
     ssm: SsmParams = SsmParams()
     runtime: RuntimeParams = RuntimeParams()
@@ -129,7 +135,7 @@ class RunSpec:
         return canonical_json({
             "version": self.version, "estimator": dataclasses.asdict(self.estimator),
             "devices": [_device_dict(c) for c in self.devices], "program": _program_dict(self.program),
-            "integrity": dataclasses.asdict(self.integrity),
+            "integrity": dataclasses.asdict(self.integrity), "uncertainty": dataclasses.asdict(self.uncertainty),
             "monitor": dataclasses.asdict(self.monitor), "ssm": dataclasses.asdict(self.ssm),
             "runtime": self.runtime.to_dict(), "scenario": self.scenario, "seed": self.seed, "mode": self.mode,
             "duration_s": self.duration_s, "faults": list(self.faults), "overrides_json": self.overrides_json, "command": list(self.command),
@@ -150,9 +156,9 @@ class RunSpec:
         if rec is None or cell is None:
             raise InputError(f"no '{SPEC_RECORD}' and '{CELL_RECORD}' metadata: not a recording of this runtime "
                              "(or one made before run specs were recorded)", file=source)
-        if rec.get("version") != str(RUN_SPEC_VERSION):
-            raise InputError(f"run spec version {rec.get('version')!r}: this hrc-localizer replays version "
-                             f"{RUN_SPEC_VERSION} only", file=source)
+        if rec.get("version") not in {str(v) for v in READABLE_VERSIONS}:
+            raise InputError(f"run spec version {rec.get('version')!r}: this hrc-localizer replays versions "
+                             f"{', '.join(map(str, READABLE_VERSIONS))}", file=source)
         try:
             d = json.loads(rec["json"])
             return cls(
@@ -161,6 +167,8 @@ class RunSpec:
                 devices=tuple(DeviceConfig(**_fields(DeviceConfig, c, "device")) for c in d["devices"]),
                 program=_program(d["program"]),
                 integrity=_nested(IntegrityParams, d["integrity"], "integrity"),
+                uncertainty=(UncertaintyCalibration(**_fields(UncertaintyCalibration, d["uncertainty"], "uncertainty"))
+                             if int(d["version"]) >= 2 else IDENTITY),
                 monitor=MonitorParams(**_fields(MonitorParams, d["monitor"], "monitor")),
                 ssm=SsmParams(**_fields(SsmParams, d["ssm"], "ssm")),
                 runtime=RuntimeParams(**_fields(RuntimeParams, d["runtime"], "runtime")),

@@ -1,7 +1,7 @@
 """The two stages of the cell loop, shared by `run` and `replay` (so replay re-executes the same code).
 
 `LocalizerStage` (20 Hz): device bytes -> firmware_io parsers -> watchdog + front end -> estimator ->
-`Estimate` -> `HandObservation` for the monitor. `MonitorStage` (1 kHz): joint state + hand observation
+integrity monitor -> uncertainty calibration -> `Estimate` -> `HandObservation` for the monitor. `MonitorStage` (1 kHz): joint state + hand observation
 -> `SafetyMonitor.tick` (the one speed-scale authority) -> robot program step -> joint command.
 
 Both stages report what they consume and produce through `emit(topic, log_time_ns, publish_time_ns, msg)`
@@ -23,7 +23,7 @@ from firmware_io.errors import ParseErrorEvent
 from firmware_io.records import SensorStatus
 from firmware_io.watchdog import Watchdog, WatchdogParams, sensor_key
 from hrc_localizer.runtime import topics as T
-from hrc_localizer.runtime.hand_observation import hand_observation
+from hrc_localizer.runtime.hand_observation import hand_observation, hand_status
 
 Emit = Callable[[str, int, int, dict], None]
 
@@ -51,13 +51,16 @@ class LocalizerStage:
     """Parsing, health and localisation. `hand` is the latest `HandObservation` (None before the first tick)."""
 
     def __init__(self, cell, estimator, device_configs: Sequence[DeviceConfig], params, emit: Emit,
-                 record_streams: Sequence[str] = (), integrity=None) -> None:
+                 record_streams: Sequence[str] = (), integrity=None, uncertainty=None) -> None:
         from firmware_io.sources import DeviceDecoder
         from hrc_localizer.frontend import Frontend
 
         self.cell = cell
         self.estimator = estimator
         self.integrity = integrity  # an `IntegrityMonitor` after the estimator (None: the estimate as it is)
+        # the `UncertaintyCalibration` of the estimate's covariance (None: the estimator's own), last: the
+        # integrity monitor's inflation is the estimator's word too, and the calibration was fitted after it
+        self.uncertainty = uncertainty
         self.configs = {c.name: c for c in device_configs}
         self.decoder = DeviceDecoder(device_configs)
         self.frontend = Frontend(cell)
@@ -121,10 +124,12 @@ class LocalizerStage:
         report = None
         if self.integrity is not None:
             est, report = self.integrity.check(inputs, est)
+        states = {s.sensor: s.state for s in statuses}
+        if self.uncertainty is not None:  # calibrated for the status the monitor will see
+            est = self.uncertainty.apply(est, hand_status(str(est.status), states))
         self.estimate = est
-        self.hand, self._last_finite_p = hand_observation(t_ns, est, {s.sensor: s.state for s in statuses},
-                                                          self._last_range_ns, self._last_finite_p,
-                                                          self._anchor_centroid)
+        self.hand, self._last_finite_p = hand_observation(t_ns, est, states, self._last_range_ns,
+                                                          self._last_finite_p, self._anchor_centroid)
         age_ns, status = self.hand.age_ns, self.hand.status
         self.emit(T.ESTIMATE, t_ns, t_ns, T.estimate_msg(est, age_ns))
         if report is not None:

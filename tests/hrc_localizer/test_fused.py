@@ -106,6 +106,27 @@ def test_guard_uses_a_network_in_its_element_and_the_fusion_is_no_worse_than_the
     assert m_fused["rmse_3d_m"] < m_alone["rmse_3d_m"]
 
 
+def test_a_fused_estimate_admits_the_shift_the_network_caused():
+    """Covariance intersection plus d d^T (d: the fused point minus the filter's): a network 5 mm sure of
+    itself that pulls the estimate 5 cm off the filter must not leave a covariance that excludes the
+    filter's own position (along d the variance is at least |d|^2)."""
+    cell = _cell()
+    recs = S.generate(S.PAPER_ANCHORS, TRAJ, CFG)
+    support = _support_around(TRAJ, np.arange(0.0, 30.0, 0.1))
+    network = _Learned(offset_m=(0.05, 0.0, 0.0), sd_m=0.005)
+    fused = EkfWithLearned(RobustEkf(cell), network,
+                           LearnedGuard(support, None, (), 1.0, GuardParams(gate_chi2=1e9, gate_chi2_healthy=1e9)))
+    alone = _run(RobustEkf(cell), cell, recs)
+    out = _run(fused, cell, recs)
+    used = [(a, b) for a, b in zip(alone, out) if " not used: " not in b.reason and b.t_ns > 5e9]
+    assert len(used) > 100
+    for a, b in used:
+        d = b.p_m - a.p_m
+        assert np.linalg.norm(d) > 1e-3  # the network did move it
+        assert d @ np.linalg.solve(b.cov_m2, d) <= 1.0 + 1e-9
+        assert np.linalg.eigvalsh(b.cov_m2 - np.outer(d, d)).min() > -1e-12
+
+
 def test_guard_falls_back_where_the_network_never_trained_and_says_so():
     cell = _cell()
     recs = S.generate(S.PAPER_ANCHORS, TRAJ, CFG)

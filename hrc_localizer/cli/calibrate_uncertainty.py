@@ -1,0 +1,62 @@
+"""`calibrate-uncertainty`: fit the calibrated uncertainty model the monitor's Z_d rests on."""
+from __future__ import annotations
+
+import shlex
+import sys
+
+from hrc_localizer.cli._common import note
+from hrc_localizer.errors import InputError
+
+COMMAND = "calibrate-uncertainty"
+HELP = "fit each estimator's covariance calibration (factor, floor) so Z_d holds the true hand at 99.9 %"
+DESCRIPTION = """Run task1-3 and the near-field scenarios (plain and with the campaign's faults) through the
+headless runtime uncalibrated on calibration seeds, and fit per method the calibration
+cov' = factor^2 cov + floor^2 I with the smallest mean Z_d that leaves at most --target of the monitor
+ticks of every scenario class with the true hand outside Z_d. Writes (or updates: other methods' entries
+are kept) the calibration file, by default the one the package ships (hrc_localizer/models/uncertainty.toml).
+The seeds must be apart from those the results are reported on (the benchmark's safety suite: 101..).
+"""
+
+
+def add_arguments(p) -> None:
+    from hrc_localizer.benchmark.safety_runs import SCENARIOS
+    from hrc_localizer.uncertainty.collect import CALIBRATION_SEEDS, FIT_TARGET
+    from hrc_localizer.uncertainty.model import SHIPPED_PATH
+    p.add_argument("--methods", default="recommended,wls", help="comma list of --method names (default recommended,wls)")
+    p.add_argument("--seeds", default=f"{CALIBRATION_SEEDS[0]}..{CALIBRATION_SEEDS[-1]}",
+                   help=f"calibration seeds, N..M or N,M,K (default {CALIBRATION_SEEDS[0]}..{CALIBRATION_SEEDS[-1]})")
+    p.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma list (default: task1-3 and the near-field five)")
+    p.add_argument("--target", type=float, default=FIT_TARGET,
+                   help=f"largest fraction of a class's ticks left outside Z_d (default {FIT_TARGET})")
+    p.add_argument("--out", default=str(SHIPPED_PATH), help="calibration file to write or update (default: the shipped one)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _names(text: str, known, what: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in known]
+    if not names or bad or len(set(names)) != len(names):
+        raise InputError(f"--{what}: {', '.join(bad) or 'empty or repeated'} (choose from {', '.join(known)})")
+    return names
+
+
+def run(args) -> int:
+    import scenarios as scn
+    from hrc_localizer.benchmark import parse_seeds
+    from hrc_localizer.methods import METHODS
+    from hrc_localizer.uncertainty.collect import calibrate
+    if not 0.0 <= args.target < 0.5:
+        raise InputError(f"--target must be in [0, 0.5), got {args.target}")
+    command = f"hrc-localizer {COMMAND} {' '.join(shlex.quote(a) for a in sys.argv[2:])}".strip()
+    fits = calibrate(_names(args.methods, list(METHODS), "methods"), parse_seeds(args.seeds),
+                     _names(args.scenarios, scn.list_scenarios(), "scenarios"), args.target, args.out, command,
+                     progress=not args.quiet)
+    for name, fit in fits.items():
+        for status, f in (("ok", fit.ok), ("degraded", fit.degraded)):
+            if f is None:
+                continue
+            worst = max(f.outside_fraction.items(), key=lambda kv: kv[1])
+            note(f"{name} ({status}): factor {f.factor:.2f}, floor {f.floor_m * 1000:.1f} mm, mean k sigma "
+                 f"{f.mean_zd_core_m * 1000:.0f} mm; worst class {worst[0]} {worst[1]:.3%} outside")
+    print(args.out)
+    return 0

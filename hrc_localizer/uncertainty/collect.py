@@ -1,0 +1,153 @@
+"""`calibrate-uncertainty`: run the safety runs (`benchmark.safety_runs`) uncalibrated on calibration seeds,
+gather every monitor tick's true error, the estimator's sigma, Z_d's age term and the hand's status, fit
+the calibration per method and status (`fit.fit_calibration`: every scenario class meeting the target; a
+`lost` hand is left out, the monitor stops the robot there whatever Z_d says) and write it, with its
+provenance, into the calibration file (other methods' tables are kept).
+
+The localisation does not depend on the robot (the simulator's arm that occludes anchors follows its
+nominal cycle), so the per-tick errors of an uncalibrated run are those of a calibrated one: only Z_d,
+and with it the robot's speed, changes.
+"""
+from __future__ import annotations
+
+import datetime
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Callable, NamedTuple, Sequence
+
+import numpy as np
+
+from hrc_localizer.uncertainty.fit import Fit, Terms, fit_calibration
+from hrc_localizer.uncertainty.model import FORMAT_VERSION, NUMBERS, SHIPPED_PATH
+
+FIT_TARGET = 0.0005  # the fit leaves at most 0.05 % of each class's ticks outside: half the 0.1 % the
+                     # monitor's 99.9 % promises, so that seeds the fit never saw stay below 0.1 %
+CALIBRATION_SEEDS = tuple(range(1001, 1004))  # apart from the benchmark's held-out seeds (101..)
+STATUSES = ("ok", "degraded")  # fitted separately (model doc); "lost" keeps its covariance
+
+Gathered = dict[str, dict[str, dict[str, Terms]]]  # estimator name -> status -> scenario class -> Terms
+
+
+def _z_d_k() -> float:
+    from robot_bridge.ssm import SsmParams
+    return SsmParams().z_d_k
+
+
+def run_terms(run) -> tuple[dict[str, Terms], str]:
+    """({status: per-tick Terms}, the estimator's name) of one uncalibrated `SafetyRun`."""
+    from hrc_localizer.benchmark.safety_runs import execute
+    from hrc_localizer.runtime.coverage import zd_ticks
+    traces: list = []
+    summary = execute(run, uncertainty="none", trace_out=traces)
+    ticks = zd_ticks(traces[0])
+    if ticks is None:
+        return {}, summary["method"]
+    # Z_d = k sigma + v_h age: the age term is what the monitor added to the estimator's k sigma
+    age_term = np.maximum(ticks.z_d_m - _z_d_k() * ticks.sigma_m, 0.0)
+    return {st: Terms(ticks.err_m[ticks.status == st], ticks.sigma_m[ticks.status == st],
+                      age_term[ticks.status == st]) for st in STATUSES}, summary["method"]
+
+
+def gather(runs, progress: Callable[[str], None] = lambda label: None) -> tuple[Gathered, dict[str, str]]:
+    """(per estimator, status and class the pooled Terms, {requested method: estimator name}) of `runs`;
+    `progress` is called after each run."""
+    parts: dict = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    names: dict[str, str] = {}
+    for run in runs:
+        by_status, name = run_terms(run)
+        if names.setdefault(run.method, name) != name:
+            raise ValueError(f"method {run.method} ran as {names[run.method]} and as {name}")
+        for status, terms in by_status.items():
+            parts[name][status][run.group].append(terms)
+        progress(f"{run.group} seed {run.seed} {run.method}")
+    pooled = {name: {st: {g: Terms(*(np.concatenate([getattr(t, f) for t in ts]) for f in Terms._fields))
+                          for g, ts in groups.items()} for st, groups in by_status.items()}
+              for name, by_status in parts.items()}
+    return pooled, names
+
+
+class MethodFit(NamedTuple):
+    """The fits of one estimator: `ok` and `degraded` (None: no degraded tick; the ok fit serves)."""
+
+    ok: Fit
+    degraded: Fit | None
+
+    def numbers(self) -> dict[str, float]:
+        deg = self.degraded or self.ok
+        return {"factor": self.ok.factor, "floor_m": round(self.ok.floor_m, 6),
+                "degraded_factor": deg.factor, "degraded_floor_m": round(deg.floor_m, 6)}
+
+
+def fit_method(by_status: dict[str, dict[str, Terms]], target: float) -> MethodFit:
+    """Both statuses' fits of one estimator's gathered terms."""
+    k = _z_d_k()
+    deg = {g: t for g, t in by_status.get("degraded", {}).items() if len(t.err_m)}
+    return MethodFit(fit_calibration(by_status["ok"], k, target), fit_calibration(deg, k, target) if deg else None)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def method_table(name: str, numbers: dict, provenance: dict, outside: dict[str, dict[str, float]]) -> list[str]:
+    """The `[method."NAME"]` TOML lines: the model's numbers, the provenance, the fit's outside fractions."""
+    lines = [f'[method."{name}"]'] + [f"{k} = {numbers[k]!r}" for k in NUMBERS]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in provenance.items()]
+    for status in sorted(outside):
+        lines.append(f'[method."{name}".fit_outside_fraction.{status}]')
+        lines += [f'"{g}" = {round(f, 8)!r}' for g, f in sorted(outside[status].items())]
+    return lines
+
+
+HEADER = f"""# Calibrated uncertainty of each estimator (hrc_localizer.uncertainty, docs/localizer.md):
+#     cov_calibrated = factor^2 cov + floor_m^2 I    (m^2; degraded_* while the hand is degraded),
+# from which the monitor sizes Z_d. Written by `hrc-localizer calibrate-uncertainty` (each method's table
+# says how it was made); change it by re-running that, not by hand.
+format_version = {FORMAT_VERSION}
+"""
+
+
+def write_calibration(path: str | Path, tables: dict[str, list[str]]) -> Path:
+    """Write `tables` ({estimator name: its TOML lines}) into `path`, keeping the other methods' tables of
+    an existing file there."""
+    import tomllib
+    path = Path(path)
+    kept: dict[str, list[str]] = {}
+    if path.exists():
+        for name, table in tomllib.loads(path.read_text(encoding="utf-8")).get("method", {}).items():
+            if name not in tables:
+                prov = {k: v for k, v in table.items() if k not in NUMBERS and k != "fit_outside_fraction"}
+                kept[name] = method_table(name, table, prov, table.get("fit_outside_fraction", {}))
+    merged = {**kept, **tables}
+    path.write_text(HEADER + "\n" + "\n\n".join("\n".join(merged[n]) for n in sorted(merged)) + "\n", encoding="utf-8")
+    return path
+
+
+def calibrate(methods: Sequence[str], seeds: Sequence[int] = CALIBRATION_SEEDS, scenarios: Sequence[str] | None = None,
+              target: float = FIT_TARGET, out: str | Path = SHIPPED_PATH, command: str = "",
+              progress: bool = True) -> dict[str, MethodFit]:
+    """Gather, fit and write (see module doc); returns {estimator name: MethodFit}."""
+    from hrc_localizer.benchmark.progress import Progress
+    from hrc_localizer.benchmark.safety_runs import DURATION_S, SCENARIOS, VARIANTS, plan_runs
+    scenarios = tuple(scenarios or SCENARIOS)
+    runs = plan_runs(scenarios, seeds, methods)
+    with Progress(len(runs), "calibrate-uncertainty", enabled=progress) as bar:
+        data, names = gather(runs, bar.update)
+    requested = {name: method for method, name in names.items()}
+    fits, tables = {}, {}
+    for name, by_status in data.items():
+        fits[name] = fit = fit_method(by_status, target)
+        ticks = {st: int(sum(len(t.err_m) for t in g.values())) for st, g in by_status.items()}
+        outside = {"ok": fit.ok.outside_fraction, **({"degraded": fit.degraded.outside_fraction} if fit.degraded else {})}
+        tables[name] = method_table(name, fit.numbers(), {
+            "mean_zd_core_m": round(fit.ok.mean_zd_core_m, 6), "requested": requested[name], "seeds": list(seeds),
+            "scenarios": list(scenarios), "variants": list(VARIANTS), "duration_s": DURATION_S,
+            "target_outside_fraction": target, "ticks": sum(ticks.values()), "degraded_ticks": ticks.get("degraded", 0),
+            "command": command, "date": datetime.date.today().isoformat()}, outside)
+    write_calibration(out, tables)
+    return fits

@@ -1,0 +1,79 @@
+"""The uncertainty calibration in the run spec: recorded, read back, and older recordings still replayable."""
+import json
+
+import pytest
+
+from hrc_localizer.errors import InputError
+from hrc_localizer.runtime.spec import RUN_SPEC_VERSION, SPEC_RECORD, RunSpec
+from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
+
+
+@pytest.fixture(scope="module")
+def spec():
+    from hrc_localizer.runtime.inputs import RunOptions, inputs_for
+    return inputs_for(RunOptions(scenario="lunge", seed=3, method="wls", duration_s=1.0, plot=False)).spec
+
+
+def test_a_run_records_its_methods_shipped_calibration(spec):
+    from hrc_localizer import methods
+    shipped = methods.uncertainty(spec.estimator)
+    assert spec.uncertainty == shipped and not shipped.is_identity and shipped.method == "wls"
+    assert "uncertainty.toml sha256" in shipped.source
+
+
+def test_round_trip(spec):
+    back = RunSpec.from_metadata(spec.to_metadata())
+    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 2
+    assert back.to_json() == spec.to_json()
+
+
+def test_a_version_1_recording_replays_uncalibrated(spec):
+    meta = spec.to_metadata()
+    d = json.loads(meta[SPEC_RECORD]["json"])
+    del d["uncertainty"]
+    d["version"] = 1
+    meta[SPEC_RECORD] = {"version": "1", "json": json.dumps(d)}
+    assert RunSpec.from_metadata(meta).uncertainty == IDENTITY
+
+
+def test_unknown_version_and_bad_calibration_are_refused(spec):
+    meta = spec.to_metadata()
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="3")
+    with pytest.raises(InputError, match="version '3'"):
+        RunSpec.from_metadata(meta, source="x.mcap")
+    meta = spec.to_metadata()
+    d = json.loads(meta[SPEC_RECORD]["json"])
+    d["uncertainty"]["floor_m"] = -1.0
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], json=json.dumps(d))
+    with pytest.raises(InputError, match="floor_m must be finite and >= 0"):
+        RunSpec.from_metadata(meta, source="x.mcap")
+
+
+def test_a_run_hands_the_monitor_the_calibrated_covariance_for_the_hands_status(tmp_path):
+    """End to end through compose and the localizer stage: every estimate (what is recorded and what the
+    monitor judges) carries factor^2 cov + floor^2 I of the status the monitor sees; lost ones keep theirs."""
+    import numpy as np
+
+    from hrc_localizer.runtime.headless import run_headless
+    from hrc_localizer.runtime.inputs import RunOptions, inputs_for
+    cal = tmp_path / "cal.toml"
+    cal.write_text('format_version = 1\n[method."wls"]\nfactor = 2.0\nfloor_m = 0.1\n'
+                   'degraded_factor = 3.0\ndegraded_floor_m = 0.5\n')
+    traces = {}
+    for name, choice in (("raw", "none"), ("cal", str(cal))):
+        out: list = []
+        run_headless(inputs_for(RunOptions(scenario="lunge", seed=3, method="wls", duration_s=2.0,
+                                           plot=False, uncertainty=choice)), out)
+        traces[name] = out[0]
+    raw, cal_t = traces["raw"], traces["cal"]
+    assert raw.est_status == cal_t.est_status
+    pairs = {"ok": (2.0, 0.1), "degraded": (3.0, 0.5)}
+    seen = set()
+    for c_raw, c_cal, status in zip(raw.est_cov, cal_t.est_cov, raw.est_status):
+        seen.add(status)
+        if status == "lost":
+            np.testing.assert_array_equal(c_cal, c_raw)
+        else:
+            f, b = pairs[status]
+            np.testing.assert_allclose(c_cal, f * f * np.asarray(c_raw) + b * b * np.eye(3), rtol=1e-12)
+    assert "ok" in seen  # (a lost hand keeping its covariance: tests/uncertainty/test_model.py)

@@ -1,0 +1,28 @@
+"""The shipped calibration keeps the true hand inside Z_d on a held-out run where the estimator's own
+covariance does not: remove or loosen the calibration and this fails.
+
+The bound: a 20 s run has ~400 estimates (20 Hz), each judged for 50 monitor ticks (1 kHz). If each
+estimate is outside Z_d with probability p <= 0.001 (what the monitor's 99.9 % promises), the number of
+outside estimates is Binomial(400, p) and P(>= 3) <= 0.8 %: an honest calibration leaves at most two
+estimates, 100 of the ~19,945 counted ticks (0.5 %), outside on a run it never saw. The runs are seeded,
+so the test is deterministic; the bound says why a correct calibration cannot be expected to do better on
+one run, and the uncalibrated run shows the case is one where it matters."""
+import pytest
+
+from hrc_localizer.benchmark.safety_runs import SafetyRun, execute
+
+MAX_OUTSIDE_TICKS = 100  # two 20 Hz estimates of 50 monitor ticks (see module doc)
+HELD_OUT_SEED = 101  # the benchmark's held-out seeds (101..); the calibration used 1001..1003
+
+CASES = [SafetyRun("task1", HELD_OUT_SEED, "plain", "wls")]
+
+
+@pytest.mark.parametrize("run", CASES, ids=lambda r: f"{r.group}-{r.method}")
+def test_held_out_run_stays_inside_z_d_only_with_the_calibration(run):
+    raw = execute(run, uncertainty="none")
+    calibrated = execute(run)
+    outside = lambda s: round(s["zd_outside_fraction"] * s["zd_ticks"])  # noqa: E731
+    assert raw["zd_ticks"] > 19_000 and calibrated["zd_ticks"] == raw["zd_ticks"]
+    assert outside(raw) > MAX_OUTSIDE_TICKS, f"uncalibrated: {outside(raw)} ticks outside Z_d"
+    assert outside(calibrated) <= MAX_OUTSIDE_TICKS, f"calibrated: {outside(calibrated)} ticks outside Z_d"
+    assert calibrated["violations"] == 0
