@@ -6,7 +6,8 @@
 Modules: `suites` (scenario sets and run grouping), `seeds` (parsing, training-seed guard), `runner`
 (simulate -> calibrated cell -> localise -> per-tick errors; scoring; targets), `metrics` (independent
 metric code), `report` (results.json, table.md), `plots` (errors.png, trajectories.png), `paper` (the
-published numbers), `progress`.
+published numbers), `progress`. The closed-loop `near-field` suite (Z_d coverage, stops, violations,
+task time through the headless runtime) is `safety` with its runs in `safety_runs`.
 """
 from __future__ import annotations
 

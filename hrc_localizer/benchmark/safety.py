@@ -116,6 +116,17 @@ def run_safety(seeds: Sequence[int], out_dir: str | Path, methods: Sequence[str]
     return {"paths": paths, "stats": stats, "targets": checks, "rows": rows}
 
 
+def calibration_seeds(uncertainty: str | None = None) -> set[int]:
+    """The seeds the calibration file (None: the shipped one; "none": no file) was fitted on, by its
+    provenance: reporting Z_d coverage on them would not be held out."""
+    from hrc_localizer.methods import UNCALIBRATED_CHOICE
+    from hrc_localizer.uncertainty import load_calibration
+    if uncertainty == UNCALIBRATED_CHOICE:
+        return set()
+    loaded = load_calibration() if uncertainty is None else load_calibration(uncertainty)
+    return {int(s) for prov in loaded.provenance.values() for s in prov.get("seeds", [])}
+
+
 def _calibrations(methods: Sequence[str], uncertainty: str | None) -> dict[str, str]:
     """{method: "factor F, floor X mm (source)"} as the runs used them (the paper-lab cell's estimators)."""
     import scenarios

@@ -95,9 +95,13 @@ def _run_real(args, command: str) -> int:
 
 def _run_safety(args, command: str) -> int:
     from hrc_localizer.benchmark import check_seeds, parse_seeds
-    from hrc_localizer.benchmark.safety import METHODS, run_safety
+    from hrc_localizer.benchmark.safety import METHODS, calibration_seeds, run_safety
     seeds = parse_seeds(args.seeds)
     check_seeds(seeds, args.allow_training_seeds, warn=note)
+    fitted = sorted(set(seeds) & calibration_seeds(args.uncertainty))
+    if fitted and not args.allow_training_seeds:
+        raise InputError(f"seeds {fitted} are the uncertainty calibration's: report Z_d coverage on held-out "
+                         "seeds (default 101..103) or pass --allow-training-seeds")
     methods = _methods(args.methods) if args.methods else list(METHODS)
     res = run_safety(seeds, args.out, methods, uncertainty=args.uncertainty, progress=not args.quiet, command=command)
     failed = [t for t in res["targets"] if t["pass"] is False]

@@ -41,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=1, help="scenario seed (default 1)")
     p.add_argument("--method", help="estimator (default: the recommended one); e.g. wls, lskf, robust-ekf")
     p.add_argument("--model", help="learned model (.onnx) for learned methods")
+    p.add_argument("--uncertainty", metavar="FILE|none",
+                   help="uncertainty calibration file for the estimate's covariance (default: the shipped one; "
+                        "none: the estimator's own covariance)")
     p.add_argument("--cell", help="cell file (default: the paper's cell with its [robot] table)")
     p.add_argument("--duration", type=positive,
                    help="seconds to run (default: the whole scenario; live: until Ctrl-C)")
@@ -119,7 +122,7 @@ def run(args) -> int:
                       realtime=args.realtime, foxglove=args.foxglove, out=args.out, summary=args.summary,
                       cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params,
                       live=args.live, log=args.log, robot=args.robot, robot_ip=args.robot_ip,
-                      robot_interface=args.robot_interface)
+                      robot_interface=args.robot_interface, uncertainty=args.uncertainty)
     if args.live:
         until = f"for {args.duration:g} s" if args.duration else "until Ctrl-C"
         note(f"run live on the devices of {args.cell} {until}")
