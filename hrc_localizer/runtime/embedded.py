@@ -58,8 +58,9 @@ class EmbeddedSafety:
         if cell.robot is None:
             raise InputError("the cell has no [robot] table: the monitor needs the robot's base pose",
                              file=cell.source or None)
-        spec = RunSpec(cell_toml=cell.to_toml(), estimator=methods.resolve(method, cell, model), devices=(),
-                       ssm=SsmParams(sensing_latency_s=sensing_latency_s(cell.devices)),
+        estimator = methods.resolve(method, cell, model)
+        spec = RunSpec(cell_toml=cell.to_toml(), estimator=estimator, uncertainty=methods.uncertainty(estimator),
+                       devices=(), ssm=SsmParams(sensing_latency_s=sensing_latency_s(cell.devices)),
                        program=program_for("embedded"), runtime=params, mode="live",
                        record_streams=tuple(streams))
         return cls(spec, emit)

@@ -21,3 +21,12 @@ def test_a_cell_without_robot_is_refused():
     from tests.hrc_localizer import synth as S
     with pytest.raises(InputError, match=r"no \[robot\] table"):
         EmbeddedSafety.from_cell(parse_cell(S.PAPER_CELL_TOML), method="wls")
+
+
+def test_an_embedded_monitor_uses_the_shipped_uncertainty_calibration():
+    import scenarios
+    from hrc_localizer.cell import load_cell
+    from hrc_localizer.runtime.embedded import EmbeddedSafety
+    from hrc_localizer.uncertainty import load_calibration
+    safety = EmbeddedSafety.from_cell(load_cell(scenarios.default_cell_path()), method="wls")
+    assert safety.spec.uncertainty == load_calibration().for_method("wls") and not safety.spec.uncertainty.is_identity
