@@ -14,7 +14,9 @@ from hrc_localizer.benchmark.safety_runs import SafetyRun, execute
 MAX_OUTSIDE_TICKS = 100  # two 20 Hz estimates of 50 monitor ticks (see module doc)
 HELD_OUT_SEED = 101  # the benchmark's held-out seeds (101..); the calibration used 1001..1003
 
-CASES = [SafetyRun("task1", HELD_OUT_SEED, "plain", "wls")]
+# the worst held-out runs of the near-field suite uncalibrated (docs/benchmark.md): the lunge with the
+# recommended estimator (195 ticks outside uncalibrated), task1 with wls (805)
+CASES = [SafetyRun("lunge", HELD_OUT_SEED, "plain", "recommended"), SafetyRun("task1", HELD_OUT_SEED, "plain", "wls")]
 
 
 @pytest.mark.parametrize("run", CASES, ids=lambda r: f"{r.group}-{r.method}")
