@@ -102,7 +102,7 @@ def _run_safety(args, command: str) -> int:
     if fitted and not args.allow_training_seeds:
         raise InputError(f"seeds {fitted} are the uncertainty calibration's: report Z_d coverage on held-out "
                          "seeds (default 101..103) or pass --allow-training-seeds")
-    methods = _methods(args.methods) if args.methods else list(METHODS)
+    methods = _methods(args.methods) if args.methods is not None else list(METHODS)
     res = run_safety(seeds, args.out, methods, uncertainty=args.uncertainty, progress=not args.quiet, command=command)
     failed = [t for t in res["targets"] if t["pass"] is False]
     for t in failed:
@@ -123,7 +123,7 @@ def run(args) -> int:
     if args.uncertainty is not None:
         raise InputError(f"--uncertainty is for the {SAFETY_SUITE} suite")
     seeds = parse_seeds(args.seeds)
-    methods = _methods(args.methods or ",".join(METHODS))
+    methods = _methods(",".join(METHODS) if args.methods is None else args.methods)
     res = benchmark(args.suite, seeds, args.out, methods, allow_training_seeds=args.allow_training_seeds,
                     plots=not args.no_plots, progress=not args.quiet, command=command, note=note)
     for t in res["targets"]:
