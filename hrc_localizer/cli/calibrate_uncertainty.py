@@ -8,7 +8,7 @@ from hrc_localizer.cli._common import note
 from hrc_localizer.errors import InputError
 
 COMMAND = "calibrate-uncertainty"
-HELP = "fit each estimator's covariance calibration (factor, floor) so Z_d holds the true hand at 99.9 %"
+HELP = "fit each estimator's covariance calibration (factor, floor) so that Z_d holds the true hand"
 DESCRIPTION = """Run task1-3 and the near-field scenarios (plain and with the campaign's faults) through the
 headless runtime uncalibrated on calibration seeds, and fit per method the calibration
 cov' = factor^2 cov + floor^2 I with the smallest mean Z_d that leaves at most --target of the monitor

@@ -45,8 +45,11 @@ def panda(monkeypatch):
 
 def _run(tmp_path, *extra):
     rec, summ = tmp_path / "r.mcap", tmp_path / "s.json"
+    # uncalibrated: the port's pacing needs an arm that moves, and wls's calibrated Z_d (~2.8 m) keeps it
+    # stopped with the task2 worker 1.3 m away (docs/benchmark.md, near-field)
     code = main(["run", "--scenario", "task2", "--robot", "franka", "--robot-ip", IP, "--method", "wls",
-                 "--duration", "5", "--out", str(rec), "--summary", str(summ), "--no-plot", *extra])
+                 "--uncertainty", "none", "--duration", "5", "--out", str(rec), "--summary", str(summ), "--no-plot",
+                 *extra])
     return code, rec, summ
 
 

@@ -23,10 +23,15 @@ def _stalling_pacer(monkeypatch, stalls: dict[int, int]) -> None:
     monkeypatch.setattr(timing.SimulatedPacer, "lands_on_deadlines", False)
 
 
+# the stalls must land on an arm that moves: wls's calibrated Z_d (~2.8 m) keeps it stopped with the task1
+# worker present (docs/benchmark.md, near-field), so these runs use the estimator's own covariance
+UNCALIBRATED = "none"
+
+
 def test_missed_deadlines_neither_fault_the_robot_nor_burst(monkeypatch, tmp_path):
     _stalling_pacer(monkeypatch, {2_000_000_000: 2_500_000, 2_500_000_000: 1_200_000, 3_100_000_000: 5_500_000})
     summary, _ = run(RunOptions(scenario="task1", duration_s=4, out=str(tmp_path / "r.mcap"), plot=False,
-                                method="wls"), note=lambda *_: None)
+                                method="wls", uncertainty=UNCALIBRATED), note=lambda *_: None)
     assert summary["deadline_misses_by_loop"]["monitor"] == 2 + 1 + 5
     assert summary["robot_faults"] == 0
     assert summary["moving_fraction"] > 0.3  # the arm really moved through the stalls
@@ -41,7 +46,7 @@ def test_long_stalls_while_the_arm_moves_or_stops_neither_fault_nor_freeze_it(mo
     _stalling_pacer(monkeypatch, stalls)
     traces = []
     summary, _ = run(RunOptions(scenario="task1", duration_s=9, out=str(tmp_path / "r.mcap"), plot=False,
-                                method="wls"), note=lambda *_: None, trace_out=traces)
+                                method="wls", uncertainty=UNCALIBRATED), note=lambda *_: None, trace_out=traces)
     tr = traces[0]
     assert summary["robot_faults"] == 0
     t = np.array(tr.t_ns)
