@@ -5,10 +5,11 @@
 
 The run: `lunge`, seed 1, the recommended estimator (robust EKF + the shipped Geo-LSTM), 7 s of loop time,
 no display topics (`scene_period_ns = 0`), the lunge in the first robot cycle (`approach__cycle = 0`, as
-in the scenario baselines). In those 7 s the monitor slows the arm in its first second (`ssm_speed_limit`,
-scale down to 0.04), stops it while S_p still holds when the hand darts at the gripper at 1.8 m/s
-(`ssm_stop`, 4.26 s), holds it while the hand is there and lets it resume after the hand withdrew (6.61 s):
-1.8 MB, under the 2 MB the repository allows for it.
+in the scenario baselines). In those 7 s, with the calibrated Z_d (hrc_localizer/models/uncertainty.toml:
+the recommended estimator's 161 mm floor, regenerated for it), the arm is held stopped most of the time:
+it resumes briefly (1.16, 1.31, 1.91 s, ...) and is slowed (`ssm_speed_limit`, down to 0.03) and stopped
+again (`ssm_stop` while S_p still holds, `separation_violated` where the grown Z_d already reaches the arm):
+1.3 MB, under the 2 MB the repository allows for it.
 
 tests/runtime/test_golden.py replays the stored file and requires every output to match (deterministic
 stages exactly, downstream of the Geo-LSTM within its stated 1e-5), and checks that a run made today has
