@@ -41,6 +41,9 @@ def _headless(**options):
     from hrc_localizer.runtime.headless import run_headless
     from hrc_localizer.runtime.inputs import RunOptions, inputs_for
     traces: list = []
+    # the bound needs cycles the arm completes: with the calibrated Z_d the task2 worker keeps the arm
+    # stopped ~90 % of the time (docs/benchmark.md, near-field), so these runs use the estimator's own covariance
+    options.setdefault("uncertainty", "none")
     summary = run_headless(inputs_for(RunOptions(**options)), traces)
     return summary, traces[0]
 
@@ -62,7 +65,9 @@ def test_the_bound_never_exceeds_what_the_first_cycle_took():
     """task2 with the tag silent 2-5 s: the arm stops, then completes one cycle (its end from the program's
     own count: task_time_ratio x nominal). Cut the run's joint trace anywhere before that cycle ended: the
     bound from the cut is never above the cycle's real time."""
-    summary, trace = _headless(scenario="task2", duration_s=14, faults=("tag:2-5",))
+    # wls, uncalibrated: it completes the cycle in 14 s (stopped 28 %); the recommended estimator, whose fused
+    # covariance now admits the network's shift, is stopped 39 % and completes none (97 % calibrated)
+    summary, trace = _headless(scenario="task2", duration_s=14, faults=("tag:2-5",), method="wls")
     assert summary["cycles_completed"] == 1 and summary["stopped_fraction"] > 0.2
     first_end_s = summary["task_time_ratio"] * summary["nominal_cycle_s"]
     t_s = np.asarray(trace.t_ns) / 1e9
