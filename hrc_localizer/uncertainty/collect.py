@@ -11,7 +11,6 @@ and with it the robot's speed, changes.
 from __future__ import annotations
 
 import datetime
-import math
 from collections import defaultdict
 from pathlib import Path
 from typing import Callable, NamedTuple, Sequence

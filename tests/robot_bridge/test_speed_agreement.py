@@ -24,7 +24,6 @@ scale capped at 0.5: a scale history the SSM factor does not choose). What is ch
 import math
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -5,7 +5,7 @@ import pytest
 
 from hrc_localizer.errors import InputError
 from hrc_localizer.runtime.spec import RUN_SPEC_VERSION, SPEC_RECORD, RunSpec
-from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
+from hrc_localizer.uncertainty import IDENTITY
 
 
 @pytest.fixture(scope="module")
