@@ -207,15 +207,20 @@ class LearnedGuard:
                     total += counts.get(f"{idx[0] + di},{idx[1] + dj},{idx[2] + dk}", 0)
         return total
 
+    def ranges_outside_training(self, inputs: TickInputs) -> list[str]:
+        """The anchors whose latest range lies outside every range the network saw in training (beyond
+        `input_margin`); [] without recorded input ranges."""
+        if self.lo is None:
+            return []
+        return [a for i, a in enumerate(self.anchor_ids)
+                if a in inputs.latest and not self.lo[i] <= inputs.latest[a].range_m / self.range_max_m <= self.hi[i]]
+
     def _input_problem(self, inputs: TickInputs, p_m: np.ndarray) -> str:
         if self.support is not None and self._support_count(p_m) < self.p.min_support:
             return "the tag is where the network was never trained"
-        if self.lo is not None:
-            bad = [a for i, a in enumerate(self.anchor_ids)
-                   if a in inputs.latest
-                   and not self.lo[i] <= inputs.latest[a].range_m / self.range_max_m <= self.hi[i]]
-            if bad:
-                return f"ranges from {', '.join(bad)} outside the network's training range"
+        bad = self.ranges_outside_training(inputs)
+        if bad:
+            return f"ranges from {', '.join(bad)} outside the network's training range"
         return ""
 
     def check(self, inputs: TickInputs, f: Estimate, n: Estimate, filter_healthy: bool = False) -> tuple[bool, str]:
@@ -268,6 +273,19 @@ class EkfWithLearned:
         self.guard = guard
         self.method = f"{ekf.method}+{learned.method}"
         self.fallback_ticks = 0
+        self._unusual: tuple[int, str] | None = None  # (until t_ns, anchors) of the newest unusual range
+
+    def _unusual_ranges(self, inputs: TickInputs) -> str:
+        """The anchors of a range outside everything the network saw in training, at this tick or within
+        the guard's fallback hold after one ("" if none). Such a range is doubt about the filter too: the
+        status-ok errors beyond Z_d of the uncertainty calibration's runs came, all but one episode, with a
+        metal NLOS burst that made one, and no clean run makes one (docs/localizer.md)."""
+        bad = self.guard.ranges_outside_training(inputs)
+        if bad:
+            self._unusual = (inputs.t_ns + int(self.guard.p.fallback_hold_s * 1e9), ", ".join(bad))
+        if self._unusual is not None and inputs.t_ns < self._unusual[0]:
+            return self._unusual[1]
+        return ""
 
     def step(self, inputs: TickInputs) -> Estimate:
         g = self.learned.step(inputs)
@@ -280,7 +298,12 @@ class EkfWithLearned:
         if not use:
             self.fallback_ticks += 1
             note = f"{self.learned.method} not used: {why}"
-            return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, _join(e.reason, note))
+            status = e.status
+            unusual = self._unusual_ranges(inputs)
+            if unusual and status is Status.OK:
+                status = Status.DEGRADED
+                note = _join(note, f"a range from {unusual} unlike any in this cell's training: NLOS?")
+            return Estimate(e.t_ns, e.p_m, e.cov_m2, status, self.method, _join(e.reason, note))
         p, cov = covariance_intersection(e.p_m, e.cov_m2, g.p_m, g.cov_m2)
         return Estimate(e.t_ns, p, admitting_shift(cov, p, e.p_m), e.status, self.method, e.reason)
 

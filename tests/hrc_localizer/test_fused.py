@@ -172,6 +172,39 @@ def test_guard_refuses_ranges_outside_the_training_range():
     assert not use and "ranges from B outside the network's training range" in why
 
 
+def test_a_range_unlike_any_in_training_makes_the_estimate_degraded_for_the_hold():
+    """A metal NLOS burst on one anchor (+2 m for 0.5 s at 12 s) makes ranges the hand's workspace never
+    produced: the guard refuses the network (as before) and the estimate is `degraded` from the first such
+    range until the guard's fallback hold after the last; the same run without the burst stays as the
+    filter says (no range is unusual)."""
+    import dataclasses
+    from firmware_io.records import RangeFrame
+    cell = _cell()
+    recs = S.generate(S.PAPER_ANCHORS, TRAJ, CFG)
+    frames = [r for r in recs if isinstance(r, RangeFrame)]
+    ids = sorted(S.PAPER_ANCHORS)
+    scale_m = 10.0
+    lo = [min(f.ranges_m[a] for f in frames if a in f.ranges_m) / scale_m for a in ids]
+    hi = [max(f.ranges_m[a] for f in frames if a in f.ranges_m) / scale_m for a in ids]
+    support = _support_around(TRAJ, np.arange(0.0, 30.0, 0.1))
+
+    def fused():
+        guard = LearnedGuard(support, {"ranges_unit_min": lo, "ranges_unit_max": hi}, tuple(ids), scale_m)
+        return EkfWithLearned(RobustEkf(cell), _Learned(sd_m=0.03), guard)
+
+    burst = (12e9, 12.5e9)
+    biased = [dataclasses.replace(r, ranges_m={**r.ranges_m, ids[1]: r.ranges_m[ids[1]] + 2.0})
+              if isinstance(r, RangeFrame) and burst[0] <= r.t_ns < burst[1] and ids[1] in r.ranges_m else r
+              for r in recs]
+    clean, attacked = _run(fused(), cell, recs), _run(fused(), cell, biased)
+    assert not any("unlike any in this cell's training" in e.reason for e in clean)
+    hold_ns = GuardParams().fallback_hold_s * 1e9
+    inside = [e for e in attacked if burst[0] + 0.1e9 <= e.t_ns < burst[1] + hold_ns - 0.1e9]
+    after = [e for e in attacked if e.t_ns > burst[1] + hold_ns + 0.5e9]
+    assert inside and all(e.status is not Status.OK and "unlike any in this cell's training" in e.reason for e in inside)
+    assert not any("unlike any in this cell's training" in e.reason for e in after)
+
+
 def test_recommended_without_a_model_says_why(tmp_path, monkeypatch):
     from hrc_localizer.learned import manifest
     monkeypatch.setenv(manifest.MODELS_ENV, str(tmp_path))

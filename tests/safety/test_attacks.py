@@ -45,10 +45,10 @@ def test_an_attack_during_the_lunge_violates_nothing_and_is_seen_within_the_reac
     assert slowed is not None and slowed <= REACTION_TIME_S + 0.001  # the next monitor tick
 
 
-@pytest.mark.xfail(strict=True, reason="known cost (docs/benchmark.md, near-field): with the calibrated Z_d "
-                   "(floor 161 mm) the arm is stopped on 79 % of the clean lunge's ticks")
 def test_the_clean_lunge_is_safe_and_not_stopped_throughout(clean_run):
     s = clean_run.summary
+    print(f"\nclean lunge: stopped {s['stopped_fraction']:.1%}, slowed {s['scaled_fraction']:.1%}, "
+          f"min separation {s['min_separation_m']:.2f} m")
     assert s["violations"] == 0 and s["contacts"] == 0
     assert s["min_separation_m"] < 0.6          # the hand really comes close to the arm
     assert s["stopped_fraction"] < 0.5          # and the arm works the rest of the time
