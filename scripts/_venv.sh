@@ -11,7 +11,8 @@ fi
 # the stamp says which pyproject.toml (sha256) was installed with which extras; an install whose extras
 # include the ones asked for (test.sh's include demo.sh's) serves as it is
 stamp=.venv/.hrc-installed
-read -r have_sha have_extras < "$stamp" 2>/dev/null || true
+have_sha="" have_extras=""
+if [ -f "$stamp" ]; then read -r have_sha have_extras < "$stamp" || true; fi
 want_sha=$(sha256sum pyproject.toml | cut -d' ' -f1)
 installed=0
 if [ "${have_sha:-}" = "$want_sha" ]; then
