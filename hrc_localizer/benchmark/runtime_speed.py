@@ -27,12 +27,13 @@ import resource
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from hrc_localizer.runtime.timing import Stopwatch
 
 # the targets (issue 12): real-time factors, the demo's 20 Hz tick p99, a campaign's size and time budget
 HEADLESS_TARGET_X = 100.0
@@ -77,27 +78,27 @@ def _one_headless(scenario: str, seed: int, duration_s: float) -> tuple[dict, ob
     """(row, loop trace) of one headless run, timed."""
     from hrc_localizer.runtime.headless import run_headless
     from hrc_localizer.runtime.inputs import RunOptions, inputs_for
-    c0, w0 = time.process_time(), time.perf_counter()
+    watch = Stopwatch()
     inputs = inputs_for(RunOptions(scenario=scenario, seed=seed, duration_s=duration_s, plot=False))
-    c1 = time.process_time()
+    simulate_cpu_s = watch.cpu_s
     traces: list = []
     summary = run_headless(inputs, traces)
-    c2, w2 = time.process_time(), time.perf_counter()
+    cpu, wall = watch.cpu_s, watch.wall_s
     trace = traces[0]
     sim_s = trace.loop_ns / 1e9
-    cpu = c2 - c0
-    return {"scenario": scenario, "seed": seed, "sim_s": sim_s, "simulate_cpu_s": c1 - c0, "run_cpu_s": c2 - c1,
-            "cpu_s": cpu, "wall_s": w2 - w0, "x_realtime_cpu": sim_s / cpu if cpu > 0 else None,
-            "x_realtime_wall": sim_s / (w2 - w0), "loop_wall_s": trace.wall_s,
+    return {"scenario": scenario, "seed": seed, "sim_s": sim_s, "simulate_cpu_s": simulate_cpu_s,
+            "run_cpu_s": cpu - simulate_cpu_s, "cpu_s": cpu, "wall_s": wall,
+            "x_realtime_cpu": sim_s / cpu if cpu > 0 else None, "x_realtime_wall": sim_s / wall,
+            "loop_wall_s": trace.wall_s,
             "monitor_wall_s": sum(trace.monitor_tick_ns) / 1e9, "localizer_wall_s": sum(trace.localizer_tick_ns) / 1e9,
             "violations": summary.get("violations")}, trace
 
 
 def measure_headless(cfg: SpeedConfig, note: Callable[[str], None]) -> dict:
     """Warm-up, then `cfg.headless_runs` timed headless runs; per run rows and pooled numbers."""
-    c0, w0 = time.process_time(), time.perf_counter()
+    watch = Stopwatch()
     _one_headless(cfg.scenarios[0], 0, WARM_UP_S)
-    start_up = {"cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - w0, "sim_s": WARM_UP_S}
+    start_up = {"cpu_s": watch.cpu_s, "wall_s": watch.wall_s, "sim_s": WARM_UP_S}
     rows, monitor_ns, localizer_ns = [], [], []
     for i in range(cfg.headless_runs):
         scenario = cfg.scenarios[i % len(cfg.scenarios)]
@@ -139,9 +140,9 @@ def measure_recorded(cfg: SpeedConfig, directory: Path) -> dict:
     cmd = _cli_command() + ["run", "--scenario", cfg.demo_scenario, "--duration", f"{cfg.demo_duration_s:g}",
                             "--out", str(out), "--summary", str(summary_path)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    w0 = time.perf_counter()
+    watch = Stopwatch()
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    wall = time.perf_counter() - w0
+    wall = watch.wall_s
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"the recorded run failed ({proc.returncode}): {proc.stderr.strip()[-500:]}")

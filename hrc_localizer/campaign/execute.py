@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import logging
 import os
-import time
 from typing import Callable, Sequence
 
 from hrc_localizer.campaign.plan import RunTask
@@ -31,9 +30,10 @@ def run_tasks(tasks: Sequence[RunTask], store: ResultStore, *, workers: int | No
     raises is stored as a row with its `error` (and run again on resume)."""
     from distributed import as_completed
     from hrc_localizer.campaign.worker import execute
+    from hrc_localizer.runtime.timing import Stopwatch
     done = store.done_ids()
     todo = [t for t in tasks if t.run_id not in done]
-    t0 = time.perf_counter()
+    watch = Stopwatch()
     failed = 0
     if todo:
         client, cluster = _client(workers, scheduler)
@@ -50,10 +50,10 @@ def run_tasks(tasks: Sequence[RunTask], store: ResultStore, *, workers: int | No
                     failed += 1
                 store.append(row)
                 if progress is not None:
-                    progress(k, len(todo), time.perf_counter() - t0)
+                    progress(k, len(todo), watch.wall_s)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
     return {"ran": len(todo), "skipped": len(tasks) - len(todo), "failed": failed,
-            "wall_s": time.perf_counter() - t0}
+            "wall_s": watch.wall_s}

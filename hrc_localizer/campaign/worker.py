@@ -1,8 +1,6 @@
 """One campaign run, executed on a Dask worker (a top-level function of plain data: it pickles)."""
 from __future__ import annotations
 
-import time
-
 from hrc_localizer.campaign.plan import RunTask
 
 # the summary's numbers a campaign keeps per run (deterministic: the same run gives the same values)
@@ -19,7 +17,8 @@ def execute(task: RunTask) -> dict:
     time: not deterministic, kept for throughput figures)."""
     from hrc_localizer.runtime.headless import run_headless
     from hrc_localizer.runtime.inputs import RunOptions, inputs_for
-    t0, c0 = time.perf_counter(), time.process_time()
+    from hrc_localizer.runtime.timing import Stopwatch
+    watch = Stopwatch()
     method = None if task.method == "recommended" else task.method
     inputs = inputs_for(RunOptions(scenario=task.scenario, seed=task.run_seed, method=method,
                                    duration_s=task.duration_s, overrides=dict(task.overrides), plot=False))
@@ -27,6 +26,5 @@ def execute(task: RunTask) -> dict:
     row = {"run_id": task.run_id, "scenario": task.scenario, "index": task.index, "requested": task.method,
            "run_seed": task.run_seed, "overrides": task.overrides, "duration_s": inputs.duration_ns / 1e9}
     row.update({k: summary.get(k) for k in RESULT_KEYS})
-    row["wall_s"] = time.perf_counter() - t0
-    row["cpu_s"] = time.process_time() - c0
+    row["wall_s"], row["cpu_s"] = watch.wall_s, watch.cpu_s
     return row

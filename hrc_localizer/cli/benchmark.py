@@ -87,6 +87,15 @@ def _methods(text: str) -> list[str]:
     return names
 
 
+def _report(suite_module, out: str, res, command: str) -> int:
+    """Write a suite's outputs (its `write_outputs`), print its table (`table_lines`), name the files."""
+    paths = suite_module.write_outputs(out, res, command)
+    print("\n".join(suite_module.table_lines(res)))
+    for path in paths.values():
+        note(f"wrote {path}")
+    return 0
+
+
 def _run_real(args, command: str) -> int:
     if args.suite == "real-logs":
         from hrc_localizer.benchmark import real_logs as rl
@@ -97,16 +106,10 @@ def _run_real(args, command: str) -> int:
                                progress=None if args.quiet else (lambda name: note(f"real-logs: {name}")))
         if only and not res.recordings and not res.refused:
             raise InputError(f"--recordings: none of {', '.join(only)} found under {args.datasets}")
-        paths = rl.write_outputs(args.out, res, command)
-        print("\n".join(rl.table_lines(res)))
-    else:
-        from hrc_localizer.benchmark import folds
-        res = folds.run_folds(args.datasets, progress=None if args.quiet else (lambda s: note(f"parameter-folds: {s}")))
-        paths = folds.write_outputs(args.out, res, command)
-        print("\n".join(folds.table_lines(res)))
-    for path in paths.values():
-        note(f"wrote {path}")
-    return 0
+        return _report(rl, args.out, res, command)
+    from hrc_localizer.benchmark import folds
+    res = folds.run_folds(args.datasets, progress=None if args.quiet else (lambda s: note(f"parameter-folds: {s}")))
+    return _report(folds, args.out, res, command)
 
 
 def _run_speed(args, command: str) -> int:
@@ -124,11 +127,7 @@ def _run_speed(args, command: str) -> int:
     cfg = rs.SpeedConfig(rs.nearfield_scenarios(), headless_runs=args.runs, duration_s=args.duration,
                          demo_duration_s=args.demo_duration, campaign_runs=args.campaign_runs, workers=args.workers)
     res = rs.run_runtime_speed(cfg, args.out, note=(lambda _s: None) if args.quiet else note, profile=args.profile)
-    paths = rs.write_outputs(args.out, res, command)
-    print("\n".join(rs.table_lines(res)))
-    for path in paths.values():
-        note(f"wrote {path}")
-    return 0
+    return _report(rs, args.out, res, command)
 
 
 def _run_safety(args, command: str) -> int:

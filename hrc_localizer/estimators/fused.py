@@ -183,6 +183,7 @@ class LearnedGuard:
         self.range_max_m = range_max_m
         self.lo = np.asarray(input_ranges["ranges_unit_min"], float) - params.input_margin if input_ranges else None
         self.hi = np.asarray(input_ranges["ranges_unit_max"], float) + params.input_margin if input_ranges else None
+        self.unusual: list[str] = []  # the anchors whose range was outside the training range at the last check
         self._d2: list[float] = []
         self._window = max(1, int(round(params.agreement_window_s / TICK_S)))
         self._hold_until_ns: int | None = None
@@ -216,9 +217,9 @@ class LearnedGuard:
                 if a in inputs.latest and not self.lo[i] <= inputs.latest[a].range_m / self.range_max_m <= self.hi[i]]
 
     def _input_problem(self, inputs: TickInputs, p_m: np.ndarray) -> str:
+        self.unusual = bad = self.ranges_outside_training(inputs)
         if self.support is not None and self._support_count(p_m) < self.p.min_support:
             return "the tag is where the network was never trained"
-        bad = self.ranges_outside_training(inputs)
         if bad:
             return f"ranges from {', '.join(bad)} outside the network's training range"
         return ""
@@ -275,15 +276,15 @@ class EkfWithLearned:
         self.fallback_ticks = 0
         self._unusual: tuple[int, str] | None = None  # (until t_ns, anchors) of the newest unusual range
 
-    def _unusual_ranges(self, inputs: TickInputs) -> str:
+    def _unusual_ranges(self, t_ns: int) -> str:
         """The anchors of a range outside everything the network saw in training, at this tick or within
         the guard's fallback hold after one ("" if none). Such a range is doubt about the filter too: the
         status-ok errors beyond Z_d of the uncertainty calibration's runs came, all but one episode, with a
         metal NLOS burst that made one, and no clean run makes one (docs/localizer.md)."""
-        bad = self.guard.ranges_outside_training(inputs)
+        bad = self.guard.unusual  # of this tick: check() has just looked
         if bad:
-            self._unusual = (inputs.t_ns + int(self.guard.p.fallback_hold_s * 1e9), ", ".join(bad))
-        if self._unusual is not None and inputs.t_ns < self._unusual[0]:
+            self._unusual = (t_ns + int(self.guard.p.fallback_hold_s * 1e9), ", ".join(bad))
+        if self._unusual is not None and t_ns < self._unusual[0]:
             return self._unusual[1]
         return ""
 
@@ -299,7 +300,7 @@ class EkfWithLearned:
             self.fallback_ticks += 1
             note = f"{self.learned.method} not used: {why}"
             status = e.status
-            unusual = self._unusual_ranges(inputs)
+            unusual = self._unusual_ranges(inputs.t_ns)
             if unusual and status is Status.OK:
                 status = Status.DEGRADED
                 note = _join(note, f"a range from {unusual} unlike any in this cell's training: NLOS?")

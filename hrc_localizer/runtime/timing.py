@@ -9,6 +9,7 @@ The loop never sleeps directly; it calls `pacer.wait_until(deadline_ns)` on the 
 
 `LoopClock` shifts a clock so that loop time starts at 0 at the start of the run (recordings and
 simulated devices share this origin). `realtime_setup()` applies the process tweaks of realtime mode.
+`Stopwatch` times work (campaigns, benchmarks) where no run reads it.
 """
 from __future__ import annotations
 
@@ -18,6 +19,23 @@ import os
 import time
 
 PR_SET_TIMERSLACK = 29
+
+
+class Stopwatch:
+    """Wall and CPU seconds since it was made (`time.perf_counter`, `time.process_time`): how long work took,
+    for throughput figures only (never an input of a run)."""
+
+    def __init__(self) -> None:
+        self._wall0, self._cpu0 = time.perf_counter(), time.process_time()
+
+    @property
+    def wall_s(self) -> float:
+        return time.perf_counter() - self._wall0
+
+    @property
+    def cpu_s(self) -> float:
+        """CPU time of this process (its other users' load does not count)."""
+        return time.process_time() - self._cpu0
 
 
 class LoopClock:

@@ -25,8 +25,9 @@ RANGE_NOISE_SD_M = 0.02  # a real UWB module never repeats a range to the millim
 PRESSURE_NOISE_SD_PA = 1.5  # flags frozen values), nor an MS5611 its pressure
 
 
-def _feed(tag_fd: int, base_fd: int, anchors: dict, base_height_m: float, stop: threading.Event) -> None:
-    """20 Hz tag frames (noisy ranges to every anchor, tag barometer) and base-barometer frames, as bytes."""
+def _feed(tag_fd: int | None, base_fd: int, anchors: dict, base_height_m: float, stop: threading.Event) -> None:
+    """20 Hz tag frames (noisy ranges to every anchor, tag barometer) and base-barometer frames, as bytes;
+    base frames only when `tag_fd` is None (a tag that is gone)."""
     amap = {str(i): a for i, a in enumerate(anchors)}
     tag, base = TagEncoder(anchor_map=amap), BaseEncoder()
     true_ranges = {a: float(np.linalg.norm(HAND_M - p)) for a, p in anchors.items()}
@@ -36,17 +37,19 @@ def _feed(tag_fd: int, base_fd: int, anchors: dict, base_height_m: float, stop: 
         t_us = k * 50_000
         ranges = {a: r + rng.normal(0.0, RANGE_NOISE_SD_M) for a, r in true_ranges.items()}
         p_tag, p_base = (height_to_pressure_pa(h) + rng.normal(0.0, PRESSURE_NOISE_SD_PA) for h in (HAND_M[2], base_height_m))
-        os.write(tag_fd, tag.encode(t_us, ranges=RangeFrame(0, ranges), baro=BaroSample(0, "tag", p_tag, 21.0)))
+        if tag_fd is not None:
+            os.write(tag_fd, tag.encode(t_us, ranges=RangeFrame(0, ranges), baro=BaroSample(0, "tag", p_tag, 21.0)))
         os.write(base_fd, base.encode(t_us, baro=BaroSample(0, "base", p_base, 21.0)))
         k += 1
         stop.wait(0.05)
 
 
-def test_a_live_run_records_localises_and_replays(tmp_path):
+def live_cell(tmp_path):
+    """(cell, anchor positions, cell file, (tag master, slave), (base master, slave)): the paper cell with
+    `[devices.tag]` and `[devices.base]` on two fresh pseudo-terminals (the caller closes the four fds)."""
     cell = load_cell(scenarios.default_cell_path())
     anchors = {a.id: np.asarray(a.position_m) for a in cell.anchors}
-    ptys = [os.openpty() for _ in range(2)]
-    (tag_m, tag_s), (base_m, base_s) = ptys
+    (tag_m, tag_s), (base_m, base_s) = os.openpty(), os.openpty()
     amap = ", ".join(f'"{i}" = "{a}"' for i, a in enumerate(anchors))
     cell_file = tmp_path / "live-cell.toml"
     cell_file.write_text(cell.to_toml() + f"""
@@ -61,6 +64,11 @@ port = "{os.ttyname(base_s)}"
 baud = 921600
 protocol = "base"
 """)
+    return cell, anchors, cell_file, (tag_m, tag_s), (base_m, base_s)
+
+
+def test_a_live_run_records_localises_and_replays(tmp_path):
+    cell, anchors, cell_file, (tag_m, tag_s), (base_m, base_s) = live_cell(tmp_path)
     stop = threading.Event()
     feeder = threading.Thread(target=_feed, args=(tag_m, base_m, anchors, cell.barometer.base_height_m, stop),
                               daemon=True)

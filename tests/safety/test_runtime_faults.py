@@ -76,26 +76,8 @@ def test_a_stalled_localizer_stops_the_arm_within_the_age_budget(monkeypatch, tm
 
 def test_a_port_disconnect_stops_the_arm_and_replays_exactly(tmp_path):
     from tests.runtime import test_live_run as live
-    import scenarios
-    from hrc_localizer.cell import load_cell
     from tests.runtime.conftest import run_cli
-    cell = load_cell(scenarios.default_cell_path())
-    anchors = {a.id: np.asarray(a.position_m) for a in cell.anchors}
-    (tag_m, tag_s), (base_m, base_s) = os.openpty(), os.openpty()
-    amap = ", ".join(f'"{i}" = "{a}"' for i, a in enumerate(anchors))
-    cell_file = tmp_path / "live-cell.toml"
-    cell_file.write_text(cell.to_toml() + f"""
-[devices.tag]
-port = "{os.ttyname(tag_s)}"
-baud = 921600
-protocol = "tag"
-anchor_map = {{ {amap} }}
-
-[devices.base]
-port = "{os.ttyname(base_s)}"
-baud = 921600
-protocol = "base"
-""")
+    cell, anchors, cell_file, (tag_m, tag_s), (base_m, base_s) = live.live_cell(tmp_path)
     stop, unplugged = threading.Event(), threading.Event()
 
     def feed_then_unplug():
@@ -110,16 +92,7 @@ protocol = "base"
         t.join(2.0)
         os.close(tag_m)
         unplugged.set()
-        from firmware_io.parsers.tag_frame import BaseEncoder
-        from firmware_io.records import BaroSample
-        from hrc_localizer.height import height_to_pressure_pa
-        base, k = BaseEncoder(), 0
-        rng = np.random.default_rng(9)
-        while not stop.is_set():
-            p = height_to_pressure_pa(cell.barometer.base_height_m) + rng.normal(0.0, live.PRESSURE_NOISE_SD_PA)
-            os.write(base_m, base.encode(k * 50_000, baro=BaroSample(0, "base", p, 21.0)))
-            k += 1
-            stop.wait(0.05)
+        live._feed(None, base_m, anchors, cell.barometer.base_height_m, stop)
 
     feeder = threading.Thread(target=feed_then_unplug, daemon=True)
     feeder.start()
