@@ -27,6 +27,8 @@ ANCHOR_MATCH_TOLERANCE_M = 0.05
 # A robot base farther than this outside the cell ([room], or the anchors' extent) is a typo (a unit or a
 # frame), not a cell: the robot shares the anchors' room with the worker, whose hand the anchors must see.
 ROBOT_OUTSIDE_CELL_TOLERANCE_M = 5.0
+# Anchors on one line must spread along it by at least this (m, rms about their centre) to fix a tag.
+MIN_LINE_SPREAD_M = 0.2
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,16 @@ class Cell:
     def positions_m(self) -> np.ndarray:
         """(N, 3) anchor positions in `anchor_ids` order."""
         return np.array([a.position_m for a in self.anchors], dtype=float)
+
+    @property
+    def room_side(self):
+        """The `anchor_line.RoomSide` of anchors on one line (the loader has checked that the room gives
+        it); None for anchors that span the horizontal plane."""
+        from hrc_localizer.anchor_line import horizontally_collinear, room_side
+        p = self.positions_m()
+        if self.room is None or not horizontally_collinear(p):
+            return None
+        return room_side(p, self.room.min_m, self.room.max_m)[0]
 
     def is_coplanar(self, tol_m: float = 0.15) -> bool:
         """True when all anchors lie within `tol_m` of one plane (z then poorly observable from UWB)."""
@@ -194,14 +206,28 @@ def parse_cell(text: str, source: str = "<cell>") -> Cell:
 
 
 def _check_geometry(cell: Cell, source: str) -> None:
+    """Anchors spread in the horizontal plane localise anywhere. Anchors on one line (seen from above) fix a
+    tag only up to its mirror image in the vertical plane through the line: they are accepted with a
+    `[room]` box on one side of the line, which says which image is real, and a base barometer, since the
+    height the ranges cannot give must come from it (hrc_localizer/anchor_line.py)."""
+    from hrc_localizer.anchor_line import horizontally_collinear, room_side
     p = cell.positions_m()
-    centred = p - p.mean(axis=0)
-    singular = np.linalg.svd(centred, compute_uv=False)
-    # Horizontal geometry decides whether a 2D fix exists; collinear anchors give a mirror ambiguity.
-    horizontal = np.linalg.svd(centred[:, :2], compute_uv=False)
-    if singular[1] < 0.05 * max(singular[0], 1e-9) or horizontal[1] < 0.05 * max(horizontal[0], 1e-9):
-        raise InputError("anchors are (nearly) collinear in the horizontal plane: they cannot localise a tag",
-                         file=source, key="anchors")
+    if not horizontally_collinear(p):
+        return
+    spread = float(np.linalg.svd(p[:, :2] - p[:, :2].mean(axis=0), compute_uv=False)[0]) / math.sqrt(len(p))
+    problem = "anchors are (nearly) collinear in the horizontal plane"
+    if spread < MIN_LINE_SPREAD_M:
+        raise InputError(f"{problem}, one above another: they cannot localise a tag", file=source, key="anchors")
+    if cell.room is None:
+        raise InputError(f"{problem}: they see a tag and its mirror image across their line alike; add a [room] "
+                         "box on one side of the line (the wall's inside) and a base barometer, or an anchor off "
+                         "the line", file=source, key="anchors")
+    side, why = room_side(p, cell.room.min_m, cell.room.max_m)
+    if side is None:
+        raise InputError(f"{problem}: {why}", file=source, key="room")
+    if cell.barometer.base_height_m is None:
+        raise InputError(f"{problem}: the tag's height must come from the barometers; give "
+                         "barometer.base_height_m (a base barometer)", file=source, key="barometer")
 
 
 def _check_anchor_maps(cell: Cell, source: str) -> None:

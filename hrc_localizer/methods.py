@@ -26,6 +26,9 @@ from hrc_localizer.estimators import ESTIMATORS, Estimator
 
 RECOMMENDED = "recommended"
 LEARNED = ("lstm", "geo-lstm")
+# Methods whose geometry (SGL's circle intersections, and the learned models built on it or trained for spread
+# layouts) has no answer for anchors on one line; the others fold their fixes into the room (anchor_line.py).
+NEED_SPREAD_ANCHORS = ("sgl", *LEARNED)
 # ONNX Runtime does not promise bit-exact results across builds (docs/facts.md, ONNX Runtime): replay compares every number
 # downstream of a learned model within this tolerance (m, and relative); classical estimators exactly.
 LEARNED_TOLERANCE_M = 1e-5
@@ -86,6 +89,10 @@ def resolve(method: str | None, cell: Cell, model: str | Path | None = None) -> 
     name = method or RECOMMENDED
     if name not in METHODS:
         raise InputError(f"unknown method '{name}' (choose from {', '.join(METHODS)})")
+    if name in NEED_SPREAD_ANCHORS and cell.room_side is not None:
+        usable = ", ".join(m for m in METHODS if m not in NEED_SPREAD_ANCHORS)
+        raise InputError(f"'{name}' needs anchors spread in the horizontal plane; this cell's stand on one line "
+                         f"(use {usable})", file=cell.source or None)
     if name == RECOMMENDED:
         found, why = _recommended_model(cell, model)
         if found is None:

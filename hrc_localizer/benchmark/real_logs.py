@@ -14,7 +14,9 @@ Each tick is scored exactly once over the two folds, so a recording's row pools 
 bounding samples agree within `STILL_MATCH_M` are still phases (a motion-capture system that records only
 on change, as in the RCV logs): the truth is held through them, and the still ticks are also reported on
 their own (mean error = bias while still). A cell the loader refuses (collinear anchors) is reported as
-refused with the loader's message: that refusal is the answer a user gets.
+refused with the loader's message: that refusal is the answer a user gets. Anchors on one line, which the
+loader accepts only with a room on one side of them, are given the room an integrator would write
+(`cell_with_room_for_line`).
 
 Methods: the plain per-epoch fix (2-D Gauss-Newton at a fixed-weight EMA barometric height), `wls`, the
 robust EKF alone, and the recommended estimator as `locate` builds it. Metrics come from
@@ -132,6 +134,39 @@ class Refused:
     reason: str
 
 
+ROOM_DEPTH_M = 6.0   # the room added to a cell whose anchors stand on one line: this deep from the line,
+ROOM_MARGIN_M = 2.0  # this far past the line's ends, 0-3 m high
+
+
+def cell_with_room_for_line(rec: Recording) -> Cell:
+    """The recording's cell with the `[room]` box an integrator would write from the floor plan when the
+    anchors stand on one line (a wall): ROOM_DEPTH_M deep on the side of the line the tag is on. The side is
+    the one bit it takes from the truth (the median true position): the datasets' cell files give no room."""
+    import csv
+    import tomllib
+
+    from hrc_localizer.cell import parse_cell
+    text = rec.cell_path.read_text(encoding="utf-8")
+    anchors = [np.array(v["position_m"], float) for v in tomllib.loads(text)["anchors"].values()]
+    a = np.array(anchors)
+    with open(rec.log_path, encoding="utf-8") as f:
+        rows = (r for r in csv.DictReader(line for line in f if not line.startswith("#")))
+        truth = np.array([[float(r["true_x_m"]), float(r["true_y_m"])] for r in rows if r.get("true_x_m")])
+    if len(truth) == 0:
+        raise InputError("no truth to tell the side of the anchors' line", file=rec.log_path)
+    lo, hi = a.min(axis=0), a.max(axis=0)
+    across = int(np.argmin(hi[:2] - lo[:2]))  # the horizontal axis the line runs across
+    along = 1 - across
+    room_lo, room_hi = [0.0, 0.0, 0.0], [0.0, 0.0, 3.0]
+    room_lo[along], room_hi[along] = lo[along] - ROOM_MARGIN_M, hi[along] + ROOM_MARGIN_M
+    if np.median(truth[:, across]) < a[:, across].mean():
+        room_lo[across], room_hi[across] = lo[across] - ROOM_DEPTH_M, lo[across]
+    else:
+        room_lo[across], room_hi[across] = hi[across], hi[across] + ROOM_DEPTH_M
+    room = f"\n[room]\nmin_m = {[round(float(v), 3) for v in room_lo]}\nmax_m = {[round(float(v), 3) for v in room_hi]}\n"
+    return parse_cell(text + room, f"{rec.cell_path} + [room] on the tag's side")
+
+
 def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Refused:
     """Load, split and calibrate one recording. With `work_dir`, the calibration halves and the calibrated
     cells are written there (what a user would run `calibrate` on and `locate` with)."""
@@ -142,6 +177,14 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
 
     try:
         cell0 = load_cell(rec.cell_path)
+    except InputError as exc:
+        if exc.key != "anchors" or "add a [room]" not in exc.problem:
+            return Refused(rec, str(exc))
+        try:
+            cell0 = cell_with_room_for_line(rec)
+        except InputError as exc2:
+            return Refused(rec, f"{exc}; with a room on the tag's side: {exc2}")
+    try:
         log = read_sensor_log(rec.log_path, cell0)
     except InputError as exc:
         return Refused(rec, str(exc))

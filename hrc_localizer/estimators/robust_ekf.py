@@ -181,6 +181,7 @@ class RobustEkf:
         self.consider_sd0 = np.concatenate([[params.tag_offset_sd_m], self.offset_sd0])
         self._offset_idx = np.arange(IO, self.n)
         self.coplanar = cell.is_coplanar()
+        self.side = cell.room_side  # anchors on one line: the room's side of it (hrc_localizer/anchor_line.py)
         self.plane_z_m = float(cell.positions_m()[:, 2].mean())
         b = cell.barometer
         self.expects_height = b.base_height_m is not None or b.start_height_m is not None
@@ -347,12 +348,28 @@ class RobustEkf:
         ranges = np.array([o.range_m for o in obs])
         sd = np.array([o.sd_m for o in obs])
         z = inputs.height.z_m if inputs.height is not None else None
-        fit = gauss_newton(anchors, ranges, sd, start_point(anchors, ranges, z), z_fixed_m=z)
+        start = start_point(anchors, ranges, z)
+        if self.side is not None:
+            start = self.side.start(start)
+        fit = gauss_newton(anchors, ranges, sd, start, z_fixed_m=z)
         if not np.all(np.isfinite(fit.p_m)) or fit.condition > MAX_FIX_CONDITION:
             return None
-        cov = fit.cov_m2.copy()
+        p, cov = (fit.p_m, fit.cov_m2) if self.side is None else self.side.folded(fit.p_m, fit.cov_m2)
+        cov = cov.copy()
         cov[2, 2] = inputs.height.var_m2 if inputs.height is not None else max(cov[2, 2], 1.0)
-        return fit.p_m, cov
+        return p, cov
+
+    def _fold_into_room(self) -> None:
+        """Anchors on one line see the tag and its mirror image alike: a state that crossed the plane through
+        them is moved to its mirror image (position, velocity and their covariance), the side the room is on."""
+        if self.side is None or self.side.offset_m(self.x) >= 0.0:
+            return
+        r = self.side.reflection()
+        self.x[:3] = self.side.mirrored(self.x[:3])
+        self.x[3:6] = r @ self.x[3:6]
+        t = np.eye(self.n)
+        t[:3, :3] = t[3:6, 3:6] = r
+        self.P = t @ self.P @ t.T
 
     def _initialise(self, inputs: TickInputs) -> bool:
         if inputs.height is None and self.expects_height:
@@ -437,6 +454,7 @@ class RobustEkf:
         if not self.z_from_uwb:
             self._set_height(inputs)
 
+        self._fold_into_room()
         if self._should_reset(t) and self._initialise(inputs):
             self._reset_ns = t
             self._last_accept_ns = t

@@ -150,6 +150,7 @@ class WlsEstimator:
         self.positions = {a.id: np.array(a.position_m) for a in cell.anchors}
         self.plane_z_m = float(cell.positions_m()[:, 2].mean())
         self.max_condition = max_condition
+        self.side = cell.room_side  # anchors on one line: the room's side of it (hrc_localizer/anchor_line.py)
         self._last: np.ndarray | None = None
 
     def step(self, inputs: TickInputs) -> Estimate:
@@ -167,17 +168,21 @@ class WlsEstimator:
         p0 = self._last if self._last is not None else start_point(anchors, ranges, z)
         if z is not None:
             p0 = np.array([p0[0], p0[1], z])
+        if self.side is not None:
+            p0 = self.side.start(p0)
         fit = (robust_gauss_newton if self.robust else gauss_newton)(anchors, ranges, sd, p0, z_fixed_m=z)
-        cov = fit.cov_m2
+        p, cov = fit.p_m, fit.cov_m2
+        if self.side is not None:
+            p, cov = self.side.folded(p, cov)
         if h is not None:
             cov[2, 2] = h.var_m2
         reasons = []
         status = Status.OK
-        if fit.condition > self.max_condition or not np.all(np.isfinite(fit.p_m)):
+        if fit.condition > self.max_condition or not np.all(np.isfinite(p)):
             return Estimate.lost(t_ns, self.method, "geometry cannot support a fix", self._last)
         if h is None and self.cell.is_coplanar():
             reasons.append("coplanar anchors without barometer: z weakly observable")
             status = Status.DEGRADED
-            cov = mirror_inflated(cov, fit.p_m, self.plane_z_m)
-        self._last = fit.p_m
-        return Estimate(t_ns, fit.p_m, cov, status, self.method, "; ".join(reasons))
+            cov = mirror_inflated(cov, p, self.plane_z_m)
+        self._last = p
+        return Estimate(t_ns, p, cov, status, self.method, "; ".join(reasons))

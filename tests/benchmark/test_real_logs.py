@@ -13,16 +13,9 @@ from hrc_localizer.sensor_log import write_sensor_log
 from tests.hrc_localizer import synth as S
 
 OFFSETS = {"A": -0.21, "B": 0.17, "C": -0.3, "D": 0.12}
-COLLINEAR = """name = "a line"
-[anchors.A]
-position_m = [1.0, -2.0, 1.0]
-[anchors.B]
-position_m = [1.0, 0.0, 1.05]
-[anchors.C]
-position_m = [1.02, 2.0, 1.1]
-[barometer]
-base_height_m = 1.0
-"""
+# anchors along a wall east of the tag's circle (x -0.7..1.3 m), and anchors one above another
+LINE = {"A": (2.5, -2.0, 1.0), "B": (2.5, 0.0, 1.05), "C": (2.52, 2.0, 1.1)}
+POLE = {"A": (2.5, 0.0, 0.5), "B": (2.5, 0.05, 1.5), "C": (2.55, 0.0, 2.5)}
 
 
 def _truth_with_still_phase(recs, t0_s, t1_s):
@@ -55,16 +48,22 @@ def datasets(tmp_path_factory):
     recs = _truth_with_still_phase(S.generate(S.PAPER_ANCHORS, StillThenCircle(), cfg), 0.0, 6.0)
     write_sensor_log(lab / "log.csv", recs, anchor_ids=tuple(S.PAPER_ANCHORS))
     (lab / "cell.toml").write_text(S.make_cell(S.PAPER_ANCHORS, offset_sd_m=None).to_toml(), encoding="utf-8")
-    line = root / "line"
-    line.mkdir()
-    write_sensor_log(line / "log.csv", recs, anchor_ids=tuple(S.PAPER_ANCHORS))
-    (line / "cell.toml").write_text(COLLINEAR, encoding="utf-8")
+    for name, anchors in (("line", LINE), ("pole", POLE)):
+        (root / name).mkdir()
+        recs = _truth_with_still_phase(S.generate(anchors, StillThenCircle(), cfg), 0.0, 6.0)
+        write_sensor_log(root / name / "log.csv", recs, anchor_ids=tuple(anchors))
+        (root / name / "cell.toml").write_text(S.make_cell(anchors, offset_sd_m=None).to_toml(),
+                                               encoding="utf-8")
     return root
 
 
 @pytest.fixture(scope="module")
 def result(datasets, tmp_path_factory):
     return rl.run_real_logs(datasets, work_dir=tmp_path_factory.mktemp("work"))
+
+
+def _lab(result):
+    return [r for r in result.recordings if r["name"] == "lab/run1"]
 
 
 def test_fill_still_gaps_holds_truth_only_through_still_phases():
@@ -80,16 +79,25 @@ def test_fill_still_gaps_holds_truth_only_through_still_phases():
 
 def test_discover_names_logs_and_layouts(datasets):
     names = {r.name: r.group for r in rl.discover(datasets)}
-    assert names == {"lab/run1": "lab/run1", "line": "line"}
+    assert names == {"lab/run1": "lab/run1", "line": "line", "pole": "pole"}
 
 
-def test_collinear_anchors_are_refused_with_the_loaders_message(result):
+def test_anchors_one_above_another_are_refused_with_the_loaders_message(result):
     (refused,) = result.refused
-    assert refused["name"] == "line" and "collinear" in refused["reason"]
+    assert refused["name"] == "pole" and "one above another" in refused["reason"]
+
+
+def test_anchors_on_a_line_are_localised_in_the_room_the_suite_gives_them(result):
+    """The cell files of the datasets carry no room; the suite adds one on the tag's side of the line
+    (`cell_with_room_for_line`), as an integrator's floor plan would, and the fix lands on that side."""
+    (line,) = [r for r in result.recordings if r["name"] == "line"]
+    rows = line["rows"]
+    assert rows["recommended"]["rmse_3d_m"] < 0.2
+    assert rows["recommended"]["rmse_3d_m"] <= rows["plain"]["rmse_3d_m"]
 
 
 def test_each_tick_is_scored_once_calibrated_on_the_other_half(result):
-    (rec,) = result.recordings
+    (rec,) = _lab(result)
     for name, row in rec["rows"].items():
         a, b = row["folds"]
         assert {a["calibrated_on"], b["calibrated_on"]} == {"first half", "second half"}
@@ -101,7 +109,7 @@ def test_each_tick_is_scored_once_calibrated_on_the_other_half(result):
 
 
 def test_the_calibration_files_a_user_would_have_are_written(result):
-    (rec,) = result.recordings
+    (rec,) = _lab(result)
     assert len(rec["files"]) == 2
     for f in rec["files"]:
         cell = load_cell(f["calibrated_cell"])
@@ -111,7 +119,7 @@ def test_the_calibration_files_a_user_would_have_are_written(result):
 
 
 def test_recommended_beats_the_plain_fix_on_a_clean_synthetic_log(result):
-    (rec,) = result.recordings
+    (rec,) = _lab(result)
     rows = rec["rows"]
     assert set(rows) == {"plain", "wls", "robust-ekf", "recommended"}
     assert rows["recommended"]["rmse_3d_m"] < rows["plain"]["rmse_3d_m"]

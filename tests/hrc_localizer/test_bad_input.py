@@ -26,7 +26,8 @@ CELLS = {
     "typo": CELL.replace("base_height_m", "base_hieght_m"),
     "badid": CELL.replace("[anchors.D]", '[anchors."D 1"]'),
     "pos2": CELL.replace("position_m = [2.485, 2.485, 1.914]", "position_m = [2.485, 2.485]"),
-    "collinear": CELL.replace("[2.485, 2.485, 1.914]", "[0.0, -2.485, 1.914]").replace("[-2.485, 2.485, 1.914]", "[1.0, -2.485, 1.914]"),
+    # anchors on the room's south wall: with the [room] they are accepted (tests/hrc_localizer/test_anchor_line.py)
+    "collinear": CELL.split("[room]")[0].replace("[2.485, 2.485, 1.914]", "[0.0, -2.485, 1.914]").replace("[-2.485, 2.485, 1.914]", "[1.0, -2.485, 1.914]"),
     "toplevel": "colour = \"red\"\n" + CELL,
     "badtoml": CELL + "[anchors.E\n",
     "stringpos": CELL.replace("[-2.485, -2.485, 1.914]", '"here"'),

@@ -61,9 +61,24 @@ def test_rcv_seq1_beats_the_plain_fix_by_15_percent_with_coverage_near_the_band(
     assert 0.88 <= rows["recommended"]["coverage_95"] <= 0.98
 
 
+@functools.lru_cache(maxsize=None)
+def _line(seq):
+    (rec,) = suite(f"rcv-uwb/{seq}").recordings
+    return rec["rows"], {t["target"]: t for t in rec["targets"]}
+
+
 @pytest.mark.parametrize("seq", ["seq2", "seq5"])
-def test_collinear_layouts_are_refused_with_a_clear_reason(seq):
-    res = rl.run_real_logs(DATA, only=[f"rcv-uwb/{seq}"])
-    assert not res.recordings
-    (refused,) = res.refused
-    assert "collinear in the horizontal plane" in refused["reason"]
+def test_anchors_on_a_line_are_localised_on_the_rooms_side_25_percent_below_the_plain_fix(seq):
+    """seq2/seq5: four anchors on one line; the cell files give no room, so the suite adds one on the tag's
+    side (`cell_with_room_for_line`). seq5's anchors span 1 m while the tag flies up to 6 m from them:
+    17 % of its ticks are above 0.3 m (the 1 % target missed; docs/real-data.md), with 47 % of them
+    degraded and a coverage of 1.00 (conservative, above the band)."""
+    rows, targets = _line(seq)
+    for key in ("RMSE >= 25% below the plain fix", "P95 >= 25% below the plain fix", "RMSE not above wls"):
+        assert targets[key]["pass"], (key, targets[key]["value"])
+    assert rows["recommended"]["coverage_95"] >= 0.90
+
+
+def test_seq2_meets_every_target():
+    _, targets = _line("seq2")
+    assert all(t["pass"] for t in targets.values()), targets
