@@ -21,6 +21,11 @@ class InputError(Exception):
         super().__init__(": ".join(parts + [problem]))
 
 
+class RecordingError(RuntimeError):
+    """A recording's writer process failed or did not finish (the message says why): a full disk, a lost
+    drive. The CLI reports it as such (exit 5), not as an internal error."""
+
+
 def read_text_file(path, what: str) -> str:
     """The text of a UTF-8 file (a byte-order mark skipped); `InputError` naming the file when it is
     missing, a directory or not UTF-8. `what` names the kind of file in the message ("points file")."""

@@ -14,12 +14,13 @@ import pkgutil
 import sys
 
 from hrc_localizer import __version__
-from hrc_localizer.errors import InputError
+from hrc_localizer.errors import InputError, RecordingError
 from robot_bridge.errors import RobotFault
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
 EXIT_ROBOT_FAULT = 4  # the robot stopped the motion (reflex, limit, lost connection): not the user's input
+EXIT_RECORDING = 5    # the recording could not be written (a full disk, a lost drive): the environment, not a defect
 
 
 def _subcommand_modules():
@@ -77,6 +78,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hrc-localizer {args.command}: robot fault: {_one_line(exc)} (the run stopped; its recording "
               "is complete up to the fault)", file=sys.stderr)
         return EXIT_ROBOT_FAULT
+    except RecordingError as exc:
+        print(f"hrc-localizer {args.command}: recording failed: {_one_line(exc)} (the run stopped; check the "
+              "disk the recording goes to)", file=sys.stderr)
+        return EXIT_RECORDING
     except _bad_input_types() as exc:
         print(f"hrc-localizer {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT

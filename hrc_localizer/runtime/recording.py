@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
+from hrc_localizer.errors import RecordingError
 from hrc_localizer.runtime import mcap_writer as W
 from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.mcap_writer import part_path
@@ -44,10 +45,6 @@ def part_paths(first: str | os.PathLike[str]) -> list[Path]:
         out.append(part_path(first, i))
         i += 1
     return out
-
-
-class RecordingError(RuntimeError):
-    """The writer process failed or did not finish (the message says why)."""
 
 
 # The writer's queue beyond the pipe: bounded, drained without waiting in lossy mode.

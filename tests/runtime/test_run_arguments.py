@@ -47,3 +47,12 @@ def test_run_help_names_every_scenario():
     from hrc_localizer.cli.run import SCENARIO_HELP
     named = set(re.findall(r"[a-z][a-z0-9-]*[0-9a-z]", SCENARIO_HELP))
     assert set(scenarios.list_scenarios()) <= named, set(scenarios.list_scenarios()) - named
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full (Linux) to fill a disk")
+def test_a_full_disk_is_reported_as_a_failed_recording_not_an_internal_error(capsys):
+    from hrc_localizer.cli import EXIT_RECORDING
+    code = main(["run", "--scenario", "task1", "--duration", "1", "--no-plot", "--out", "/dev/full"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == EXIT_RECORDING, err
+    assert "recording failed" in err[-1] and "No space left on device" in err[-1] and "internal" not in err[-1]
