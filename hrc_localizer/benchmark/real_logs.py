@@ -13,8 +13,8 @@ half of it in turn:
 Each tick is scored exactly once over the two folds, so a recording's row pools both. Truth gaps whose
 bounding samples agree within `STILL_MATCH_M` are still phases (a motion-capture system that records only
 on change, as in the RCV logs): the truth is held through them, and the still ticks are also reported on
-their own (mean error = bias while still). A cell the loader refuses (collinear anchors) is reported as
-refused with the loader's message: that refusal is the answer a user gets. Anchors on one line, which the
+their own (mean error = bias while still). A cell the loader refuses (anchors one above another, say) is
+reported as refused with the loader's message: that refusal is the answer a user gets. Anchors on one line, which the
 loader accepts only with a room on one side of them, are given the room an integrator would write
 (`cell_with_room_for_line`).
 
@@ -147,8 +147,7 @@ def cell_with_room_for_line(rec: Recording) -> Cell:
 
     from hrc_localizer.cell import parse_cell
     text = rec.cell_path.read_text(encoding="utf-8")
-    anchors = [np.array(v["position_m"], float) for v in tomllib.loads(text)["anchors"].values()]
-    a = np.array(anchors)
+    a = np.array([v["position_m"] for v in tomllib.loads(text)["anchors"].values()], float)
     with open(rec.log_path, encoding="utf-8") as f:
         rows = (r for r in csv.DictReader(line for line in f if not line.startswith("#")))
         truth = np.array([[float(r["true_x_m"]), float(r["true_y_m"])] for r in rows if r.get("true_x_m")])
