@@ -46,16 +46,18 @@ class RoomSide:
         """Signed horizontal distance (m) of position `p_m` from the plane, positive inside the room."""
         return float((p_m[0] - self.origin_xy_m[0]) * self.normal_xy[0] + (p_m[1] - self.origin_xy_m[1]) * self.normal_xy[1])
 
+    def _normal(self) -> np.ndarray:
+        return np.array([self.normal_xy[0], self.normal_xy[1], 0.0])
+
     def reflection(self) -> np.ndarray:
         """The 3 x 3 reflection in the plane (it acts on positions relative to the plane, on velocities and
         on covariances as R C R)."""
-        n = np.array([self.normal_xy[0], self.normal_xy[1], 0.0])
+        n = self._normal()
         return np.eye(3) - 2.0 * np.outer(n, n)
 
     def mirrored(self, p_m: np.ndarray) -> np.ndarray:
         """The mirror image of position `p_m` in the plane."""
-        n = np.array([self.normal_xy[0], self.normal_xy[1], 0.0])
-        return np.asarray(p_m, float) - 2.0 * self.offset_m(p_m) * n
+        return np.asarray(p_m, float) - 2.0 * self.offset_m(p_m) * self._normal()
 
     def folded(self, p_m: np.ndarray, cov_m2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position, covariance) of a fix moved to its mirror image when it lies behind the plane (the
@@ -76,10 +78,9 @@ class RoomSide:
 
 def room_side(positions_m: np.ndarray, room_min_m, room_max_m) -> tuple[RoomSide | None, str]:
     """(the room side of collinear anchors, "") or (None, why the box cannot tell the side)."""
-    centred = positions_m[:, :2] - positions_m[:, :2].mean(axis=0)
-    direction = np.linalg.svd(centred)[2][0]
-    normal = np.array([-direction[1], direction[0]])
     origin = positions_m[:, :2].mean(axis=0)
+    direction = np.linalg.svd(positions_m[:, :2] - origin)[2][0]
+    normal = np.array([-direction[1], direction[0]])
     lo, hi = np.asarray(room_min_m, float), np.asarray(room_max_m, float)
     corners = np.array([[x, y] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
     offsets = (corners - origin) @ normal

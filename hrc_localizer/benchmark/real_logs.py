@@ -149,7 +149,7 @@ def cell_with_room_for_line(rec: Recording) -> Cell:
     text = rec.cell_path.read_text(encoding="utf-8")
     a = np.array([v["position_m"] for v in tomllib.loads(text)["anchors"].values()], float)
     with open(rec.log_path, encoding="utf-8") as f:
-        rows = (r for r in csv.DictReader(line for line in f if not line.startswith("#")))
+        rows = csv.DictReader(line for line in f if not line.startswith("#"))
         truth = np.array([[float(r["true_x_m"]), float(r["true_y_m"])] for r in rows if r.get("true_x_m")])
     if len(truth) == 0:
         raise InputError("no truth to tell the side of the anchors' line", file=rec.log_path)
