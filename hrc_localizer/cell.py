@@ -69,6 +69,17 @@ class RoomBox:
 
 
 @dataclass(frozen=True)
+class CovarianceFit:
+    """`[covariance]`, written by `calibrate`: the recommended estimator's covariance in this cell is
+    multiplied by `factor`^2 (>= 1: a fit only ever widens it, so Z_d never shrinks), the smallest factor that
+    put the calibration log's true positions inside the 95 % ellipsoid on 95 % of its ticks. `fitted_on`:
+    which log and what was measured there (provenance, free text)."""
+
+    factor: float
+    fitted_on: str = ""
+
+
+@dataclass(frozen=True)
 class Cell:
     name: str
     anchors: tuple[Anchor, ...]
@@ -76,6 +87,7 @@ class Cell:
     robot: RobotConfig | None = None
     room: RoomBox | None = None  # [room]: the cell's volume, when the file gives it
     devices: tuple[DeviceConfig, ...] = ()  # serial devices for live mode ([devices.<name>] tables)
+    covariance: CovarianceFit | None = None  # [covariance]: the fitted covariance factor, when calibrated
     source: str = field(default="", compare=False)  # file the cell was read from (for messages)
 
     @property
@@ -145,6 +157,9 @@ class Cell:
         if self.robot is not None:
             lines += ["[robot]", f"base_position_m = {_toml_list(self.robot.base_position_m)}",
                       f"base_rpy_deg = {_toml_list(self.robot.base_rpy_deg)}", ""]
+        if self.covariance is not None:
+            lines += ["[covariance]", f"factor = {self.covariance.factor:.4f}",
+                      f"fitted_on = {_toml_str(self.covariance.fitted_on)}", ""]
         for d in self.devices:
             lines += [f"[devices.{d.name}]", f"port = {_toml_str(d.port)}", f"baud = {d.baud}",
                       f"protocol = {_toml_str(d.protocol)}"]
@@ -190,15 +205,16 @@ def parse_cell(text: str, source: str = "<cell>") -> Cell:
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML ({exc})", file=source) from None
     p = _Parser(source)
-    p.check_keys(doc, {"name", "anchors", "barometer", "robot", "room", "devices"}, "")
+    p.check_keys(doc, {"name", "anchors", "barometer", "robot", "room", "devices", "covariance"}, "")
     name = p.string(doc, "name", "", default="cell")
     anchors = p.anchors(doc.get("anchors"))
     barometer = p.barometer(doc.get("barometer", {}))
     robot = p.robot(doc["robot"]) if "robot" in doc else None
     room = p.room(doc["room"]) if "room" in doc else None
     devices = p.devices(doc.get("devices", {}))
+    covariance = p.covariance(doc["covariance"]) if "covariance" in doc else None
     cell = Cell(name=name, anchors=anchors, barometer=barometer, robot=robot, room=room, devices=devices,
-                source=source)
+                covariance=covariance, source=source)
     _check_geometry(cell, source)
     _check_robot_inside(cell, source)
     _check_anchor_maps(cell, source)
@@ -352,6 +368,14 @@ class _Parser:
         if not all(a < b for a, b in zip(lo, hi)):
             raise self.fail("room", f"min_m {list(lo)} must be below max_m {list(hi)} on every axis")
         return RoomBox(lo, hi)
+
+    def covariance(self, value: Any) -> CovarianceFit:
+        table = self.table(value, "covariance")
+        self.check_keys(table, {"factor", "fitted_on"}, "covariance")
+        if "factor" not in table:
+            raise self.fail("covariance.factor", "missing (a number >= 1)")
+        return CovarianceFit(self.number(table, "factor", "covariance", minimum=1.0),
+                             self.string(table, "fitted_on", "covariance", default=""))
 
     def devices(self, value: Any) -> tuple[DeviceConfig, ...]:
         """`[devices.<name>]` tables: port, baud, protocol (+ optional keys of firmware_io's DeviceConfig)."""

@@ -135,6 +135,8 @@ def _recommended_description(cell: Cell, model_path: str | Path | None, why: str
     """One line saying what the recommended estimator is for `cell` and why."""
     from hrc_localizer.estimators.robust_ekf import RobustEkf
     z_note = f"z from {RobustEkf(cell).vertical_source}"
+    if cell.covariance is not None:
+        z_note += f"; covariance x{cell.covariance.factor:.4g} as calibrated on this cell"
     if model_path is None:
         return f"robust-ekf supervised by the snapshot fix ({z_note}; {why})"
     sha = f", sha256 {sha256[:12]}" if sha256 else ""

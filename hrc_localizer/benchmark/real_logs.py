@@ -25,7 +25,7 @@ robust EKF alone, and the recommended estimator as `locate` builds it. Metrics c
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -170,8 +170,9 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
     """Load, split and calibrate one recording. With `work_dir`, the calibration halves and the calibrated
     cells are written there (what a user would run `calibrate` on and `locate` with)."""
     from firmware_io.records import TruthSample
-    from hrc_localizer.calibrate import calibrate
+    from hrc_localizer.calibrate import calibrate, calibrated_cell
     from hrc_localizer.cell import load_cell
+    from hrc_localizer.covariance_fit import fit_covariance
     from hrc_localizer.sensor_log import SensorLog, read_sensor_log, write_sensor_log
 
     try:
@@ -211,7 +212,10 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
             cals = calibrate(cal_log, cell0)
         except InputError as exc:
             return Refused(rec, f"calibration on the {cal_name} failed: {exc}")
-        cell = cell0.with_offsets({c.anchor_id: (c.offset_m, c.offset_sd_m, c.range_sd_m) for c in cals})
+        cell = calibrated_cell(cell0, cals)
+        # cross-validated within the calibration half; the estimator runs from the log's start, as scored
+        fit, _line = fit_covariance(log, cell0, csv_path.name if csv_path is not None else cal_name, (c0, c1))
+        cell = replace(cell, covariance=fit)
         if cell_path is not None:
             cell_path.write_text(f"# calibrated on the {cal_name} of {rec.log_path}\n" + cell.to_toml(), encoding="utf-8")
         folds.append(Fold(cal_name, score_name, cell, *halves[score_name], csv_path, cell_path))
@@ -386,6 +390,8 @@ def run_real_logs(datasets_dir: str | Path = DEFAULT_DATASETS, work_dir: str | P
                  "duration_s": prep.duration_s, "imu": prep.has_imu, "barometers": prep.barometers,
                  "anchors": len(prep.folds[0].cell.anchors), "still_s": sum(b - a for a, b in prep.still) * 1e-9,
                  "rows": rows, "descriptions": descriptions,
+                 "covariance_factors": {f.calibrated_on: f.cell.covariance.factor if f.cell.covariance else None
+                                        for f in prep.folds},
                  "files": [{"calibration_csv": str(f.calibration_csv), "calibrated_cell": str(f.calibrated_cell),
                             "scored_on": f.scored_on} for f in prep.folds if f.calibration_csv is not None]}
         if {"plain", "wls", "recommended"} <= set(rows):
@@ -425,6 +431,10 @@ def table_lines(res: RealLogsResult) -> list[str]:
         desc = r["descriptions"].get("recommended")
         if desc:
             lines.append(f"- recommended = {desc}")
+        factors = r.get("covariance_factors", {})
+        if any(factors.values()):
+            lines.append("- covariance factor `calibrate` fitted (applied to recommended only): " + ", ".join(
+                f"calibrated on the {half} {'x%.4g' % f if f else 'none'}" for half, f in factors.items()))
         notes = r["rows"].get("recommended", {}).get("notes")
         if notes:
             lines.append("- recommended: " + ", ".join(f"{k} on {v} ticks" for k, v in notes.items()))

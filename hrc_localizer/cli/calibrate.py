@@ -2,9 +2,12 @@
 truth or from holds of the tag at surveyed points (`--points`)."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 from hrc_localizer.calibrate import calibrate, calibrated_cell
 from hrc_localizer.cell import load_cell
 from hrc_localizer.cli._common import load_inputs, note, output_path
+from hrc_localizer.covariance_fit import fit_covariance
 from hrc_localizer.still_points import calibrate_still_points, read_points
 
 COMMAND = "calibrate"
@@ -18,7 +21,11 @@ Without: --points POINTS.csv lists holds of the tag at surveyed positions, one r
 Windows in which the ranges (or the IMU) say the tag moved are refused. docs/calibration.md describes the
 workflow: at least 4 points spread over the working volume, at least 5 s each.
 Impossible data is refused with the anchor named: more than 10 % impossible ranges, an offset beyond
-+-1 m, a residual spread beyond 0.5 m (the log does not belong to this cell)."""
++-1 m, a residual spread beyond 0.5 m (the log does not belong to this cell).
+With motion capture the recommended estimator's covariance is then checked against the truth, with offsets
+calibrated on one half of the log and checked on the other, both ways: where fewer than 95 % of the ticks
+fall inside its 95 % ellipsoid, the cell gets a [covariance] factor (>= 1) that widens it until they do
+(docs/calibration.md)."""
 
 
 def add_arguments(p) -> None:
@@ -51,8 +58,12 @@ def run(args) -> int:
     for c in cals:
         print(f"{c.anchor_id:8s} {c.offset_m:+9.3f} {c.offset_sd_m:7.3f} {c.range_sd_m:8.3f} {c.n_ranges:6d} "
               f"{100 * c.outlier_fraction:8.1f}% {c.n_impossible:10d}")
+    calibrated = calibrated_cell(cell, cals)
+    if points is None:  # with motion capture every tick can be checked against the truth
+        fit, line = fit_covariance(log, cell, args.log)
+        print(line)
+        calibrated = replace(calibrated, covariance=fit)
     source = args.log + (f" with still points {args.points}" if points is not None else "")
-    out.write_text(f"# calibrated by hrc-localizer calibrate from {source}\n" + calibrated_cell(cell, cals).to_toml(),
-                   encoding="utf-8")
+    out.write_text(f"# calibrated by hrc-localizer calibrate from {source}\n" + calibrated.to_toml(), encoding="utf-8")
     note(f"wrote {out}")
     return 0

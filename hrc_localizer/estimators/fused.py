@@ -10,7 +10,10 @@ average disagreement is both statistically (squared Mahalanobis distance under t
 `trigger_chi2`) and practically (above `min_offset_m`) significant, the filter is re-anchored on the
 averaged fix, its covariance widened by the disagreement, and the status says so. On the real logs we have
 the averaged disagreement of a healthy filter stays below 0.05-0.13 m (99th percentile), so the supervisor
-is an insurance that costs nothing where the filter is right.
+is an insurance that costs nothing where the filter is right. A cell calibrated by `calibrate` may carry a
+covariance factor fitted on its calibration log (`[covariance]`, `hrc_localizer.covariance_fit`): the
+supervisor's output covariance is multiplied by its square (except for a `lost` estimate, whose covariance
+is a placeholder).
 
 **A learned model that knows when it does not know** (`LearnedGuard`, `EkfWithLearned`). The network's
 output is fused with the supervised filter's position by covariance intersection (consistent for any
@@ -102,6 +105,8 @@ class SnapshotSupervisor:
         self._mean_cov = np.zeros((2, 2))
         self._n = 0
         self._min_ticks = max(1, int(round(params.window_s / TICK_S)))
+        fit = ekf.cell.covariance
+        self._cov_scale = fit.factor * fit.factor if fit is not None and fit.factor != 1.0 else None
 
     def healthy(self, t_ns: int) -> bool:
         """The supervised filter's own health (`RobustEkf.healthy`), false for a window after a re-anchoring."""
@@ -114,6 +119,12 @@ class SnapshotSupervisor:
         self._n = 0
 
     def step(self, inputs: TickInputs) -> Estimate:
+        e = self._supervised(inputs)
+        if self._cov_scale is None or e.status is Status.LOST:
+            return e
+        return Estimate(e.t_ns, e.p_m, e.cov_m2 * self._cov_scale, e.status, e.method, e.reason)
+
+    def _supervised(self, inputs: TickInputs) -> Estimate:
         e = self.ekf.step(inputs)
         fix = self.snapshot.step(inputs)
         if not self.p.enabled:
