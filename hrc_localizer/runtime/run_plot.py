@@ -286,6 +286,17 @@ def _key(has_gaps: bool) -> list:
                   for w, c in STATUS_COLOURS.items()]
 
 
+def _shade(ax, runs: list[tuple[float, float]], colour: str, alpha: float) -> None:
+    """Full-height bands over [start, end) (s) in one collection: what `axvspan` draws one patch at a time
+    (a 60 s run has hundreds of slowed spans: as patches they cost seconds of layout and drawing). The
+    bands do not take part in autoscaling (the x limits are set, the y limits belong to the data)."""
+    if runs:
+        from matplotlib.collections import PolyCollection
+        bands = [((a, 0.0), (a, 1.0), (b, 1.0), (b, 0.0)) for a, b in runs]
+        ax.add_collection(PolyCollection(bands, transform=ax.get_xaxis_transform(), facecolors=colour, alpha=alpha,
+                                         linewidths=0), autolim=False)
+
+
 def draw(series, png, *, title: str, panda=None, hand_radius_m: float = 0.0, age_budget_ms: float | None = None,
          min_bin_s: float = MIN_BIN_S, t_lo: float | None = None, t_hi: float | None = None,
          mark: float | None = None) -> Path | None:
@@ -321,8 +332,7 @@ def draw(series, png, *, title: str, panda=None, hand_radius_m: float = 0.0, age
     _status_band(ax[4], mon, period, span)
     for a in ax[:-1]:
         for colour, runs in ((SLOWED_COLOUR, slowed), (STOPPED_COLOUR, stopped), (GAP_COLOUR, gaps)):
-            for start, end in runs:
-                a.axvspan(start, end, color=colour, alpha=1.0 if colour == GAP_COLOUR else SHADE_ALPHA, lw=0)
+            _shade(a, runs, colour, 1.0 if colour == GAP_COLOUR else SHADE_ALPHA)
         if mark is not None:
             a.axvline(mark, color="k", lw=0.8, ls=":")
     handles = _key(bool(gaps))
