@@ -77,7 +77,7 @@ def fit_covariance(log: SensorLog, base_cell: Cell, name: str = "",
 
     t0, t1 = window_ns or (int(log.records[0].t_ns), int(log.records[-1].t_ns) + 1)
     if (t1 - t0) * 1e-9 < 2 * MIN_HALF_S:
-        return None, f"covariance: not checked (the log is {(t1 - t0) * 1e-9:.0f} s, need {2 * MIN_HALF_S:.0f} s)"
+        return None, f"covariance: not checked (the log is {(t1 - t0) * 1e-9:.1f} s, need {2 * MIN_HALF_S:.0f} s)"
     mid = (t0 + t1) // 2
     m2 = []
     for fit_on, check_on in (((t0, mid), (mid, t1)), ((mid, t1), (t0, mid))):
