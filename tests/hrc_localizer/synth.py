@@ -134,6 +134,36 @@ class Jump(Trajectory):
         return self.base.acceleration(t)
 
 
+@dataclass(frozen=True)
+class StillThen(Trajectory):
+    """At `still_m` until `still_s`, then blended into `then` over `blend_s` (a smoothstep), then `then`."""
+
+    still_m: Vec3
+    still_s: float
+    then: Trajectory
+    blend_s: float = 3.0
+
+    def _weights(self, t: float) -> tuple[float, float, float]:
+        """Blend weight b and its first two time derivatives."""
+        u = (t - self.still_s) / self.blend_s
+        if u <= 0.0 or u >= 1.0:
+            return (0.0 if u <= 0.0 else 1.0), 0.0, 0.0
+        return u * u * (3 - 2 * u), 6 * u * (1 - u) / self.blend_s, (6 - 12 * u) / self.blend_s ** 2
+
+    def position(self, t: float) -> np.ndarray:
+        b, _, _ = self._weights(t)
+        return (1 - b) * np.asarray(self.still_m, float) + b * self.then.position(t)
+
+    def velocity(self, t: float) -> np.ndarray:
+        b, db, _ = self._weights(t)
+        return db * (self.then.position(t) - np.asarray(self.still_m, float)) + b * self.then.velocity(t)
+
+    def acceleration(self, t: float) -> np.ndarray:
+        b, db, ddb = self._weights(t)
+        d = self.then.position(t) - np.asarray(self.still_m, float)
+        return ddb * d + 2 * db * self.then.velocity(t) + b * self.then.acceleration(t)
+
+
 # --- generator --------------------------------------------------------------------------------------------
 
 @dataclass

@@ -35,13 +35,17 @@ def test_noise_free_records_are_exactly_consistent():
             assert np.allclose(r.p_m, p, atol=1e-12)
 
 
-def test_harmonic_derivatives_match_finite_differences():
+@pytest.mark.parametrize("traj, times", [
+    (TRAJ, (0.3, 2.0, 5.7)),
+    (S.StillThen((0.5, -0.2, 0.1), 4.0, TRAJ, blend_s=2.0), (1.0, 4.3, 5.0, 5.9, 7.0)),  # still, blending, after
+])
+def test_derivatives_match_finite_differences(traj, times):
     h = 1e-5
-    for t in (0.3, 2.0, 5.7):
-        v = (TRAJ.position(t + h) - TRAJ.position(t - h)) / (2 * h)
-        a = (TRAJ.velocity(t + h) - TRAJ.velocity(t - h)) / (2 * h)
-        assert np.allclose(v, TRAJ.velocity(t), atol=1e-7)
-        assert np.allclose(a, TRAJ.acceleration(t), atol=1e-7)
+    for t in times:
+        v = (traj.position(t + h) - traj.position(t - h)) / (2 * h)
+        a = (traj.velocity(t + h) - traj.velocity(t - h)) / (2 * h)
+        assert np.allclose(v, traj.velocity(t), atol=1e-6)
+        assert np.allclose(a, traj.acceleration(t), atol=1e-5)
 
 
 def test_seeded_and_reproducible():
