@@ -44,8 +44,13 @@ MIN_HALF_S = 30.0
 
 
 def mahalanobis2(err_m: np.ndarray, cov_m2: np.ndarray) -> np.ndarray:
-    """Squared Mahalanobis distances of errors (K, 3) under covariances (K, 3, 3)."""
-    return np.einsum("ki,ki->k", err_m, np.linalg.solve(cov_m2, err_m[:, :, None])[:, :, 0])
+    """Squared Mahalanobis distances of errors (K, 3) under covariances (K, 3, 3); +inf under a singular
+    covariance (never counted as inside)."""
+    try:
+        return np.einsum("ki,ki->k", err_m, np.linalg.solve(cov_m2, err_m[:, :, None])[:, :, 0])
+    except np.linalg.LinAlgError:  # one singular matrix fails the batch: row by row
+        return np.array([mahalanobis2(e[None], c[None])[0] if np.linalg.matrix_rank(c) == 3 else np.inf
+                         for e, c in zip(err_m, cov_m2)])
 
 
 def checked_distances(log: SensorLog, cell: Cell, window_ns: tuple[int, int]) -> np.ndarray:

@@ -60,6 +60,12 @@ def test_a_factor_fitted_on_one_log_makes_another_log_of_the_cell_honest():
     assert 0.90 <= after <= 0.99
 
 
+def test_a_singular_covariance_counts_as_outside():
+    err = np.array([[0.1, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    cov = np.stack([np.eye(3) * 0.01, np.diag([0.01, 0.01, 0.0])])
+    assert mahalanobis2(err, cov).tolist() == [pytest.approx(1.0), np.inf]
+
+
 def test_a_log_too_short_for_two_halves_is_not_checked():
     fit, line = fit_covariance(recording(1, 0.2, duration_s=40.0), BASE)
     assert fit is None and "not checked" in line and "need 60 s" in line
