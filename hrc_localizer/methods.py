@@ -134,14 +134,14 @@ def _recommended_method(with_model: bool) -> str:
 def _recommended_description(cell: Cell, model_path: str | Path | None, why: str, sha256: str | None = None) -> str:
     """One line saying what the recommended estimator is for `cell` and why."""
     from hrc_localizer.estimators.robust_ekf import RobustEkf
-    z_note = f"z from {RobustEkf(cell).vertical_source}"
+    filter_notes = f"z from {RobustEkf(cell).vertical_source}"
     if cell.covariance is not None:
-        z_note += f"; covariance x{cell.covariance.factor:.4g} as calibrated on this cell"
+        filter_notes += f"; covariance x{cell.covariance.factor:.4g} as calibrated on this cell"
     if model_path is None:
-        return f"robust-ekf supervised by the snapshot fix ({z_note}; {why})"
+        return f"robust-ekf supervised by the snapshot fix ({filter_notes}; {why})"
     sha = f", sha256 {sha256[:12]}" if sha256 else ""
-    return (f"{_recommended_method(True)}: robust-ekf supervised by the snapshot fix ({z_note}), Geo-LSTM model "
-            f"{model_path}{sha} fused under its guard: {why}")
+    return (f"{_recommended_method(True)}: robust-ekf supervised by the snapshot fix ({filter_notes}), "
+            f"Geo-LSTM model {model_path}{sha} fused under its guard: {why}")
 
 
 def _build_recommended(cell: Cell, model_path: str | Path | None = None):
