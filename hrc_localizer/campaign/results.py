@@ -9,10 +9,13 @@ RESULTS_FILE = "runs.jsonl"
 
 
 class ResultStore:
-    def __init__(self, directory: str | Path) -> None:
+    def __init__(self, directory: str | Path, read_only: bool = False) -> None:
+        """`read_only`: only read (a campaign may be appending to the file meanwhile: its last line may be
+        half written, and is skipped, not cut)."""
         self.path = Path(directory) / RESULTS_FILE
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._drop_cut_line()
+        if not read_only:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._drop_cut_line()
 
     def _drop_cut_line(self) -> None:
         """A line cut by an interruption (no newline at the end) is removed, so the next run's line does

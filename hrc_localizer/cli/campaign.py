@@ -21,7 +21,7 @@ hrc-localizer installed, `dask worker tcp://HOST:8786 --nthreads 1`). Results ar
 DIR/runs.jsonl: running the same command again resumes. DIR/report.md gives, per scenario and method,
 violations with the 95 % Clopper-Pearson upper bound, separations and margins, Z_d coverage, stops and task
 time; the K runs with the smallest true margin are re-run with a full recording into DIR/worst/ (open them
-with `hrc-localizer replay`).
+with `hrc-localizer replay`). --report-only writes the report from the runs finished so far, running none.
 """
 
 
@@ -36,6 +36,9 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--worst", type=int, default=3, help="re-run this many worst runs with a recording (default 3)")
     p.add_argument("--out", required=True, help="campaign directory (runs.jsonl, report.md, worst/)")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: write DIR/report.md from the planned runs finished so far (a campaign that "
+                        "was interrupted, or is still running in DIR)")
 
 
 def _progress(done: int, total: int, elapsed_s: float) -> None:
@@ -87,6 +90,25 @@ def record_worst(rows: list[dict], k: int, directory: Path) -> list[Path]:
     return out
 
 
+def _report_only(out: Path, tasks, names: list[str], methods: list[str], seed: int) -> int:
+    """DIR/report.md from the finished runs among `tasks`, running none and writing nothing else."""
+    from hrc_localizer.campaign.report import write_report
+    from hrc_localizer.campaign.results import ResultStore
+    store = ResultStore(out, read_only=True)
+    if not store.path.is_file():
+        raise InputError(f"no campaign results in {out} (no {store.path.name})")
+    wanted = {t.run_id for t in tasks}
+    rows = [r for r in store.finished() if r["run_id"] in wanted]
+    info = {"description": f"scenarios {', '.join(names)}; methods {', '.join(methods)}; seed {seed}",
+            "runs finished": f"{len(rows)} of the {len(tasks)} planned (report only: the campaign is unfinished)"
+            if len(rows) < len(tasks) else len(rows),
+            "simulated time (s)": round(sum(r.get("duration_s") or 0.0 for r in rows), 1)}
+    report = write_report(out, rows, info)
+    note(f"report: {report} ({len(rows)} of {len(tasks)} runs)")
+    print(json.dumps({"runs": len(rows), "planned": len(tasks), "report": str(report)}))
+    return 0
+
+
 def run(args) -> int:
     from hrc_localizer.campaign.execute import run_tasks
     from hrc_localizer.campaign.plan import plan
@@ -95,8 +117,10 @@ def run(args) -> int:
 
     names, methods = _validate(args)
     out = Path(args.out)
-    store = ResultStore(out)
     tasks = plan(names, args.runs, args.seed, methods, args.duration)
+    if args.report_only:
+        return _report_only(out, tasks, names, methods, args.seed)
+    store = ResultStore(out)
     where = args.scheduler or f"a local cluster of {args.workers or 'one worker per CPU'}"
     note(f"campaign: {len(tasks)} runs ({args.runs} x {len(names)} scenarios x {len(methods)} methods) on {where}")
     stats = run_tasks(tasks, store, workers=args.workers, scheduler=args.scheduler, progress=_progress)

@@ -58,3 +58,24 @@ def test_clopper_pearson_upper_bounds():
     assert clopper_pearson_upper(0, 10_000) < 3e-4
     assert clopper_pearson_upper(3, 10) == pytest.approx(0.6066, abs=1e-3)   # tables: 0.6065
     assert clopper_pearson_upper(10, 10) == 1.0
+
+
+def test_report_only_reports_the_finished_runs_and_leaves_a_running_campaign_alone(tasks, tmp_path, capsys):
+    from hrc_localizer.campaign.worker import execute
+    from hrc_localizer.cli import main
+    store = ResultStore(tmp_path)
+    store.append(execute(tasks[0]))
+    with store.path.open("a") as f:
+        f.write('{"run_id": "task1/wls/000000", "vio')  # another process is writing this line now
+    before = store.path.read_bytes()
+    rc = main(["campaign", "--scenarios", "task2,task1", "--runs", "2", "--seed", "7", "--method", "wls",
+               "--duration", "2", "--out", str(tmp_path), "--report-only"])
+    assert rc == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == {
+        "runs": 1, "planned": len(tasks), "report": str(tmp_path / "report.md")}
+    assert store.path.read_bytes() == before  # the line being written is not cut
+    report = (tmp_path / "report.md").read_text()
+    assert f"1 of the {len(tasks)} planned" in report and "task2" in report
+    assert not (tmp_path / "worst").exists()
+    assert main(["campaign", "--scenarios", "task2", "--runs", "1", "--out", str(tmp_path / "none"),
+                 "--report-only"]) == 2
