@@ -40,7 +40,7 @@ ROUND = 1e-4
 # each half at least this long: real range errors stay for seconds (1-5 s on the logs we have), so a half of
 # 16 s holds a few independent errors, too few for a 95th percentile (on UTIL's 33 s halves the factors of
 # 16 s quarters came out at 1.4-1.9 where the half not calibrated on needed none)
-MIN_HALF_S = 30.0
+MIN_HALF_S = 25.0
 
 
 def mahalanobis2(err_m: np.ndarray, cov_m2: np.ndarray) -> np.ndarray:

@@ -68,7 +68,7 @@ def test_a_singular_covariance_counts_as_outside():
 
 def test_a_log_too_short_for_two_halves_is_not_checked():
     fit, line = fit_covariance(recording(1, 0.2, duration_s=40.0), BASE)
-    assert fit is None and "not checked" in line and "need 60 s" in line
+    assert fit is None and "not checked" in line and "need 50 s" in line
 
 
 def test_the_supervisor_widens_the_covariance_by_the_factor_squared_and_moves_nothing():
