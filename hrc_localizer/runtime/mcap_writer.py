@@ -28,6 +28,7 @@ Failures go to stderr and exit status 1; the runtime sees a broken pipe and repo
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import signal
 import struct
@@ -146,9 +147,19 @@ def serve(inp: BinaryIO) -> int:
             raise ValueError(f"unknown frame kind {kind}")
 
 
+# The writer yields the CPU to the loop and the localizer when they compete for it (2 cores, 3 processes):
+# the safety path goes first. A simulated run's loop still waits for the writer when its queue is full
+# (back-pressure: nothing is lost), and a realtime run records anything it drops as a gap. Measured on the
+# 60 s demo (2 vCPUs): the localizer tick p99 6.6-7.5 ms over 5 runs instead of 8.2-8.4 ms over 2, the
+# loop 7.7-8.3x real time instead of 7.2-7.5x.
+NICENESS = 10
+
+
 def main() -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if hasattr(os, "nice"):
+        os.nice(NICENESS)
     try:
         return serve(sys.stdin.buffer)
     except Exception as exc:  # noqa: BLE001 - reported to the runtime through stderr and the exit status
