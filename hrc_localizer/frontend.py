@@ -41,15 +41,21 @@ class TickInputs:
 @dataclass(frozen=True)
 class FrontendParams:
     max_range_age_s: float = 0.5     # a range older than this is not used by per-epoch methods
-    max_range_margin_m: float = 5.0  # ranges beyond the anchor-cloud diameter + this are impossible
+    max_range_margin_m: float = 5.0  # ranges beyond the cell's extent (max_plausible_range_m) + this are impossible
     height: HeightParams = field(default_factory=HeightParams)
 
 
 def max_plausible_range_m(cell: Cell, margin_m: float = FrontendParams.max_range_margin_m) -> float:
-    """The longest physically possible range in `cell` (m): the anchor-cloud diameter plus `margin_m` (a tag
-    can stand a little outside the anchors, not farther)."""
+    """The longest physically possible range in `cell` (m): the anchor-cloud diameter, or when the cell gives
+    its `[room]` the farthest any anchor is from a corner of it if that is farther, plus `margin_m` (a tag
+    can stand a little outside the anchors or the room, not farther). The room matters where the anchors
+    span less than the room: a wall of anchors 1 m long (RCV seq5) sees a tag 6 m away."""
     pos = cell.positions_m()
-    return float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1))) + margin_m
+    extent = float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1)))
+    if cell.room is not None:
+        corners = np.array(np.meshgrid(*zip(cell.room.min_m, cell.room.max_m), indexing="ij")).reshape(3, -1).T
+        extent = max(extent, float(np.max(np.linalg.norm(pos[:, None] - corners[None], axis=-1))))
+    return extent + margin_m
 
 
 def plausible_range(raw_m, max_range_m: float):

@@ -2,6 +2,8 @@
 and every estimator that runs there folds its fixes into the room (hrc_localizer/anchor_line.py)."""
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -109,3 +111,20 @@ def test_methods_that_need_anchors_spread_in_the_plane_refuse_a_line(method):
     cell = parse_cell(_toml(WALL), "wall.toml")
     with pytest.raises(InputError, match=rf"wall.toml: '{method}' needs anchors spread.*one line \(use .*robust-ekf"):
         make_estimator(method, cell)
+
+
+def test_ranges_across_the_room_are_plausible_where_the_anchors_span_less_than_it():
+    from hrc_localizer.frontend import Frontend, max_plausible_range_m
+    short = {"A": (1.0, -0.5, 0.6), "B": (1.02, -0.15, 0.8), "C": (1.05, 0.2, 1.0), "D": (1.08, 0.5, 1.15)}
+    cell = parse_cell(_toml(short))  # a 1 m wall, the room 5 m deep behind it (RCV seq5's geometry)
+    corners = [np.array(c) for c in itertools.product((-4.0, 1.0), (-4.0, 4.0), (0.0, 3.0))]
+    farthest = max(float(np.linalg.norm(c - np.array(a))) for c in corners for a in short.values())
+    wall_length = max(float(np.linalg.norm(np.array(a) - np.array(b))) for a in short.values() for b in short.values())
+    assert wall_length + 5.0 < 6.5 < farthest  # the anchors' own extent + the margin would drop 6.5 m
+    assert max_plausible_range_m(cell, 5.0) == pytest.approx(farthest + 5.0)
+    fe = Frontend(cell)  # a tag in the room's far corner is seen, not dropped as impossible
+    from firmware_io.records import RangeFrame
+    fe.feed(RangeFrame(0, {"A": 6.5}))
+    assert fe.tick(1).rejected_ranges == 0
+    # without a room the anchors bound it (the paper's square: its diameter)
+    assert max_plausible_range_m(S.make_cell(S.PAPER_ANCHORS), 5.0) == pytest.approx(np.hypot(4.97, 4.97) + 5.0)
