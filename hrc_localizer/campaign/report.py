@@ -43,7 +43,9 @@ def group_stats(rows: list[dict]) -> dict:
         "zd_outside_fraction": _pooled_zd(rows),
         "scaled_fraction": _mean(rows, "scaled_fraction"), "stopped_fraction": _mean(rows, "stopped_fraction"),
         "stops": _mean(rows, "stops"), "nuisance_stops": _mean(rows, "nuisance_stops"),
-        "task_time_ratio": _mean(rows, "task_time_ratio"), "estimate_rmse_m": _mean(rows, "estimate_rmse_m"),
+        "task_time_ratio": _mean(rows, "task_time_ratio"),
+        "runs_with_ratio": sum(1 for r in rows if r.get("task_time_ratio") is not None),
+        "estimate_rmse_m": _mean(rows, "estimate_rmse_m"),
         "robot_faults": sum(r.get("robot_faults") or 0 for r in rows),
     }
 
@@ -59,6 +61,13 @@ def _f(v, fmt="{:.3f}"):
     return "-" if v is None else fmt.format(v)
 
 
+def _ratio(g: dict) -> str:
+    """The mean task time ratio and how many runs it is over: only a run that completed a cycle has one."""
+    if not g["runs_with_ratio"]:
+        return f"no cycle in {g['runs']} runs"
+    return f"{g['task_time_ratio']:.2f} ({g['runs_with_ratio']} of {g['runs']} runs)"
+
+
 def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
     """report.md (and plots when matplotlib is there); returns its path."""
     d = Path(directory)
@@ -71,7 +80,7 @@ def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
              f"Bounds: one-sided {CONFIDENCE:.0%} Clopper-Pearson upper bound on the per-run probability.", "",
              "| scenario | method | runs | runs with violation | P(violation) <= | contacts | min sep. min / p5 (m) "
              "| margin to S_p min / p5 (m) | Z_d outside | slowed | stopped | stops | nuisance stops "
-             "| task time ratio | RMSE (m) |",
+             "| task time ratio (runs that completed a cycle) | RMSE (m) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (scn, method), g in groups.items():
         lines.append(
@@ -80,7 +89,7 @@ def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
             f"| {_f(g['min_margin_m']['min'])} / {_f(g['min_margin_m']['p5'])} "
             f"| {_f(g['zd_outside_fraction'], '{:.3%}')} | {_f(g['scaled_fraction'], '{:.1%}')} "
             f"| {_f(g['stopped_fraction'], '{:.1%}')} | {_f(g['stops'], '{:.1f}')} | {_f(g['nuisance_stops'], '{:.1f}')} "
-            f"| {_f(g['task_time_ratio'], '{:.2f}')} | {_f(g['estimate_rmse_m'])} |")
+            f"| {_ratio(g)} | {_f(g['estimate_rmse_m'])} |")
     lines += ["", _side_by_side(groups), "", "## How it ran", ""]
     lines += [f"- {k}: {v}" for k, v in info.items()]
     plots = _plots(d, rows)
@@ -100,7 +109,7 @@ def _side_by_side(groups: dict) -> str:
         r, w = groups.get((scn, "recommended")), groups.get((scn, "wls"))
         if r is None or w is None:
             continue
-        out.append(f"| {scn} | {_f(r['task_time_ratio'], '{:.2f}')} / {_f(w['task_time_ratio'], '{:.2f}')} "
+        out.append(f"| {scn} | {_ratio(r)} / {_ratio(w)} "
                    f"| {_f(r['stopped_fraction'], '{:.1%}')} / {_f(w['stopped_fraction'], '{:.1%}')} "
                    f"| {r['violation_upper_95']:.1e} / {w['violation_upper_95']:.1e} |")
     return "\n".join(out) if len(out) > 4 else ""

@@ -79,3 +79,10 @@ def test_report_only_reports_the_finished_runs_and_leaves_a_running_campaign_alo
     assert not (tmp_path / "worst").exists()
     assert main(["campaign", "--scenarios", "task2", "--runs", "1", "--out", str(tmp_path / "none"),
                  "--report-only"]) == 2
+
+
+def test_the_task_time_ratio_says_how_many_runs_it_is_over():
+    from hrc_localizer.campaign.report import _ratio, group_stats
+    rows = [{"task_time_ratio": 2.0}, {"task_time_ratio": 3.0}, {"task_time_ratio": None}]
+    assert _ratio(group_stats(rows)) == "2.50 (2 of 3 runs)"
+    assert _ratio(group_stats([{"task_time_ratio": None}] * 4)) == "no cycle in 4 runs"
