@@ -29,11 +29,10 @@ import numpy as np
 from hrc_localizer.cell import Cell, CovarianceFit
 from hrc_localizer.errors import InputError
 from hrc_localizer.estimate import Status
-from hrc_localizer.evaluate import interpolate_truth
+from hrc_localizer.evaluate import CHI2_3DOF_95, interpolate_truth
 from hrc_localizer.sensor_log import SensorLog
 
 TARGET_INSIDE = 0.95          # the fraction of ticks the 95 % ellipsoid should hold
-CHI2_3DOF_95 = 7.814727903251178  # 95 % quantile of chi-square with 3 degrees of freedom
 MIN_TICKS = 200               # 10 s of 20 Hz ticks with truth: fewer measure no 95th percentile worth writing
 MAX_FACTOR = 10.0             # beyond this the models are not merely optimistic: the fit is capped and says so
 ROUND = 1e-4

@@ -90,6 +90,16 @@ def record_worst(rows: list[dict], k: int, directory: Path) -> list[Path]:
     return out
 
 
+def _planned_rows(store, tasks) -> list[dict]:
+    """The finished runs of `store` that `tasks` plans (a directory may hold more)."""
+    wanted = {t.run_id for t in tasks}
+    return [r for r in store.finished() if r["run_id"] in wanted]
+
+
+def _description(names: list[str], methods: list[str], seed: int) -> str:
+    return f"scenarios {', '.join(names)}; methods {', '.join(methods)}; seed {seed}"
+
+
 def _report_only(out: Path, tasks, names: list[str], methods: list[str], seed: int) -> int:
     """DIR/report.md from the finished runs among `tasks`, running none and writing nothing else."""
     from hrc_localizer.campaign.report import write_report
@@ -97,9 +107,8 @@ def _report_only(out: Path, tasks, names: list[str], methods: list[str], seed: i
     store = ResultStore(out, read_only=True)
     if not store.path.is_file():
         raise InputError(f"no campaign results in {out} (no {store.path.name})")
-    wanted = {t.run_id for t in tasks}
-    rows = [r for r in store.finished() if r["run_id"] in wanted]
-    info = {"description": f"scenarios {', '.join(names)}; methods {', '.join(methods)}; seed {seed}",
+    rows = _planned_rows(store, tasks)
+    info = {"description": _description(names, methods, seed),
             "runs finished": f"{len(rows)} of the {len(tasks)} planned (report only: the campaign is unfinished)"
             if len(rows) < len(tasks) else len(rows),
             "simulated time (s)": round(sum(r.get("duration_s") or 0.0 for r in rows), 1)}
@@ -124,13 +133,12 @@ def run(args) -> int:
     where = args.scheduler or f"a local cluster of {args.workers or 'one worker per CPU'}"
     note(f"campaign: {len(tasks)} runs ({args.runs} x {len(names)} scenarios x {len(methods)} methods) on {where}")
     stats = run_tasks(tasks, store, workers=args.workers, scheduler=args.scheduler, progress=_progress)
-    wanted = {t.run_id for t in tasks}
-    rows = [r for r in store.finished() if r["run_id"] in wanted]
+    rows = _planned_rows(store, tasks)
     note(f"ran {stats['ran']} (resumed past {stats['skipped']}), {stats['failed']} failed, "
          f"{stats['wall_s']:.0f} s")
     worst = record_worst(rows, args.worst, out / "worst") if args.worst else []
     sim_s = sum(r.get("duration_s") or 0.0 for r in rows)
-    info = {"description": f"scenarios {', '.join(names)}; methods {', '.join(methods)}; seed {args.seed}",
+    info = {"description": _description(names, methods, args.seed),
             "runs finished": len(rows), "runs failed": len(store.failures()),
             "wall time of this invocation (s)": round(stats["wall_s"], 1),
             "simulated time (s)": round(sim_s, 1), "executor": where,
