@@ -68,12 +68,18 @@ class RoomBox:
     max_m: tuple[float, float, float]
 
 
+# the most a fitted `[covariance]` factor may narrow the models' covariance: by half in sd, a quarter in
+# variance (a cell file asking for more is refused; a fit wanting more is capped)
+MIN_COVARIANCE_FACTOR = 0.5
+
+
 @dataclass(frozen=True)
 class CovarianceFit:
     """`[covariance]`, written by `calibrate`: the recommended estimator's covariance in this cell is
-    multiplied by `factor`^2 (>= 1: a fit only ever widens it, so Z_d never shrinks), the smallest factor that
-    put the calibration log's true positions inside the 95 % ellipsoid on 95 % of its ticks. `fitted_on`:
-    which log and what was measured there (provenance, free text)."""
+    multiplied by `factor`^2, the factor that put the calibration log's true positions inside the 95 %
+    ellipsoid on 95 % of its ticks (below 1 only where more than 98 % were inside without it, and never
+    below `MIN_COVARIANCE_FACTOR`; `hrc_localizer.covariance_fit`). `fitted_on`: which log and what was
+    measured there (provenance, free text)."""
 
     factor: float
     fitted_on: str = ""
@@ -373,8 +379,8 @@ class _Parser:
         table = self.table(value, "covariance")
         self.check_keys(table, {"factor", "fitted_on"}, "covariance")
         if "factor" not in table:
-            raise self.fail("covariance.factor", "missing (a number >= 1)")
-        return CovarianceFit(self.number(table, "factor", "covariance", minimum=1.0),
+            raise self.fail("covariance.factor", f"missing (a number >= {MIN_COVARIANCE_FACTOR})")
+        return CovarianceFit(self.number(table, "factor", "covariance", minimum=MIN_COVARIANCE_FACTOR),
                              self.string(table, "fitted_on", "covariance", default=""))
 
     def devices(self, value: Any) -> tuple[DeviceConfig, ...]:

@@ -14,10 +14,16 @@ first second).
 
 The estimator checked is the one the cell's recommended estimator is built on: the robust EKF supervised by
 the snapshot fix, without a learned model. On every tick with truth that is not `lost`, the squared
-Mahalanobis distance of the true position; the factor is the smallest f >= 1 that puts `TARGET_INSIDE` of
-them inside the 95 % ellipsoid of f^2 P (their quantile over the chi-square quantile, square-rooted),
-rounded up to 1e-4 (the cell file keeps 4 decimals). It never shrinks a covariance: a fit on one log must
-not shrink Z_d below what the models say.
+Mahalanobis distance of the true position; the factor f puts `TARGET_INSIDE` of them inside the 95 %
+ellipsoid of f^2 P (their quantile over the chi-square quantile, square-rooted), rounded up to 1e-4 (the
+cell file keeps 4 decimals).
+
+Widening and narrowing are not symmetric, because a narrower covariance is a smaller Z_d. A covariance is
+widened as soon as fewer than 95 % are inside. It is narrowed only when more than `NARROW_ABOVE` are inside,
+the top of the band an honest covariance falls in on the logs we have (0.90-0.98), and never by more than
+`MIN_COVARIANCE_FACTOR`: on seq5 of the RCV set, whose slow range errors are common to its close anchors
+while the filter models them per anchor, 100 % of the ticks were inside; a covariance that says nothing
+about where the hand is not costs the cell its productivity and says nothing about a real loss of accuracy.
 """
 from __future__ import annotations
 
@@ -26,13 +32,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from hrc_localizer.cell import Cell, CovarianceFit
+from firmware_io.records import RangeFrame
+from hrc_localizer.cell import MIN_COVARIANCE_FACTOR, Cell, CovarianceFit
 from hrc_localizer.errors import InputError
 from hrc_localizer.estimate import Status
 from hrc_localizer.evaluate import CHI2_3DOF_95, interpolate_truth
 from hrc_localizer.sensor_log import SensorLog
 
 TARGET_INSIDE = 0.95          # the fraction of ticks the 95 % ellipsoid should hold
+NARROW_ABOVE = 0.98           # narrow only a covariance with more than this fraction inside (docstring)
 MIN_TICKS = 200               # 10 s of 20 Hz ticks with truth: fewer measure no 95th percentile worth writing
 MAX_FACTOR = 10.0             # beyond this the models are not merely optimistic: the fit is capped and says so
 ROUND = 1e-4
@@ -80,6 +88,11 @@ def fit_covariance(log: SensorLog, base_cell: Cell, name: str = "",
     from hrc_localizer.calibrate import calibrate, calibrated_cell
 
     t0, t1 = window_ns or (int(log.records[0].t_ns), int(log.records[-1].t_ns) + 1)
+    # halves of the part that has ranges: a log whose ranging starts late (the RCV logs start it when the
+    # tag takes off) would otherwise leave one half with too few ranges to calibrate
+    ranged = [r.t_ns for r in log.records if isinstance(r, RangeFrame) and t0 <= r.t_ns < t1]
+    if ranged:
+        t0, t1 = max(t0, int(ranged[0])), min(t1, int(ranged[-1]) + 1)
     if (t1 - t0) * 1e-9 < 2 * MIN_HALF_S:
         return None, f"covariance: not checked (the log is {(t1 - t0) * 1e-9:.1f} s, need {2 * MIN_HALF_S:.0f} s)"
     mid = (t0 + t1) // 2
@@ -98,10 +111,11 @@ def fit_covariance(log: SensorLog, base_cell: Cell, name: str = "",
     needed = math.sqrt(float(np.quantile(m2, TARGET_INSIDE)) / CHI2_3DOF_95)
     what = (f"{len(m2)} ticks checked with offsets from the other half, {100 * inside:.1f} % inside the 95 % "
             f"ellipsoid as estimated")
-    if needed <= 1.0:
+    if needed <= 1.0 and inside <= NARROW_ABOVE:
         return None, f"covariance: honest on this log ({what}): no factor"
-    factor = min(math.ceil(needed / ROUND) * ROUND, MAX_FACTOR)
-    capped = f" (capped at {MAX_FACTOR:g}: {needed:.1f} was needed)" if needed > MAX_FACTOR else ""
+    factor = min(max(math.ceil(needed / ROUND) * ROUND, MIN_COVARIANCE_FACTOR), MAX_FACTOR)
+    capped = (f" (capped at {factor:g}: {needed:.2f} was needed)"
+              if needed > MAX_FACTOR or needed < MIN_COVARIANCE_FACTOR else "")
     after = float(np.mean(m2 <= CHI2_3DOF_95 * factor * factor))
     fitted_on = f"{name or log.path}: {what}, {100 * after:.1f} % with the factor{capped}"
     return CovarianceFit(factor, fitted_on), f"covariance: factor {factor:.4f} ({fitted_on})"

@@ -24,8 +24,8 @@ Impossible data is refused with the anchor named: more than 10 % impossible rang
 +-1 m, a residual spread beyond 0.5 m (the log does not belong to this cell).
 With motion capture the recommended estimator's covariance is then checked against the truth, with offsets
 calibrated on one half of the log and checked on the other, both ways: where fewer than 95 % of the ticks
-fall inside its 95 % ellipsoid, the cell gets a [covariance] factor (>= 1) that widens it until they do
-(docs/calibration.md)."""
+fall inside its 95 % ellipsoid, the cell gets a [covariance] factor that widens it until they do; where
+more than 98 % do, one that narrows it (by at most half) to 95 % (docs/calibration.md)."""
 
 
 def add_arguments(p) -> None:

@@ -1,6 +1,7 @@
 """The covariance factor `calibrate` fits on its log (`hrc_localizer.covariance_fit`): none where the
 covariance is honest, one that makes it honest on *another* log of the same cell where slow range errors
-make the filter overconfident, the `[covariance]` table it is written to, and the supervisor applying it."""
+make the filter overconfident or where the models are pessimistic, the `[covariance]` table it is written
+to, and the supervisor applying it."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -43,21 +44,35 @@ def inside_fraction(log: SensorLog, cell) -> float:
 
 
 def test_an_honest_covariance_gets_no_factor():
-    fit, line = fit_covariance(recording(1, 0.0), BASE, "clean")
+    # slow errors of 0.05 m: the models' covariance puts 97 % inside, within the honest band
+    fit, line = fit_covariance(recording(1, 0.05), BASE, "honest")
     assert fit is None and "honest" in line
 
 
-def test_a_factor_fitted_on_one_log_makes_another_log_of_the_cell_honest():
-    calibration, other = recording(1, 0.2), recording(2, 0.2)
+def fitted_and_checked(slow_sd_m: float) -> tuple[CovarianceFit | None, str, float, float]:
+    """(the fit on one log, its line, the fraction inside on another log of the cell without it, with it)."""
+    calibration, other = recording(1, slow_sd_m), recording(2, slow_sd_m)
     cell = calibrated_cell(BASE, calibrate(calibration, BASE))
     fit, line = fit_covariance(calibration, BASE, "calibration.csv")
-    assert fit is not None and 1.1 < fit.factor < 3.0, line
+    assert fit is not None, line
+    return fit, line, inside_fraction(other, cell), inside_fraction(other, replace(cell, covariance=fit))
+
+
+def test_a_factor_fitted_on_one_log_makes_another_log_of_the_cell_honest():
+    fit, line, before, after = fitted_and_checked(0.2)
+    assert 1.1 < fit.factor < 3.0, line
     assert "calibration.csv" in fit.fitted_on
-    before = inside_fraction(other, cell)
-    after = inside_fraction(other, replace(cell, covariance=fit))
     # the calibrated offsets soak up the calibration log's slow errors: another log is overconfident
     assert before < 0.85
-    assert 0.90 <= after <= 0.99
+    assert 0.90 <= after <= 0.98
+
+
+def test_a_pessimistic_covariance_is_narrowed_within_its_limit():
+    # no slow errors where the models allow for them: nearly every tick inside the 95 % ellipsoid
+    fit, line, before, after = fitted_and_checked(0.0)
+    assert 0.5 <= fit.factor < 0.9, line
+    assert before > 0.98
+    assert 0.90 <= after <= 0.98
 
 
 def test_a_singular_covariance_counts_as_outside():
@@ -86,7 +101,7 @@ def test_the_covariance_table_round_trips_and_is_checked():
     cell = parse_cell(S.PAPER_CELL_TOML + '[covariance]\nfactor = 1.2345\nfitted_on = "cal.csv: 80 % inside"\n')
     assert cell.covariance == CovarianceFit(1.2345, "cal.csv: 80 % inside")
     assert parse_cell(cell.to_toml()).covariance == cell.covariance
-    for table, why in (("factor = 0.8", r"covariance.factor'.*>= 1"), ("fitted_on = \"x\"", r"covariance.factor'.*missing"),
+    for table, why in (("factor = 0.4", r"covariance.factor'.*>= 0.5"), ("fitted_on = \"x\"", r"covariance.factor'.*missing"),
                        ("factor = 1.2\nscale = 2", r"covariance.scale'.*unknown")):
         with pytest.raises(InputError, match=why):
             parse_cell(S.PAPER_CELL_TOML + "[covariance]\n" + table + "\n")
