@@ -21,9 +21,10 @@ cell file keeps 4 decimals).
 Widening and narrowing are not symmetric, because a narrower covariance is a smaller Z_d. A covariance is
 widened as soon as fewer than 95 % are inside. It is narrowed only when more than `NARROW_ABOVE` are inside,
 the top of the band an honest covariance falls in on the logs we have (0.90-0.98), and never by more than
-`MIN_COVARIANCE_FACTOR`: on seq5 of the RCV set, whose slow range errors are common to its close anchors
-while the filter models them per anchor, 100 % of the ticks were inside; a covariance that says nothing
-about where the hand is not costs the cell its productivity and says nothing about a real loss of accuracy.
+`MIN_COVARIANCE_FACTOR`. Narrowing at all is for logs like seq5 of the RCV set, whose slow range errors
+are common to its close anchors while the filter models them per anchor: 100 % of its ticks were inside.
+Such a covariance makes Z_d larger than the errors warrant, which costs the cell productivity and protects
+no one.
 """
 from __future__ import annotations
 
@@ -94,7 +95,8 @@ def fit_covariance(log: SensorLog, base_cell: Cell, name: str = "",
     if ranged:
         t0, t1 = max(t0, int(ranged[0])), min(t1, int(ranged[-1]) + 1)
     if (t1 - t0) * 1e-9 < 2 * MIN_HALF_S:
-        return None, f"covariance: not checked (the log is {(t1 - t0) * 1e-9:.1f} s, need {2 * MIN_HALF_S:.0f} s)"
+        return None, (f"covariance: not checked (the log's ranges span {(t1 - t0) * 1e-9:.1f} s, "
+                      f"need {2 * MIN_HALF_S:.0f} s)")
     mid = (t0 + t1) // 2
     m2 = []
     for fit_on, check_on in (((t0, mid), (mid, t1)), ((mid, t1), (t0, mid))):
