@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from hrc_localizer.errors import InputError
 from hrc_localizer.runtime import mcap_writer as W
 from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.recording import Recorder, RecordingError, RecordingInfo, iter_recording
@@ -53,6 +54,14 @@ def wait_for(condition, limit_s: float = 60.0) -> None:
     while not condition():
         assert time.monotonic() < deadline, "gave up waiting"
         time.sleep(0.01)
+
+
+def has_messages(path: Path) -> bool:
+    """Whether the (possibly half-written) recording at `path` already holds a readable message."""
+    try:
+        return any(True for _ in iter_recording(path, RecordingInfo()))
+    except InputError:  # not even the file's start written yet
+        return False
 
 
 def topics_of(fr) -> dict[int, str]:
@@ -186,7 +195,9 @@ def test_closing_a_stalled_writer_is_bounded_and_says_the_file_is_unfinished(tmp
     for k in range(1, 50):
         one_ms(rec, k * MS)
     rec.flush(50 * MS)
-    wait_for(lambda: path.stat().st_size > 0)  # the writer has started and written the first flush
+    # the writer has written the first flush's messages (not only the file's header: the writer runs niced
+    # and, on a loaded machine, can be stopped between the two)
+    wait_for(lambda: has_messages(path))
     os.kill(rec.pid, signal.SIGSTOP)
     for k in range(50, 1000):
         one_ms(rec, k * MS)
