@@ -1,5 +1,5 @@
-"""DIR/report.md and its plots: per scenario and method, violations with the 95 % Clopper-Pearson upper bound
-on the per-run violation probability, contacts, the minimum true separation and the margin to S_p, Z_d
+"""DIR/report.md and its plots: per scenario and method (and per method over all its scenarios), violations
+with the 95 % Clopper-Pearson upper bound on the per-run violation probability, contacts, the minimum true separation and the margin to S_p, Z_d
 coverage, stop and slow fractions, stops, task time; the recommended estimator beside wls."""
 from __future__ import annotations
 
@@ -82,14 +82,8 @@ def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
              "| margin to S_p min / p5 (m) | Z_d outside | slowed | stopped | stops | nuisance stops "
              "| task time ratio (runs that completed a cycle) | RMSE (m) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for (scn, method), g in groups.items():
-        lines.append(
-            f"| {scn} | {method} | {g['runs']} | {g['runs_with_violation']} | {g['violation_upper_95']:.2e} "
-            f"| {g['runs_with_contact']} | {_f(g['min_separation_m']['min'])} / {_f(g['min_separation_m']['p5'])} "
-            f"| {_f(g['min_margin_m']['min'])} / {_f(g['min_margin_m']['p5'])} "
-            f"| {_f(g['zd_outside_fraction'], '{:.3%}')} | {_f(g['scaled_fraction'], '{:.1%}')} "
-            f"| {_f(g['stopped_fraction'], '{:.1%}')} | {_f(g['stops'], '{:.1f}')} | {_f(g['nuisance_stops'], '{:.1f}')} "
-            f"| {_ratio(g)} | {_f(g['estimate_rmse_m'])} |")
+    lines += [_row(scn, method, g) for (scn, method), g in groups.items()]
+    lines += [_row(label, method, g) for (label, method), g in pooled_groups(rows).items()]
     lines += ["", _side_by_side(groups), "", "## How it ran", ""]
     lines += [f"- {k}: {v}" for k, v in info.items()]
     plots = _plots(d, rows)
@@ -98,6 +92,29 @@ def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
     path = d / "report.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+def pooled_groups(rows: list[dict]) -> dict[tuple[str, str], dict]:
+    """Per method over every scenario it ran in, where that is more than one: the per-run violation bound
+    of the campaign as a whole (every scenario weighted by its number of runs)."""
+    by_method: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        by_method[r["requested"]].append(r)
+    out = {}
+    for method, rs in sorted(by_method.items()):
+        n_scenarios = len({r["scenario"] for r in rs})
+        if n_scenarios > 1:
+            out[(f"**all {n_scenarios} scenarios**", method)] = group_stats(rs)
+    return out
+
+
+def _row(label: str, method: str, g: dict) -> str:
+    return (f"| {label} | {method} | {g['runs']} | {g['runs_with_violation']} | {g['violation_upper_95']:.2e} "
+            f"| {g['runs_with_contact']} | {_f(g['min_separation_m']['min'])} / {_f(g['min_separation_m']['p5'])} "
+            f"| {_f(g['min_margin_m']['min'])} / {_f(g['min_margin_m']['p5'])} "
+            f"| {_f(g['zd_outside_fraction'], '{:.3%}')} | {_f(g['scaled_fraction'], '{:.1%}')} "
+            f"| {_f(g['stopped_fraction'], '{:.1%}')} | {_f(g['stops'], '{:.1f}')} "
+            f"| {_f(g['nuisance_stops'], '{:.1f}')} | {_ratio(g)} | {_f(g['estimate_rmse_m'])} |")
 
 
 def _side_by_side(groups: dict) -> str:

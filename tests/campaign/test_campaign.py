@@ -86,3 +86,15 @@ def test_the_task_time_ratio_says_how_many_runs_it_is_over():
     rows = [{"task_time_ratio": 2.0}, {"task_time_ratio": 3.0}, {"task_time_ratio": None}]
     assert _ratio(group_stats(rows)) == "2.50 (2 of 3 runs)"
     assert _ratio(group_stats([{"task_time_ratio": None}] * 4)) == "no cycle in 4 runs"
+
+
+def test_the_report_pools_each_method_over_its_scenarios():
+    from hrc_localizer.campaign.report import pooled_groups
+    rows = ([{"scenario": "a", "requested": "wls", "violations": 0}] * 3
+            + [{"scenario": "b", "requested": "wls", "violations": 1}]
+            + [{"scenario": "a", "requested": "recommended", "violations": 0}] * 2)
+    pooled = pooled_groups(rows)
+    assert list(pooled) == [("**all 2 scenarios**", "wls")]  # recommended ran in one scenario: nothing to pool
+    g = pooled[("**all 2 scenarios**", "wls")]
+    assert (g["runs"], g["runs_with_violation"]) == (4, 1)
+    assert g["violation_upper_95"] == pytest.approx(clopper_pearson_upper(1, 4), rel=1e-12)
