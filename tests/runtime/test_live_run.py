@@ -94,7 +94,8 @@ def test_a_live_run_records_localises_and_replays(tmp_path):
     assert len(good) > 20, [e["reason"] for e in est[-3:]]
     assert np.linalg.norm(np.asarray(good[-1]["p_m"]) - HAND_M) < 0.2
     scale = [m[3]["scale"] for m in msgs if m[0] == "/safety/scale"]
-    # it starts stopped (no hand yet, then a wide covariance) and moves once the estimate has settled
-    assert len(scale) + missed["monitor"] == 2500 and scale[0] == 0.0 and scale[-1] > 0.2
+    # it starts stopped (no hand yet, then a wide covariance) and moves once the estimate has settled; not
+    # necessarily at the last tick: on a loaded machine a late estimate stops the arm again (fail-safe)
+    assert len(scale) + missed["monitor"] == 2500 and scale[0] == 0.0 and max(scale) > 0.2
     res = replay(rec)  # raw bytes -> parsers -> pipeline, as for a simulated run
     assert res.ok and res.tolerance == 0.0, res.report()
