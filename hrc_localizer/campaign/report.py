@@ -1,6 +1,7 @@
 """DIR/report.md and its plots: per scenario and method (and per method over all its scenarios), violations
-with the 95 % Clopper-Pearson upper bound on the per-run violation probability, contacts, the minimum true separation and the margin to S_p, Z_d
-coverage, stop and slow fractions, stops, task time; the recommended estimator beside wls."""
+with the 95 % Clopper-Pearson upper bound on the per-run violation probability, contacts, the minimum true
+separation and the margin to S_p, Z_d coverage, stop and slow fractions, stops, task time; the recommended
+estimator beside wls."""
 from __future__ import annotations
 
 from collections import defaultdict
@@ -109,6 +110,7 @@ def pooled_groups(rows: list[dict]) -> dict[tuple[str, str], dict]:
 
 
 def _row(label: str, method: str, g: dict) -> str:
+    """One table row of a group's numbers (`group_stats`)."""
     return (f"| {label} | {method} | {g['runs']} | {g['runs_with_violation']} | {g['violation_upper_95']:.2e} "
             f"| {g['runs_with_contact']} | {_f(g['min_separation_m']['min'])} / {_f(g['min_separation_m']['p5'])} "
             f"| {_f(g['min_margin_m']['min'])} / {_f(g['min_margin_m']['p5'])} "

@@ -101,7 +101,8 @@ def test_the_covariance_table_round_trips_and_is_checked():
     cell = parse_cell(S.PAPER_CELL_TOML + '[covariance]\nfactor = 1.2345\nfitted_on = "cal.csv: 80 % inside"\n')
     assert cell.covariance == CovarianceFit(1.2345, "cal.csv: 80 % inside")
     assert parse_cell(cell.to_toml()).covariance == cell.covariance
-    for table, why in (("factor = 0.4", r"covariance.factor'.*>= 0.5"), ("fitted_on = \"x\"", r"covariance.factor'.*missing"),
+    for table, why in (("factor = 0.4", r"covariance.factor'.*>= 0.5"),
+                       ("fitted_on = \"x\"", r"covariance.factor'.*missing"),
                        ("factor = 1.2\nscale = 2", r"covariance.scale'.*unknown")):
         with pytest.raises(InputError, match=why):
             parse_cell(S.PAPER_CELL_TOML + "[covariance]\n" + table + "\n")
