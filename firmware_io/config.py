@@ -6,6 +6,7 @@ validation in one place so the cell parser need not duplicate it.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping
@@ -25,6 +26,14 @@ MAX_LATENCY_S = 1.0  # a device slower than this cannot feed a safety loop with 
 
 class ConfigError(ParseError):
     """A device table that cannot be used (one-line message naming the device and key)."""
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 @dataclass(frozen=True)
@@ -63,21 +72,40 @@ class DeviceConfig:
     __reduce__ = reduce_frozen
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "anchor_map", MappingProxyType({str(k): str(v) for k, v in dict(self.anchor_map).items()}))
         where = f"device {self.name!r}"
+        if not isinstance(self.anchor_map, Mapping):
+            raise ConfigError(f"{where}: anchor_map must be a table of device anchor id -> cell anchor id "
+                              f"(e.g. {{ \"0\" = \"A\" }}), got {self.anchor_map!r}")
+        bad = [(k, v) for k, v in self.anchor_map.items() if not isinstance(v, str) or not v]
+        if bad:
+            raise ConfigError(f"{where}: anchor_map values must be cell anchor ids (strings), got {bad[0][1]!r} "
+                              f"for {bad[0][0]!r}")
+        object.__setattr__(self, "anchor_map", MappingProxyType({str(k): v for k, v in self.anchor_map.items()}))
         if self.protocol not in PROTOCOLS:
             raise ConfigError(f"{where}: protocol {self.protocol!r} is not one of {', '.join(PROTOCOLS)}")
-        if not isinstance(self.baud, int) or isinstance(self.baud, bool) or self.baud <= 0:
+        if not _is_int(self.baud) or self.baud <= 0:
             raise ConfigError(f"{where}: baud must be a positive integer, got {self.baud!r}")
         if not isinstance(self.port, str) or not self.port:
             raise ConfigError(f"{where}: port must be a non-empty string")
         if self.location not in (None, "tag", "base"):
             raise ConfigError(f"{where}: location must be 'tag' or 'base', got {self.location!r}")
-        if self.read_timeout_s <= 0 or self.reconnect_s < 0 or self.read_size <= 0:
-            raise ConfigError(f"{where}: read_timeout_s and read_size must be > 0, reconnect_s >= 0")
-        if not (isinstance(self.latency_s, (int, float)) and 0.0 <= self.latency_s <= MAX_LATENCY_S):
+        if self.location is not None and not any(registry.LOCATION in s for s in registry.spec(self.protocol).streams):
+            raise ConfigError(f"{where}: location applies only to a bare barometer (protocol ms5611); "
+                              f"a {self.protocol!r} device knows where its sensors are")
+        if self.anchor_map and "uwb" not in registry.spec(self.protocol).streams:
+            raise ConfigError(f"{where}: anchor_map applies only to a device carrying UWB ranges, "
+                              f"not to protocol {self.protocol!r}")
+        for key, low, closed in (("read_timeout_s", 0.0, False), ("reconnect_s", 0.0, True),
+                                 ("latency_s", 0.0, True)):
+            v = getattr(self, key)
+            if not _is_number(v) or not (v >= low if closed else v > low):
+                raise ConfigError(f"{where}: {key} must be a number of seconds {'>=' if closed else '>'} {low:g}, "
+                                  f"got {v!r}")
+        if self.latency_s > MAX_LATENCY_S:
             raise ConfigError(f"{where}: latency_s must be a number of seconds in [0, {MAX_LATENCY_S}], "
                               f"got {self.latency_s!r}")
+        if not _is_int(self.read_size) or self.read_size <= 0:
+            raise ConfigError(f"{where}: read_size must be a positive integer (bytes), got {self.read_size!r}")
 
     @classmethod
     def from_table(cls, name: str, table: Mapping[str, Any]) -> "DeviceConfig":

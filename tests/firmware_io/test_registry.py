@@ -3,9 +3,11 @@ its records (which watchdog streams they feed, where their sequence numbers wrap
 table the runtime used before these facts moved here and against the protocols' own encoders and parsers."""
 from __future__ import annotations
 
+import re
+
 import pytest
 
-from firmware_io.config import DeviceConfig
+from firmware_io.config import ConfigError, DeviceConfig
 from firmware_io.errors import ParseError
 from firmware_io.parsers import dwm1001, jy901, ms5611, ms5611_lines, nlink, registry, tag_frame, trek1000
 from firmware_io.parsers.registry import PROTOCOLS, make_parser, make_stream, sequence_modulus, streams_carried
@@ -83,8 +85,12 @@ def test_device_config_streams_and_modulus():
 
 def test_stream_kwargs_for_every_protocol():
     amap = {"0": "A"}
-    got = {p: DeviceConfig(name="d", port="x", baud=9600, protocol=p, anchor_map=amap, location="base").stream_kwargs()
-           for p in PROTOCOLS}
+
+    def dev(protocol):  # each protocol with the keys that apply to it
+        carried = registry.spec(protocol).streams
+        return DeviceConfig(name="d", port="x", baud=9600, protocol=protocol, anchor_map=amap if "uwb" in carried else {},
+                            location="base" if any(registry.LOCATION in s for s in carried) else None)
+    got = {p: dev(p).stream_kwargs() for p in PROTOCOLS}
     assert got == {"jy901": {}, "ms5611": {"location": "base"}, "nlink": {"anchor_map": amap},
                    "dwm1001-lec": {"anchor_map": amap}, "trek1000": {"anchor_map": amap}, "tag": {"anchor_map": amap},
                    "base": {}}
@@ -100,3 +106,27 @@ def test_every_entry_builds_its_parsers_and_unknown_names_fail_clearly():
     for call in (make_parser, make_stream, sequence_modulus, streams_carried, registry.describe):
         with pytest.raises(ParseError, match="unknown protocol 'nmea'; known: jy901"):
             call("nmea")
+
+
+@pytest.mark.parametrize("key, value, says", [
+    ("anchor_map", "abc", "anchor_map must be a table"),
+    ("anchor_map", {"0": 3}, "anchor_map values must be cell anchor ids"),
+    ("read_timeout_s", "a", "read_timeout_s must be a number of seconds > 0"),
+    ("read_timeout_s", 0.0, "read_timeout_s must be a number of seconds > 0"),
+    ("reconnect_s", -1.0, "reconnect_s must be a number of seconds >= 0"),
+    ("latency_s", True, "latency_s must be a number of seconds >= 0"),
+    ("latency_s", 2.0, "latency_s must be a number of seconds in [0, 1.0]"),
+    ("read_size", 1.5, "read_size must be a positive integer"),
+    ("read_size", "4096", "read_size must be a positive integer"),
+])
+def test_a_device_key_of_the_wrong_type_or_range_is_one_clear_error(key, value, says):
+    with pytest.raises(ConfigError, match="^device 'd': " + re.escape(says)):
+        DeviceConfig(name="d", port="x", baud=9600, protocol="nlink", **{key: value})
+
+
+def test_keys_that_do_not_apply_to_the_protocol_are_refused():
+    with pytest.raises(ConfigError, match="location applies only to a bare barometer"):
+        DeviceConfig(name="d", port="x", baud=9600, protocol="nlink", location="tag")
+    with pytest.raises(ConfigError, match="anchor_map applies only to a device carrying UWB ranges"):
+        DeviceConfig(name="d", port="x", baud=9600, protocol="jy901", anchor_map={"0": "A"})
+    assert DeviceConfig(name="d", port="x", baud=9600, protocol="ms5611", location="base").location == "base"
