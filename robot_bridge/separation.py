@@ -82,13 +82,24 @@ class SeparationQuery:
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._pair_first = tuple(int(p.first) for p in gm.collisionPairs)
         self.n_objects = n_robot
+        # The last query: an arm at rest keeps q, and the hand observation changes at 20 Hz, so half of a
+        # near-field run's 1 kHz queries repeat the last one exactly (the kinematics repeat more often).
+        self._kinematics_of: bytes | None = None  # q (bytes) the scratch data's kinematics are for
+        self._last: tuple[bytes, Closest] | None = None  # (hand centre bytes, answer) at that q
 
     def compute(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> Closest:
-        """Closest pair at joint angles q (7,) rad and hand centre hand_p_m (3,) m. Inputs must be finite."""
+        """Closest pair at joint angles q (7,) rad and hand centre hand_p_m (3,) m, float arrays. Inputs must
+        be finite. The same inputs as the last call give the same answer (the same object: read-only arrays)."""
         pin = self._pin
         model, data, gm, gd = self.panda.model, self._data, self._gm, self._gd
-        pin.computeJointJacobians(model, data, q_rad)  # also does the forward kinematics (oMi)
-        pin.updateGeometryPlacements(model, data, gm, gd)
+        q_key, hand_key = np.asarray(q_rad, dtype=float).tobytes(), np.asarray(hand_p_m, dtype=float).tobytes()
+        if q_key != self._kinematics_of:
+            self._kinematics_of, self._last = None, None  # (a failing call leaves no stale kinematics behind)
+            pin.computeJointJacobians(model, data, q_rad)  # also does the forward kinematics (oMi)
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            self._kinematics_of = q_key
+        elif self._last is not None and self._last[0] == hand_key:
+            return self._last[1]
         self._hand_placement.translation = hand_p_m
         k = pin.computeDistances(gm, gd)
         res = self._results[k]
@@ -107,4 +118,7 @@ class SeparationQuery:
             nx, ny, nz = n.tolist()
             row = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(J)
         # fresh arrays handed over read-only, so the SeparationResult built from them shares them
-        return Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), n, self._links[i], row)
+        closest = Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), frozen(n), self._links[i],
+                          frozen(row))
+        self._last = (hand_key, closest)
+        return closest

@@ -43,6 +43,7 @@ class StopPlanner:
         self._sim_traj = ruckig.Trajectory(7)
         self._working, self._finished = ruckig.Result.Working, ruckig.Result.Finished
         self._clip_of, self._clip = None, []
+        self._last_sim: tuple[list, list, StopSim] | None = None  # (velocity, clipped acceleration, stop)
 
     def _input(self, panda: PandaModel, jerk_fraction: float):
         ruckig = self._ruckig
@@ -56,10 +57,13 @@ class StopPlanner:
         inp.target_acceleration = [0.0] * 7
         return inp
 
-    def _calculate(self, inp, dq_radps, ddq_radps2, traj) -> bool:
+    def _state_lists(self, dq_radps, ddq_radps2) -> tuple[list, list]:
         # lists: pybind11 converts them several times faster than numpy arrays
-        inp.current_velocity = (dq_radps if type(dq_radps) is np.ndarray else np.asarray(dq_radps, dtype=float)).tolist()
-        inp.current_acceleration = self._clipped(ddq_radps2)
+        dq = (dq_radps if type(dq_radps) is np.ndarray else np.asarray(dq_radps, dtype=float)).tolist()
+        return dq, self._clipped(ddq_radps2)
+
+    def _calculate(self, inp, dq: list, ddq: list, traj) -> bool:
+        inp.current_velocity, inp.current_acceleration = dq, ddq
         try:
             res = self._otg.calculate(inp, traj)
         except Exception:  # ruckig raises RuckigError on invalid input (e.g. NaN)
@@ -80,15 +84,24 @@ class StopPlanner:
         """A ruckig.Trajectory from the given state to standstill, or None when Ruckig cannot plan it."""
         self._inp.current_position = np.asarray(q_rad, dtype=float).tolist()
         traj = self._ruckig.Trajectory(7)
-        return traj if self._calculate(self._inp, dq_radps, ddq_radps2, traj) else None
+        return traj if self._calculate(self._inp, *self._state_lists(dq_radps, ddq_radps2), traj) else None
 
     def simulate(self, q_rad, dq_radps, ddq_radps2) -> StopSim:
         """Duration and joint travel of the stop from (dq, ddq); q_rad is not needed (kept for symmetry
-        with ``plan``)."""
+        with ``plan``). The same (dq, ddq) as the last call gives the same stop (the same object, its travel
+        read-only): an arm at rest asks for the stop from rest every millisecond."""
+        dq, ddq = self._state_lists(dq_radps, ddq_radps2)
+        last = self._last_sim
+        if last is not None and last[0] == dq and last[1] == ddq:
+            return last[2]
         traj = self._sim_traj
-        if not self._calculate(self._sim_inp, dq_radps, ddq_radps2, traj):
-            return StopSim(False, float("nan"), np.full(7, np.nan))
-        return StopSim(True, float(traj.duration), np.array(traj.at_time(traj.duration)[0]))
+        if not self._calculate(self._sim_inp, dq, ddq, traj):
+            stop = StopSim(False, float("nan"), np.full(7, np.nan))
+        else:
+            stop = StopSim(True, float(traj.duration), np.array(traj.at_time(traj.duration)[0]))
+        stop.travel_rad.setflags(write=False)
+        self._last_sim = (dq, ddq, stop)
+        return stop
 
 
 

@@ -88,16 +88,31 @@ class CyclicProgram:
         return cmd
 
 
+_NOMINAL_TRACES: dict[tuple, tuple[float, np.ndarray]] = {}  # a run's summary asks twice, a campaign per run
+
+
 def _nominal_trace(panda, cycle_rad: np.ndarray, period_ns: int, limit_s: float) -> tuple[float, np.ndarray]:
-    """(time of one cycle at scale 1 from rest, s; the commanded joint positions of every tick (T, 7))."""
+    """(time of one cycle at scale 1 from rest, s; the commanded joint positions of every tick (T, 7),
+    read-only). Remembered by value: the player sees only the cycle and the joint limits."""
     from robot_bridge.trajectory import TrajectoryPlayer
-    p = TrajectoryPlayer(panda, cycle_rad)
+    cycle = np.asarray(cycle_rad, dtype=float)
+    key = (cycle.shape, cycle.tobytes(), int(period_ns), float(limit_s),
+           *(np.asarray(a, dtype=float).tobytes() for a in (panda.q_min, panda.q_max, panda.v_max, panda.a_max,
+                                                             panda.j_max)))
+    if key in _NOMINAL_TRACES:
+        return _NOMINAL_TRACES[key]
+    p = TrajectoryPlayer(panda, cycle)
     t, q = 0, []
     while t < limit_s * 1e9:
         cmd = p.step(t, 1.0)
         q.append(cmd.q_rad)
         if cmd.mode == "done":
-            return t / 1e9, np.asarray(q)
+            trace = np.asarray(q)
+            trace.setflags(write=False)
+            if len(_NOMINAL_TRACES) >= 16:
+                _NOMINAL_TRACES.pop(next(iter(_NOMINAL_TRACES)))
+            _NOMINAL_TRACES[key] = (t / 1e9, trace)
+            return _NOMINAL_TRACES[key]
         t += period_ns
     raise ValueError("cycle does not finish")
 
