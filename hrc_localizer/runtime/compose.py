@@ -49,7 +49,8 @@ def build_monitor(spec: RunSpec, emit: Emit) -> MonitorParts:
     from hrc_localizer.runtime.programs import CyclicProgram
     panda = build_panda(spec)
     program = CyclicProgram(panda, spec.program.cycle_rad, start_q_rad=spec.robot_start_q_rad) if spec.apply_scale else None
-    return MonitorParts(MonitorStage(SafetyMonitor(panda, spec.ssm, spec.monitor), program, emit), program, panda)
+    stage = MonitorStage(SafetyMonitor(panda, spec.ssm, spec.monitor), program, emit, spec.runtime.monitor_motion)
+    return MonitorParts(stage, program, panda)
 
 
 class Pipeline(NamedTuple):

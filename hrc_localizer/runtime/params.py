@@ -10,6 +10,7 @@ from typing import Any
 
 MONITOR_PERIOD_NS = 1_000_000      # 1 kHz: the Panda's control rate
 LOCALIZER_PERIOD_NS = 50_000_000   # 20 Hz: the sensor rate (paper Table I)
+MONITOR_MOTIONS = ("outlook", "nominal")
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,10 @@ class RuntimeParams:
         4 MiB absorbs ~9 s of a stalled writer at the ~0.45 MB/s a run sends it (task1, task3, arm1 with the
         scene); a simulated run waits for the writer instead.
     uwb_stale_ns / baro_stale_ns / imu_stale_ns: watchdog staleness limits per sensor stream.
+    monitor_motion: what the safety monitor is told about the robot program's motion: "outlook", the
+        player's `MotionOutlook` (the path ahead, the scale's state and ramp, the stop being played: what the
+        S_p / player agreement of docs/robot_bridge.md is proven for), or "nominal", the bare joint velocity
+        at scale 1 here (what every run before run-spec version 3 passed; kept so their recordings replay).
     """
 
     monitor_period_ns: int = MONITOR_PERIOD_NS
@@ -47,8 +52,11 @@ class RuntimeParams:
     uwb_stale_ns: int = 150_000_000
     baro_stale_ns: int = 250_000_000
     imu_stale_ns: int = 250_000_000
+    monitor_motion: str = "outlook"
 
     def __post_init__(self) -> None:
+        if self.monitor_motion not in MONITOR_MOTIONS:
+            raise ValueError(f"RuntimeParams: monitor_motion must be one of {MONITOR_MOTIONS}, got {self.monitor_motion!r}")
         if self.monitor_period_ns <= 0 or self.localizer_period_ns <= 0:
             raise ValueError("RuntimeParams: periods must be positive")
         if self.localizer_period_ns % self.monitor_period_ns:

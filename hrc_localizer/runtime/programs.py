@@ -73,6 +73,10 @@ class CyclicProgram:
     def nominal_velocity_radps(self) -> np.ndarray:
         return self.player.nominal_velocity_radps()
 
+    def outlook(self):
+        """The player's `MotionOutlook`: what the arm can do next, for the safety monitor."""
+        return self.player.outlook()
+
     def step(self, t_ns: int, decision):
         cmd = self.player.step(t_ns, decision)
         if cmd.mode == "done":

@@ -20,7 +20,8 @@ metadata the recording holds).
 
 Metadata records (MCAP metadata: name -> {key: string}): `cell` {toml}, `run_spec` {version, json}. A
 recording whose spec version this code does not know is refused with a clear error, never guessed at.
-Version 1 (before the uncertainty calibration) is read with the identity calibration: that is what ran.
+Version 1 (before the uncertainty calibration) is read with the identity calibration, and versions 1-2
+(before `RuntimeParams.monitor_motion`) with the monitor given the bare nominal velocity: that is what ran.
 """
 from __future__ import annotations
 
@@ -41,8 +42,10 @@ from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
 from robot_bridge.monitor import MonitorParams
 from robot_bridge.ssm import SsmParams
 
-RUN_SPEC_VERSION = 2
-READABLE_VERSIONS = (1, 2)  # 1: no `uncertainty` (the estimator's covariance as it was)
+RUN_SPEC_VERSION = 3
+# 1: no `uncertainty` (the estimator's covariance as it was); 1-2: no `runtime.monitor_motion` (the monitor
+# was given the program's bare nominal velocity)
+READABLE_VERSIONS = (1, 2, 3)
 SPEC_RECORD = "run_spec"
 CELL_RECORD = "cell"
 MODES = ("simulated", "realtime", "live")
@@ -78,6 +81,14 @@ def _nested(cls, d: Mapping[str, Any], what: str):
 def _device_dict(c: DeviceConfig) -> dict[str, Any]:
     return {f.name: (dict(c.anchor_map) if f.name == "anchor_map" else getattr(c, f.name))
             for f in dataclasses.fields(c)}
+
+
+def _with_old_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
+    """The `runtime` table of a spec, with what versions before a field existed ran."""
+    runtime = dict(d["runtime"])
+    if int(d["version"]) < 3:
+        runtime.setdefault("monitor_motion", "nominal")
+    return runtime
 
 
 def _program_dict(p: Program) -> dict[str, Any]:
@@ -171,7 +182,7 @@ class RunSpec:
                              if int(d["version"]) >= 2 else IDENTITY),
                 monitor=MonitorParams(**_fields(MonitorParams, d["monitor"], "monitor")),
                 ssm=SsmParams(**_fields(SsmParams, d["ssm"], "ssm")),
-                runtime=RuntimeParams(**_fields(RuntimeParams, d["runtime"], "runtime")),
+                runtime=RuntimeParams(**_fields(RuntimeParams, _with_old_defaults(d), "runtime")),
                 scenario=d["scenario"], seed=d["seed"], mode=d["mode"], duration_s=float(d["duration_s"]),
                 faults=tuple(d["faults"]), overrides_json=d["overrides_json"], command=tuple(d["command"]), record_streams=tuple(d["record_streams"]),
                 robot=d["robot"], robot_start_q_rad=None if d["robot_start_q_rad"] is None else tuple(d["robot_start_q_rad"]),

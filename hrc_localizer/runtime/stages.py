@@ -144,10 +144,12 @@ class MonitorStage:
     """The 1 kHz safety tick. `program` is a `CyclicProgram` (the monitor's scale drives it) or None (the arm
     follows a scripted trajectory; the scale is computed and recorded but not applied)."""
 
-    def __init__(self, monitor, program, emit: Emit) -> None:
+    def __init__(self, monitor, program, emit: Emit, motion: str = "outlook") -> None:
         self.monitor = monitor
         self.program = program
         self.emit = emit
+        # what the monitor is told of the program's motion (`RuntimeParams.monitor_motion`)
+        self._motion = None if program is None else program.outlook if motion == "outlook" else program.nominal_velocity_radps
         self.decision = None
         self.separation = None
         self.stop_sim = None  # the monitor's stop simulated from this tick's state (for the summary), or None
@@ -155,8 +157,7 @@ class MonitorStage:
     def tick(self, t_ns: int, js, hand):
         """Returns the joint command for the robot (None in scripted mode)."""
         self.emit(T.JOINT_STATE, t_ns, js.t_ns, js)
-        nominal = self.program.nominal_velocity_radps() if self.program is not None else None
-        dec, sep = self.monitor.tick(t_ns, hand, js, nominal)
+        dec, sep = self.monitor.tick(t_ns, hand, js, None if self._motion is None else self._motion())
         self.decision, self.separation, self.stop_sim = dec, sep, self.monitor.stop_sim
         self.emit(T.SEPARATION, t_ns, t_ns, sep)
         self.emit(T.SCALE, t_ns, t_ns, dec)

@@ -7,9 +7,11 @@ The run: `lunge`, seed 1, the recommended estimator (robust EKF + the shipped Ge
 no display topics (`scene_period_ns = 0`), the lunge in the first robot cycle (`approach__cycle = 0`, as
 in the scenario baselines). In those 7 s, with the calibrated Z_d (hrc_localizer/models/uncertainty.toml:
 the recommended estimator's 161 mm floor, regenerated for it), the arm is held stopped most of the time:
-it resumes briefly (1.16, 1.31, 1.91 s, ...) and is slowed (`ssm_speed_limit`, down to 0.03) and stopped
-again (`ssm_stop` while S_p still holds, `separation_violated` where the grown Z_d already reaches the arm):
-1.3 MB, under the 2 MB the repository allows for it.
+it resumes briefly, is slowed (`ssm_speed_limit`) and stopped again (`ssm_stop` while S_p still holds,
+`separation_violated` where the grown Z_d already reaches the arm). Made with run-spec version 3: the
+monitor is given the player's outlook (`RuntimeParams.monitor_motion`); the version-2 golden before it
+(the bare nominal velocity) still replays with `--check` PASS under this code.
+1.7 MB, under the 2 MB the repository allows for it.
 
 tests/runtime/test_golden.py replays the stored file and requires every output to match (deterministic
 stages exactly, downstream of the Geo-LSTM within its stated 1e-5), and checks that a run made today has

@@ -23,7 +23,7 @@ def test_a_run_records_its_methods_shipped_calibration(spec):
 
 def test_round_trip(spec):
     back = RunSpec.from_metadata(spec.to_metadata())
-    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 2
+    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 3
     assert back.to_json() == spec.to_json()
 
 
@@ -36,10 +36,22 @@ def test_a_version_1_recording_replays_uncalibrated(spec):
     assert RunSpec.from_metadata(meta).uncertainty == IDENTITY
 
 
+def test_recordings_before_version_3_replay_with_the_bare_nominal_velocity(spec):
+    """What those runs passed the monitor (RuntimeParams.monitor_motion); version 3 records its choice."""
+    assert spec.runtime.monitor_motion == "outlook" and RunSpec.from_metadata(spec.to_metadata()).runtime.monitor_motion == "outlook"
+    for version in (1, 2):
+        meta = spec.to_metadata()
+        d = json.loads(meta[SPEC_RECORD]["json"])
+        del d["runtime"]["monitor_motion"]
+        d["version"] = version
+        meta[SPEC_RECORD] = {"version": str(version), "json": json.dumps(d)}
+        assert RunSpec.from_metadata(meta).runtime.monitor_motion == "nominal"
+
+
 def test_unknown_version_and_bad_calibration_are_refused(spec):
     meta = spec.to_metadata()
-    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="3")
-    with pytest.raises(InputError, match="version '3'"):
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="4")
+    with pytest.raises(InputError, match="version '4'"):
         RunSpec.from_metadata(meta, source="x.mcap")
     meta = spec.to_metadata()
     d = json.loads(meta[SPEC_RECORD]["json"])

@@ -65,9 +65,10 @@ def test_the_bound_never_exceeds_what_the_first_cycle_took():
     """task2 with the tag silent 2-5 s: the arm stops, then completes one cycle (its end from the program's
     own count: task_time_ratio x nominal). Cut the run's joint trace anywhere before that cycle ended: the
     bound from the cut is never above the cycle's real time."""
-    # wls, uncalibrated: it completes the cycle in 14 s (stopped 28 %); the recommended estimator, whose fused
-    # covariance now admits the network's shift, is stopped 39 % and completes none (97 % calibrated)
-    summary, trace = _headless(scenario="task2", duration_s=14, faults=("tag:2-5",), method="wls")
+    # wls, uncalibrated: it completes the cycle in 15.1 s of a 16 s run (stopped 34 %; 14 s sufficed before the
+    # monitor was given the player's outlook); the recommended estimator, whose fused covariance admits the
+    # network's shift, is stopped more and completes none (97 % calibrated)
+    summary, trace = _headless(scenario="task2", duration_s=16, faults=("tag:2-5",), method="wls")
     assert summary["cycles_completed"] == 1 and summary["stopped_fraction"] > 0.2
     first_end_s = summary["task_time_ratio"] * summary["nominal_cycle_s"]
     t_s = np.asarray(trace.t_ns) / 1e9
