@@ -140,6 +140,7 @@ class SeparationResult:
             "stop_time_s": _f(self.stop_time_s),
             "stop_distance_m": _f(self.stop_distance_m),
             "z_d_m": _f(self.z_d_m),
+            "assumed_approach_speed_mps": _f(self.assumed_approach_speed_mps),
         }
 
 

@@ -196,6 +196,8 @@ def replay(path, out: str | None = None, note=None, progress_every_ns: int = PRO
             res.missing[topic] += 1
             return
         mine = q.popleft()
+        if spec.version < 3 and topic == T.SEPARATION:
+            mine.pop("assumed_approach_speed_mps", None)  # not recorded before run-spec version 3
         if topic == T.STATUS:
             recorded, mine = _strip_timing(recorded), _strip_timing(mine)
         res.compared[topic] += 1

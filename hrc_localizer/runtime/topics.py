@@ -139,11 +139,12 @@ def _joint_state_text(t_ns: int, q, dq, ddq) -> bytes:
         t_ns, _json_floats(q), _json_floats(dq), "null" if ddq is None else "[" + _json_floats(ddq) + "]")).encode()
 
 
-def _separation_text(t_ns: int, link: str, d, s_p, age_ms, v_r, t_s, s_s, z_d) -> bytes:
+def _separation_text(t_ns: int, link: str, d, s_p, age_ms, v_r, t_s, s_s, z_d, v_a) -> bytes:
     f = _json_float
     return ('{"t_ns":%d,"distance_m":%s,"protective_distance_m":%s,"closest_link":%s,"input_age_ms":%s,'
-            '"approach_speed_mps":%s,"stop_time_s":%s,"stop_distance_m":%s,"z_d_m":%s}' % (
-                t_ns, f(d), f(s_p), _json_str(link), f(age_ms), f(v_r), f(t_s), f(s_s), f(z_d))).encode()
+            '"approach_speed_mps":%s,"stop_time_s":%s,"stop_distance_m":%s,"z_d_m":%s,'
+            '"assumed_approach_speed_mps":%s}' % (
+                t_ns, f(d), f(s_p), _json_str(link), f(age_ms), f(v_r), f(t_s), f(s_s), f(z_d), f(v_a))).encode()
 
 
 def _scale_text(t_ns: int, scale, reason: str) -> bytes:
@@ -158,7 +159,7 @@ def joint_state_json(js) -> bytes:
 
 def _separation_values(sep) -> tuple:
     return (sep.distance_m, sep.protective_distance_m, sep.input_age_ms, sep.approach_speed_mps, sep.stop_time_s,
-            sep.stop_distance_m, sep.z_d_m)
+            sep.stop_distance_m, sep.z_d_m, sep.assumed_approach_speed_mps)
 
 
 def separation_json(sep) -> bytes:
@@ -185,7 +186,7 @@ def message_bytes(topic: str, msg) -> bytes:
 
 _JS_PACK = struct.Struct("<q21d")
 _JS_PACK_NO_DDQ = struct.Struct("<q14d")
-_SEP_PACK = struct.Struct("<q7d")
+_SEP_PACK = struct.Struct("<q8d")
 _SCALE_PACK = struct.Struct("<qd")
 
 
@@ -337,7 +338,8 @@ SCHEMAS: dict[str, tuple[str, dict]] = {
                                          ("t_ns", "q_rad", "dq_radps"), "Panda joint state from the robot port")),
     SEPARATION: ("hrc.Separation", _obj("hrc.Separation", {
         "t_ns": _I, "distance_m": _N, "protective_distance_m": _N, "closest_link": _S, "input_age_ms": _N,
-        "approach_speed_mps": _N, "stop_time_s": _N, "stop_distance_m": _N, "z_d_m": _N},
+        "approach_speed_mps": _N, "stop_time_s": _N, "stop_distance_m": _N, "z_d_m": _N,
+        "assumed_approach_speed_mps": _N},
         ("t_ns", "distance_m", "protective_distance_m", "closest_link", "input_age_ms"),
         "hand-to-robot distance and ISO/TS 15066 protective distance S_p (m)")),
     SCALE: ("hrc.SpeedScale", _obj("hrc.SpeedScale", {"t_ns": _I, "scale": {"type": "number", "minimum": 0, "maximum": 1},
