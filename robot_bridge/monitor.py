@@ -133,6 +133,7 @@ class SafetyMonitor:
         big = np.full(7, np.finfo(float).max)
         self._state_lo = np.concatenate((self._q_lo, -self._v_hi, -big))
         self._state_hi = np.concatenate((self._q_hi, self._v_hi, big))
+        self._good_state: tuple = (None, None, None)  # the (q, dq, ddq) arrays last found within the limits
         self._latency_ns = round(ssm.sensing_latency_s * 1e9)
         self._react_ns = round(ssm.t_react_s * 1e9)
         self.hand_age_limit_ns = params.hand_age_budget_ns + self._react_ns
@@ -187,8 +188,13 @@ class SafetyMonitor:
         # detailed checks below find the reason.
         if (ddq is not None and q.shape == (7,) and dq.shape == (7,) and ddq.shape == (7,)
                 and -p.robot_state_budget_ns <= age <= p.robot_state_budget_ns):
+            good = self._good_state
+            if good[0] is q and good[1] is dq and good[2] is ddq:
+                return 1.0, "clear"  # the read-only arrays of the last good state again: the same values
             x = np.concatenate((q, dq, ddq))
             if ((x >= self._state_lo) & (x <= self._state_hi)).all():
+                if all(a.base is None and not a.flags.writeable for a in (q, dq, ddq)):  # nobody can change them
+                    self._good_state = (q, dq, ddq)
                 return 1.0, "clear"
         # ndarray methods rather than np.all/np.any: this runs every millisecond.
         if q.shape != (7,) or dq.shape != (7,) or not (np.isfinite(q).all() and np.isfinite(dq).all()):

@@ -71,6 +71,10 @@ class SimulatedPanda:
             self._t_ns += self.cycle_ns
             return
         q = np.asarray(cmd.q_rad, dtype=float)
+        if q is self._q and self._dq is _ZERO7 and self._ddq is _ZERO7:
+            # at rest and told to stay (the player repeats its read-only position): every difference is 0
+            self._t_ns += self.cycle_ns
+            return
         fault = None
         if q.shape != (7,):
             fault = "command not a finite (7,) joint position", _POSITION_ERROR
@@ -92,10 +96,14 @@ class SimulatedPanda:
             self.reflex = RobotFault(f"the simulated Panda refused a command and stopped (reflex): {why}", (flag,))
             self._dq, self._ddq = _ZERO7, _ZERO7  # libfranka-style reflex: hold
             return
-        self._q, self._dq, self._ddq = read_only(q), frozen(dq), frozen(ddq)
+        # an arm come to rest reports the shared zero arrays (the same values), so it stays on the path above
+        self._q = read_only(q)
+        self._dq = _ZERO7 if dq.tobytes() == _ZERO_BYTES else frozen(dq)
+        self._ddq = _ZERO7 if ddq.tobytes() == _ZERO_BYTES else frozen(ddq)
 
 
 _ZERO7 = frozen(np.zeros(7))
+_ZERO_BYTES = _ZERO7.tobytes()  # +0.0 only: a -0.0 keeps its own array
 # libfranka's names (franka::Errors) of the joint motion generator errors the limit test stands for
 _POSITION_ERROR = "joint_motion_generator_position_limits_violation"
 _LIBFRANKA_ERRORS = {"velocity": "joint_motion_generator_velocity_limits_violation",
