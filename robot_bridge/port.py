@@ -96,7 +96,8 @@ class SimulatedPanda:
             self.reflex = RobotFault(f"the simulated Panda refused a command and stopped (reflex): {why}", (flag,))
             self._dq, self._ddq = _ZERO7, _ZERO7  # libfranka-style reflex: hold
             return
-        # an arm come to rest reports the shared zero arrays (the same values), so it stays on the path above
+        # an arm come to rest reports the shared zero arrays (the same values): its next commands take the
+        # at-rest shortcut above
         self._q = read_only(q)
         self._dq = _ZERO7 if dq.tobytes() == _ZERO_BYTES else frozen(dq)
         self._ddq = _ZERO7 if ddq.tobytes() == _ZERO_BYTES else frozen(ddq)
