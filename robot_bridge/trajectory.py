@@ -200,7 +200,7 @@ class TrajectoryPlayer:
         self._dq_nom = _ZERO7
         self._stop_traj, self._stop_t0, self._stop_env = None, 0.0, None
         self._planned_stop = None  # (the state's dq array, trajectory, envelope): a stop planned for this state
-        self._resume_cache = None  # ((segment, goal, path time), rows, peaks) of the segment a resume plays
+        self._resume_cache = None  # (segment, goal, path time, rows, peaks) of the segment a resume plays
         self._t_ns: int | None = None
         self._scale, self._scale_t_ns = 0.0, None
 
@@ -291,14 +291,13 @@ class TrajectoryPlayer:
     def _resume_rows(self, path: float) -> tuple[np.ndarray, np.ndarray]:
         """The rows of the segment a resume plays (planned at the stop): the same for every tick of a stop
         and of the rest after it, so they are made once (read-only)."""
-        key = (self._seg, self._goal, path)
         cached = self._resume_cache
-        if cached is None or cached[0][0] is not key[0] or cached[0][1:] != key[1:]:
+        if cached is None or cached[0] is not self._seg or cached[1:3] != (self._goal, path):
             rows, peaks = self._window_rows(self._seg, 0.0, path)
             rows.setflags(write=False)
             peaks.setflags(write=False)
-            cached = self._resume_cache = (key, rows, peaks)
-        return cached[1], cached[2]
+            cached = self._resume_cache = (self._seg, self._goal, path, rows, peaks)
+        return cached[3], cached[4]
 
     def _window_rows(self, seg: _Segment, tau: float, horizon: float) -> tuple[np.ndarray, np.ndarray]:
         """Rows bounding q' over [tau, tau + horizon] of path time, from ``seg`` on, and their segments'
