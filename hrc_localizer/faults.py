@@ -165,6 +165,19 @@ class BaroStep:
         return record
 
 
+class SwappedBaros:
+    """The tag and base barometers' locations exchanged (a device table or its ports miswired): the fused
+    height becomes the hand mirrored through the base barometer's height."""
+
+    def watch(self, record: SensorRecord) -> None:
+        pass
+
+    def rewrite(self, record: SensorRecord) -> SensorRecord:
+        if isinstance(record, BaroSample):
+            return replace(record, location="base" if record.location == "tag" else "tag")
+        return record
+
+
 class FrozenBaro:
     """The `location` barometer keeps reporting its last pressure before the window."""
 

@@ -14,6 +14,7 @@ from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import LOST_VARIANCE_M2, Estimate, Status
 from hrc_localizer.frontend import FrontendParams, TickInputs
 from hrc_localizer.integrity.anchor_map import AnchorMapCheck
+from hrc_localizer.integrity.baro_motion import BaroMotion
 from hrc_localizer.integrity.innovation import RangeInnovation
 from hrc_localizer.integrity.params import IntegrityParams
 from hrc_localizer.integrity.plausibility import BaroPlausibility, FiniteEstimate, ImuPlausibility, RangeRejects
@@ -60,7 +61,7 @@ class IntegrityMonitor:
             BaroPlausibility(cell_volume.z_range_m, params.baro),
             RangeInnovation(cell, params.innovation),
             AnchorMapCheck(cell, params.anchor_map, params.innovation.unmodelled_sd_m),
-        )
+        ) + ((BaroMotion(params.baro_motion),) if params.baro_motion.enabled else ())
         self._previous: Estimate | None = None
 
     def observe(self, record: SensorRecord) -> None:

@@ -104,6 +104,24 @@ class BaroParams:
 
 
 @dataclass(frozen=True)
+class BaroMotionParams:
+    """The barometric height against the IMU's vertical motion (`baro_motion`). Measured on 40 s simulated
+    runs of every scenario (seeds 11-12) and the real UTIL flight, over windows with at least `min_motion_m`
+    of band-passed IMU motion: correct wiring -0.20..+0.97 correlation (gain -0.06..+1.7), swapped
+    barometers -0.74..+0.32 (docs/integrity.md). Both limits must be crossed."""
+
+    enabled: bool = True          # False: not run (recordings made before the check replay as they ran)
+    band_tau_s: float = 2.0       # the band's high-pass (and the IMU's leaky integration) time constant
+    smooth_tau_s: float = 0.3     # the band's low-pass: barometer noise (0.1 m per sample) out
+    settle_s: float = 6.0         # the filters' start transient (3 band_tau_s) is not judged
+    window_s: float = 20.0        # exponential window of the regression
+    min_motion_m: float = 0.04    # rms of the IMU's band-passed vertical motion needed to judge (its own
+                                  # noise and gravity leakage reach 0.02-0.03 m on a still hand)
+    max_gain: float = -0.25       # the height's regression gain on the IMU's motion must be below this ...
+    max_correlation: float = -0.5  # ... and the correlation below this: the height moves against the hand
+
+
+@dataclass(frozen=True)
 class AnchorMapParams:
     """The ranges fitted per tick under the cell's anchor map and, while it is in doubt, under every pairwise
     swap of two anchors (each swapped range corrected with the offset of the anchor it is assumed to come from)."""
@@ -130,5 +148,6 @@ class IntegrityParams:
     imu: ImuParams = field(default_factory=ImuParams)
     baro: BaroParams = field(default_factory=BaroParams)
     anchor_map: AnchorMapParams = field(default_factory=AnchorMapParams)
+    baro_motion: BaroMotionParams = field(default_factory=BaroMotionParams)
     degraded_sd_add_m: float = 0.35  # a degraded estimate gets at least this sd added on every axis: the sd
                                      # above which robust-ekf itself calls an estimate degraded

@@ -21,7 +21,8 @@ metadata the recording holds).
 Metadata records (MCAP metadata: name -> {key: string}): `cell` {toml}, `run_spec` {version, json}. A
 recording whose spec version this code does not know is refused with a clear error, never guessed at.
 Version 1 (before the uncertainty calibration) is read with the identity calibration, and versions 1-2
-(before `RuntimeParams.monitor_motion`) with the monitor given the bare nominal velocity: that is what ran.
+(before `RuntimeParams.monitor_motion`) with the monitor given the bare nominal velocity, versions 1-3
+without the `baro_motion` integrity check: that is what ran.
 """
 from __future__ import annotations
 
@@ -42,10 +43,10 @@ from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
 from robot_bridge.monitor import MonitorParams
 from robot_bridge.ssm import SsmParams
 
-RUN_SPEC_VERSION = 3
+RUN_SPEC_VERSION = 4
 # 1: no `uncertainty` (the estimator's covariance as it was); 1-2: no `runtime.monitor_motion` (the monitor
-# was given the program's bare nominal velocity)
-READABLE_VERSIONS = (1, 2, 3)
+# was given the program's bare nominal velocity); 1-3: no `integrity.baro_motion` (the check did not run)
+READABLE_VERSIONS = (1, 2, 3, 4)
 SPEC_RECORD = "run_spec"
 CELL_RECORD = "cell"
 MODES = ("simulated", "realtime", "live")
@@ -89,6 +90,14 @@ def _with_old_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
     if int(d["version"]) < 3:
         runtime.setdefault("monitor_motion", "nominal")
     return runtime
+
+
+def _integrity_with_old_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
+    """The `integrity` table of a spec; before version 4 the barometer-motion check did not run."""
+    integrity = dict(d["integrity"])
+    if int(d["version"]) < 4:
+        integrity.setdefault("baro_motion", {"enabled": False})
+    return integrity
 
 
 def _program_dict(p: Program) -> dict[str, Any]:
@@ -177,7 +186,7 @@ class RunSpec:
                 estimator=EstimatorSpec(**_fields(EstimatorSpec, d["estimator"], "estimator")),
                 devices=tuple(DeviceConfig(**_fields(DeviceConfig, c, "device")) for c in d["devices"]),
                 program=_program(d["program"]),
-                integrity=_nested(IntegrityParams, d["integrity"], "integrity"),
+                integrity=_nested(IntegrityParams, _integrity_with_old_defaults(d), "integrity"),
                 uncertainty=(UncertaintyCalibration(**_fields(UncertaintyCalibration, d["uncertainty"], "uncertainty"))
                              if int(d["version"]) >= 2 else IDENTITY),
                 monitor=MonitorParams(**_fields(MonitorParams, d["monitor"], "monitor")),

@@ -1,7 +1,8 @@
 """What `run` prints when it ends: the summary's key numbers as a short table and a one-line verdict.
 
-The verdict judges against the runtime's targets: no violation by the truth (where there is truth), missed
-1 kHz deadlines at most `MAX_MISSED_MONITOR_FRACTION` in real time, and a simulated run at least
+The verdict judges against the runtime's targets: no violation by the truth (where there is truth), the true
+hand outside Z_d on at most `MAX_ZD_OUTSIDE_FRACTION` of the monitor's judged ticks (a belief that wrong is
+unsafe even where the worker happened to stay away), missed 1 kHz deadlines at most `MAX_MISSED_MONITOR_FRACTION` in real time, and a simulated run at least
 `MIN_SIMULATED_SPEEDUP` times faster than real time. FAIL names what failed; WARN passes the targets but a
 sensor never delivered or ended unavailable (the arm stood still, which says nothing about safety); a run
 without truth cannot show it was safe: NOT JUDGED.
@@ -9,6 +10,7 @@ without truth cannot show it was safe: NOT JUDGED.
 from __future__ import annotations
 
 MAX_MISSED_MONITOR_FRACTION = 0.001  # 0.1 % of the 1 kHz deadlines
+MAX_ZD_OUTSIDE_FRACTION = 0.001      # 0.1 % of the monitor's judged ticks (issue 8's coverage target)
 MIN_SIMULATED_SPEEDUP = 20.0
 
 _ROWS = (  # (summary key, label, format)
@@ -19,6 +21,7 @@ _ROWS = (  # (summary key, label, format)
     ("stopped_fraction", "stopped", "{:.1%}"),
     ("task_time_ratio", "task time with the worker / without", "{:.2f}"),
     ("estimate_rmse_m", "hand estimate RMSE", "{:.3f} m"),
+    ("zd_outside_fraction", "true hand outside Z_d", "{:.3%} of ticks"),
     ("deadline_misses", "missed deadlines (1 kHz + 20 Hz)", "{:d}"),
     ("tick_p99_us", "20 Hz tick p99", "{:.0f} us"),
     ("speedup_vs_realtime", "speed", "{:.1f}x real time"),
@@ -43,6 +46,10 @@ def verdict(summary: dict) -> tuple[bool, str]:
     elif violations:
         first = summary.get("first_violation_t_s")
         problems.append(f"{violations} violating ticks" + (f" (first at {first:.2f} s)" if first is not None else ""))
+    zd = summary.get("zd_outside_fraction")
+    if violations is not None and summary.get("zd_ticks") and zd is not None and zd > MAX_ZD_OUTSIDE_FRACTION:
+        problems.append(f"the true hand outside Z_d on {zd:.2%} of the monitor's ticks (target <= "
+                        f"{MAX_ZD_OUTSIDE_FRACTION:.1%})")
     if summary.get("robot_faults"):
         problems.append(f"{summary['robot_faults']} commands refused by the robot")
     missed = summary.get("missed_monitor_fraction") or 0.0

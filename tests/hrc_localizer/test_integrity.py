@@ -457,3 +457,50 @@ def test_batched_fit_matches_wls_gauss_newton():
             one = gauss_newton(h, ranges, sd, s0, z_fixed_m=z)
             np.testing.assert_allclose(fix, one.p_m, atol=1e-6)
             np.testing.assert_allclose(res, one.residuals_m, atol=1e-6)
+
+
+# --- barometric height against the IMU --------------------------------------------------------------------
+
+def _bobbing(n_ticks: int, height_sign_at, moving_at=lambda t: True, seed: int = 0, amplitude_m: float = 0.15,
+             period_s: float = 4.0):
+    """baro_motion over ticks of a hand bobbing vertically while `moving_at(t_s)` (IMU at 100 Hz with noise,
+    raw heights at 20 Hz with 0.1 m noise) whose barometric height moves with sign `height_sign_at(t_s)`
+    (-1: against the hand)."""
+    from hrc_localizer.integrity.baro_motion import BaroMotion
+    check, rng, w = BaroMotion(), np.random.default_rng(seed), 2.0 * math.pi / period_s
+
+    def hand_z(t_s):  # vertical offset (m) and acceleration (m/s^2)
+        a = amplitude_m if moving_at(t_s) else 0.0
+        return a * math.sin(w * t_s), -a * w * w * math.sin(w * t_s)
+
+    out = []
+    for k in range(1, n_ticks + 1):
+        t_ns = k * TICK_NS
+        samples = [imu(t, rng, acc=(0.0, 0.0, 9.80665 + hand_z(t * 1e-9)[1] + float(rng.normal(0, 0.02))))
+                   for t in range(t_ns - TICK_NS + 10_000_000, t_ns + 1, 10_000_000)]
+        z = 1.0 + height_sign_at(t_ns * 1e-9) * hand_z(t_ns * 1e-9)[0] + float(rng.normal(0, 0.1))
+        out.append(check.step(tick(t_ns, imu_samples=samples, heights=[RawHeight(t_ns, z, 0.1)]), estimate(t_ns), None))
+    return out
+
+
+def _at(results, t_s):
+    return results[int(round(t_s / (TICK_NS * 1e-9))) - 1]
+
+
+def test_a_barometric_height_that_moves_with_the_hand_passes():
+    results = _bobbing(1200, lambda t: 1.0)  # 60 s
+    assert not any(r.failed for r in results)
+    assert results[-1].value > 0.5  # judged: the height's gain on the IMU's motion
+
+
+def test_a_height_moving_against_the_hand_is_lost_after_the_window_and_held_until_it_moves_with_it():
+    results = _bobbing(2400, lambda t: -1.0 if t < 60.0 else 1.0)  # swapped for 60 s, then wired right
+    failed_s = [k * TICK_NS * 1e-9 for k, r in enumerate(results, 1) if r.failed]
+    assert 26.0 <= failed_s[0] <= 30.0  # settle 6 s + window 20 s, then the first judgement
+    assert _at(results, 59.9).status is Status.LOST and "barometers swapped" in _at(results, 59.9).reason
+    assert 60.0 < failed_s[-1] < 90.0 and not results[-1].failed  # cleared by motion clearly with the hand
+
+
+def test_a_still_hand_does_not_clear_a_detected_swap():
+    results = _bobbing(2400, lambda t: -1.0, moving_at=lambda t: t < 40.0)  # swapped; still after 40 s
+    assert _at(results, 39.0).failed and all(r.failed for r in results[int(40.0 / 0.05):])

@@ -207,6 +207,31 @@ def test_every_swap_detected_from_start_up_in_an_irregular_cell():
     assert all(named_right.values()), [k for k, v in named_right.items() if not v]
 
 
+BARO_MOTION_S = 30.0  # settle (6 s) + the window (20 s) + the vertical motion it needs
+
+
+@pytest.mark.parametrize("seed", [1, 11])
+def test_swapped_barometers_are_lost_once_the_hand_moves_vertically(seed):
+    """Tag and base barometers exchanged from the start, task3 (the hand moves vertically): the fused height
+    is the hand mirrored through the base barometer's 1.914 m, which the paper cell's coplanar anchors at
+    that height cannot see. `baro_motion` calls it lost within BARO_MOTION_S and holds it to the end; the
+    same runs clean never fail it (test_no_false_alarms_on_clean_simulated_tasks)."""
+    cell, records = simulated("task3", seed)
+    run = monitored(cell, F.inject(records, F.SwappedBaros(), 0.0))
+    truth = [r for r in records if isinstance(r, TruthSample)]
+    first = next((k for k in run if k.report.check("baro_motion").failed), None)
+    assert first is not None, "swapped barometers never detected"
+    delay_s = (first.out.t_ns - records[0].t_ns) * 1e-9
+    after = [k for k in run if k.out.t_ns >= first.out.t_ns]
+    before = [k for k in run[: run.index(first)] if k.raw.status is not Status.LOST]
+    true_z = np.interp([k.out.t_ns for k in before], [r.t_ns for r in truth], [r.p_m[2] for r in truth])
+    z_err = [abs(k.raw.p_m[2] - z) for k, z in zip(before, true_z)]
+    print(f"\ntask3 seed {seed}, barometers swapped: lost after {delay_s:.1f} s (raw z error before it up to "
+          f"{max(z_err, default=math.nan):.2f} m) | {first.report.check('baro_motion').reason}")
+    assert delay_s <= BARO_MOTION_S
+    assert all(k.out.status is Status.LOST for k in after)
+
+
 # --- false alarms on clean data --------------------------------------------------------------------------
 
 def false_alarms(run: list[Tick]) -> tuple[int, int, dict]:

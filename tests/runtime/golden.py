@@ -8,9 +8,9 @@ no display topics (`scene_period_ns = 0`), the lunge in the first robot cycle (`
 in the scenario baselines). In those 7 s, with the calibrated Z_d (hrc_localizer/models/uncertainty.toml:
 the recommended estimator's 161 mm floor, regenerated for it), the arm is held stopped most of the time:
 it resumes briefly, is slowed (`ssm_speed_limit`) and stopped again (`ssm_stop` while S_p still holds,
-`separation_violated` where the grown Z_d already reaches the arm). Made with run-spec version 3: the
-monitor is given the player's outlook (`RuntimeParams.monitor_motion`); the version-2 golden before it
-(the bare nominal velocity) still replays with `--check` PASS under this code.
+`separation_violated` where the grown Z_d already reaches the arm). Made with run-spec version 4 (the
+`baro_motion` integrity check added; every other message identical to the version-3 golden before it, which
+still replays with `--check` PASS under this code, as does the version-2 one before that).
 1.7 MB, under the 2 MB the repository allows for it.
 
 tests/runtime/test_golden.py replays the stored file and requires every output to match (deterministic

@@ -23,7 +23,7 @@ def test_a_run_records_its_methods_shipped_calibration(spec):
 
 def test_round_trip(spec):
     back = RunSpec.from_metadata(spec.to_metadata())
-    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 3
+    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 4
     assert back.to_json() == spec.to_json()
 
 
@@ -48,10 +48,27 @@ def test_recordings_before_version_3_replay_with_the_bare_nominal_velocity(spec)
         assert RunSpec.from_metadata(meta).runtime.monitor_motion == "nominal"
 
 
+def test_recordings_before_version_4_replay_without_the_barometer_motion_check(spec):
+    """The `baro_motion` integrity check did not run before version 4: a replay must not add it."""
+    from hrc_localizer.integrity import IntegrityMonitor
+    from hrc_localizer.cell import parse_cell
+    assert spec.integrity.baro_motion.enabled
+    for version in (1, 2, 3):
+        meta = spec.to_metadata()
+        d = json.loads(meta[SPEC_RECORD]["json"])
+        del d["integrity"]["baro_motion"]
+        d["version"] = version
+        meta[SPEC_RECORD] = {"version": str(version), "json": json.dumps(d)}
+        old = RunSpec.from_metadata(meta)
+        assert not old.integrity.baro_motion.enabled
+        names = {c.name for c in IntegrityMonitor(parse_cell(old.cell_toml), old.integrity).checks}
+        assert "baro_motion" not in names and "anchor_map" in names
+
+
 def test_unknown_version_and_bad_calibration_are_refused(spec):
     meta = spec.to_metadata()
-    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="4")
-    with pytest.raises(InputError, match="version '4'"):
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="5")
+    with pytest.raises(InputError, match="version '5'"):
         RunSpec.from_metadata(meta, source="x.mcap")
     meta = spec.to_metadata()
     d = json.loads(meta[SPEC_RECORD]["json"])

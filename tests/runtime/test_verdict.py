@@ -23,6 +23,15 @@ def test_violations_faults_and_missed_deadlines_fail_naming_each():
     assert "3 violating ticks (first at 12.50 s)" in line and "2 commands refused" in line and "1.00% of 1 kHz" in line
 
 
+def test_a_run_whose_true_hand_left_z_d_too_often_fails_even_without_a_violation():
+    at_limit = {**GOOD, "zd_ticks": 20000, "zd_outside_fraction": 0.001}
+    assert verdict(at_limit) == (True, "verdict: PASS")
+    ok, line = verdict({**at_limit, "zd_outside_fraction": 0.355})
+    assert not ok and line.startswith("verdict: FAIL") and "the true hand outside Z_d on 35.50% of the monitor's ticks" in line
+    assert "35.500% of ticks" in format_summary({**at_limit, "zd_outside_fraction": 0.355})
+    assert verdict({**at_limit, "zd_ticks": 0, "zd_outside_fraction": 0.5})[0]  # nothing judged: nothing to fail
+
+
 def test_no_truth_is_not_a_pass_and_warnings_are_not_hidden():
     assert verdict({**GOOD, "violations": None})[1].startswith("verdict: NOT JUDGED")
     ok, line = verdict({**GOOD, "warnings": ["uwb: never delivered (stale for the whole run)"]})
