@@ -30,14 +30,16 @@ from hrc_localizer.integrity.report import CheckResult
 
 
 class _Band:
-    """Three first-order high-passes and a low-pass of one signal (the height), per sample."""
+    """Three first-order high-passes and a low-pass of one signal, per sample (EMA coefficients a_high,
+    a_low). `first_stage` 2 runs only the last high-pass: for the IMU, whose two leaky integrators are the
+    first two."""
 
-    def __init__(self, first: float) -> None:
+    def __init__(self, first: float = 0.0) -> None:
         self.slow = [first, 0.0, 0.0]
         self.out = 0.0
 
-    def step(self, x: float, a_high: float, a_low: float) -> float:
-        for k in range(3):
+    def step(self, x: float, a_high: float, a_low: float, first_stage: int = 0) -> float:
+        for k in range(first_stage, 3):
             self.slow[k] += a_high * (x - self.slow[k])
             x -= self.slow[k]
         self.out += a_low * (x - self.out)
@@ -60,7 +62,7 @@ class BaroMotion:
         self._imu_ns: int | None = None
         self._height: tuple[int, _Band] | None = None
         self._v = self._x = 0.0
-        self._x_band = _Band(0.0)
+        self._x_band = _Band()
         self._started_ns = t_ns
         self._sii = self._shi = self._shh = self._n = 0.0
 
@@ -78,11 +80,8 @@ class BaroMotion:
         leak = math.exp(-dt / self.p.band_tau_s)
         self._v = (self._v + a_z * dt) * leak
         self._x = (self._x + self._v * dt) * leak
-        # the two leaky integrators are two high-passes of the height; the band's third high-pass and its
-        # low-pass follow (the band's first two stages see a constant: the integrators did their work)
-        band = self._x_band
-        band.slow[2] += (1.0 - leak) * (self._x - band.slow[2])
-        band.out += (1.0 - math.exp(-dt / self.p.smooth_tau_s)) * (self._x - band.slow[2] - band.out)
+        # the two leaky integrators are the band's first two high-passes (of the height): the rest follows
+        self._x_band.step(self._x, 1.0 - leak, 1.0 - math.exp(-dt / self.p.smooth_tau_s), first_stage=2)
 
     def _baro(self, t_ns: int, z_m: float) -> None:
         if self._imu_ns is None:
