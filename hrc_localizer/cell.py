@@ -22,6 +22,7 @@ from robot_bridge.panda_model import DEFAULT_BASE_POSITION_M, DEFAULT_BASE_RPY_D
 
 ANCHOR_ID = re.compile(r"^[A-Za-z0-9_-]+$")
 DEFAULT_RANGE_SD_M = 0.10  # LOS ranging sd before calibration (docs/facts.md, UWB ranging: 0.05-0.15 m)
+MAX_TAG_OFFSET_M = 25.0    # two MS5611 (absolute accuracy +-1.5 mbar each) differ by at most 3 mbar: 25 m
 # A learned model matches a cell when every anchor is within this distance of the one it was trained for.
 ANCHOR_MATCH_TOLERANCE_M = 0.05
 # A robot base farther than this outside the cell ([room], or the anchors' extent) is a typo (a unit or a
@@ -46,10 +47,14 @@ class Anchor:
 @dataclass(frozen=True)
 class BarometerConfig:
     """`base_height_m`: world z of the fixed base barometer (None: no base barometer).
-    `start_height_m`: single-barometer mode, the tag's height during the first second of a log."""
+    `start_height_m`: single-barometer mode, the tag's height during the first second of a log.
+    `tag_offset_m`: dual mode, how much higher the tag barometer reads than it is, relative to the base
+    barometer (m; subtracted from every referenced tag height). Two MS5611 can differ by up to 3 mbar
+    (25 m) before they are zeroed; `calibrate` fits it against motion-capture truth."""
 
     base_height_m: float | None = None
     start_height_m: float | None = None
+    tag_offset_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -157,6 +162,8 @@ class Cell:
                 lines.append(f"base_height_m = {b.base_height_m!r}")
             if b.start_height_m is not None:
                 lines.append(f"start_height_m = {b.start_height_m!r}")
+            if b.tag_offset_m != 0.0:
+                lines.append(f"tag_offset_m = {b.tag_offset_m:.4f}")
             lines.append("")
         if self.room is not None:
             lines += ["[room]", f"min_m = {_toml_list(self.room.min_m)}", f"max_m = {_toml_list(self.room.max_m)}", ""]
@@ -354,9 +361,13 @@ class _Parser:
 
     def barometer(self, value: Any) -> BarometerConfig:
         table = self.table(value, "barometer")
-        self.check_keys(table, {"base_height_m", "start_height_m"}, "barometer")
+        self.check_keys(table, {"base_height_m", "start_height_m", "tag_offset_m"}, "barometer")
+        offset = self.number(table, "tag_offset_m", "barometer", default=0.0)
+        if abs(offset) > MAX_TAG_OFFSET_M:
+            raise self.fail("barometer.tag_offset_m", f"{offset!r} m is more than two MS5611 can differ "
+                            f"(+-1.5 mbar each: at most {MAX_TAG_OFFSET_M:g} m between them)")
         return BarometerConfig(base_height_m=self.number(table, "base_height_m", "barometer"),
-                               start_height_m=self.number(table, "start_height_m", "barometer"))
+                               start_height_m=self.number(table, "start_height_m", "barometer"), tag_offset_m=offset)
 
     def robot(self, value: Any) -> RobotConfig:
         table = self.table(value, "robot")

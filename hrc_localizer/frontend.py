@@ -71,7 +71,7 @@ class Frontend:
         self._anchor = {a.id: a for a in cell.anchors}
         self._max_range_m = max_plausible_range_m(cell, params.max_range_margin_m)
         self.height = HeightFusion(cell.barometer.base_height_m, cell.barometer.start_height_m,
-                                   params.height, use_base=use_base_baro)
+                                   params.height, use_base=use_base_baro, tag_offset_m=cell.barometer.tag_offset_m)
         self._latest: dict[str, RangeObs] = {}
         self._new_ranges: list[RangeObs] = []
         self._new_heights: list[RawHeight] = []

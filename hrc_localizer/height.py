@@ -184,9 +184,10 @@ class HeightFusion:
     `start_height_m`) or None when the configuration or data give no height."""
 
     def __init__(self, base_height_m: float | None, start_height_m: float | None,
-                 params: HeightParams = HeightParams(), use_base: bool = True) -> None:
+                 params: HeightParams = HeightParams(), use_base: bool = True, tag_offset_m: float = 0.0) -> None:
         self.p = params
         self.base_height_m = base_height_m
+        self.tag_offset_m = tag_offset_m  # dual mode: the tag barometer reads this much high (m)
         self.start_height_m = start_height_m
         self.mode = "dual" if (base_height_m is not None and use_base) else ("single" if start_height_m is not None else None)
         self.vz = VerticalSpeed(params)
@@ -261,7 +262,7 @@ class HeightFusion:
         if self.mode == "dual":
             if self._base.value is None:
                 return None
-            return self.base_height_m + self._temp_scale * (h_tag_m - self._base.value)
+            return self.base_height_m + self._temp_scale * (h_tag_m - self._base.value) - self.tag_offset_m
         offset = self._reference_offset()
         return None if offset is None else h_tag_m + offset
 

@@ -13,7 +13,7 @@ def to_cell_spec(cell: Cell):
                     base_height_m=cell.barometer.base_height_m,
                     robot_base_position_m=robot.base_position_m, robot_base_rpy_deg=robot.base_rpy_deg,
                     room_min_m=None if room is None else room.min_m, room_max_m=None if room is None else room.max_m,
-                    name=cell.name)
+                    name=cell.name, tag_baro_offset_m=cell.barometer.tag_offset_m)
 
 
 def paper_cell_spec():

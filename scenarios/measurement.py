@@ -198,13 +198,14 @@ class BaroMeasurement:
 
 
 def barometers(rng: np.random.Generator, t_s: np.ndarray, tag_z_m: np.ndarray, base_height_m: float | None,
-               p: Mapping) -> BaroMeasurement:
-    """Tag and base barometer pressures at the sample times t_s (T,), the tag at heights tag_z_m (T,)."""
+               p: Mapping, tag_offset_m: float = 0.0) -> BaroMeasurement:
+    """Tag and base barometer pressures at the sample times t_s (T,), the tag at heights tag_z_m (T,); the
+    tag barometer reads `tag_offset_m` high (a pair not zeroed)."""
     drift = common_pressure_drift(rng, t_s, p)
     floor = p["floor_pressure_pa"] + drift
     temp = float(p["temp_base_c"])
     rel = rng.normal(0.0, p["relative_offset_sd_pa"])
-    tag = pressure_at_height(tag_z_m, floor, temp) + rel + rng.normal(0.0, p["noise_pa"], len(t_s))
+    tag = pressure_at_height(tag_z_m + tag_offset_m, floor, temp) + rel + rng.normal(0.0, p["noise_pa"], len(t_s))
     drift_rate = float(p.get("tag_drift_pa_per_min", 0.0))
     if drift_rate:  # the tag's sensor alone drifts (it warms on the hand); the base one does not
         tag = tag + drift_rate * (t_s - t_s[0]) / 60.0

@@ -266,7 +266,7 @@ def _sense(name, seed, scn, p, cell, rng, motion, placement, joints, robot=None,
 
     # --- barometers and IMU on the tick grid ----------------------------------------------------------
     t_b = np.arange(0.0, duration, 1.0 / timing["tick_hz"]) + timing["baro_phase_s"]
-    baro = barometers(rng["baro"], t_b, motion.tag(t_b)[:, 2], cell.base_height_m, p["baro"])
+    baro = barometers(rng["baro"], t_b, motion.tag(t_b)[:, 2], cell.base_height_m, p["baro"], cell.tag_baro_offset_m)
     t_i = np.arange(0.0, duration, 1.0 / timing["tick_hz"]) + timing["imu_phase_s"]
     h = _DERIV_STEP_S
     acc_w = (motion.tag(t_i + h) - 2 * motion.tag(t_i) + motion.tag(t_i - h)) / h ** 2

@@ -39,6 +39,8 @@ class CellSpec:
     base_height_m: world z of the fixed base barometer; None when the cell has none (no base samples).
     robot_base_position_m / robot_base_rpy_deg: Panda base (panda_link0) pose.
     room_min_m / room_max_m: the room box (the cell file's [room]); None derives it from the anchors.
+    tag_baro_offset_m: how much higher the tag barometer reads than it is, relative to the base one (the
+    cell file's `barometer.tag_offset_m`): simulated, so that a calibrated cell's devices are what it says.
     """
 
     anchors: Mapping[str, Vec3]
@@ -48,6 +50,7 @@ class CellSpec:
     room_min_m: Vec3 | None = None
     room_max_m: Vec3 | None = None
     name: str = "cell"
+    tag_baro_offset_m: float = 0.0
 
     def __post_init__(self) -> None:
         anchors = {str(k): tuple(float(c) for c in v) for k, v in dict(self.anchors).items()}

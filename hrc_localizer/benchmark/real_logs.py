@@ -170,6 +170,7 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
     """Load, split and calibrate one recording. With `work_dir`, the calibration halves and the calibrated
     cells are written there (what a user would run `calibrate` on and `locate` with)."""
     from firmware_io.records import TruthSample
+    from hrc_localizer.baro_calibration import calibrate_barometer, with_tag_offset
     from hrc_localizer.calibrate import calibrate, calibrated_cell
     from hrc_localizer.cell import load_cell
     from hrc_localizer.covariance_fit import fit_covariance
@@ -209,12 +210,13 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
                              comments=[f"{cal_name} of {rec.log_path.name} ({rec.name}): calibration data"])
             cal_log = read_sensor_log(csv_path, cell0)
         try:
-            cals = calibrate(cal_log, cell0)
+            base = with_tag_offset(cell0, calibrate_barometer(cal_log, cell0, str(csv_path or cal_name)))
+            cals = calibrate(cal_log, base)
         except InputError as exc:
             return Refused(rec, f"calibration on the {cal_name} failed: {exc}")
-        cell = calibrated_cell(cell0, cals)
+        cell = calibrated_cell(base, cals)
         # cross-validated within the calibration half; the estimator runs from the log's start, as scored
-        fit, _line = fit_covariance(log, cell0, csv_path.name if csv_path is not None else cal_name, (c0, c1))
+        fit, _line = fit_covariance(log, base, csv_path.name if csv_path is not None else cal_name, (c0, c1))
         cell = replace(cell, covariance=fit)
         if cell_path is not None:
             cell_path.write_text(f"# calibrated on the {cal_name} of {rec.log_path}\n" + cell.to_toml(), encoding="utf-8")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from hrc_localizer.baro_calibration import calibrate_barometer, with_tag_offset
 from hrc_localizer.calibrate import calibrate, calibrated_cell
 from hrc_localizer.cell import load_cell
 from hrc_localizer.cli._common import load_inputs, note, output_path
@@ -22,7 +23,9 @@ Windows in which the ranges (or the IMU) say the tag moved are refused. docs/cal
 workflow: at least 4 points spread over the working volume, at least 5 s each.
 Impossible data is refused with the anchor named: more than 10 % impossible ranges, an offset beyond
 +-1 m, a residual spread beyond 0.5 m (the log does not belong to this cell).
-With motion capture the recommended estimator's covariance is then checked against the truth, with offsets
+With motion capture and two barometers, the tag barometer's offset against the base one is fitted too
+(barometer.tag_offset_m; refused when the height moves against the truth: barometers swapped). Then the
+recommended estimator's covariance is checked against the truth, with offsets
 calibrated on one half of the log and checked on the other, both ways: where fewer than 95 % of the ticks
 fall inside its 95 % ellipsoid, the cell gets a [covariance] factor that widens it until they do; where
 more than 98 % do, one that narrows it (by at most half) to 95 % (docs/calibration.md)."""
@@ -42,6 +45,10 @@ def run(args) -> int:
     out = output_path(args.out, "cell file")
     cell, log = load_inputs(args.log, args.cell)
     if points is None:
+        baro = calibrate_barometer(log, cell, args.log)  # first: the range fits and the covariance check use it
+        if baro is not None:
+            print(baro.line())
+        cell = with_tag_offset(cell, baro)
         cals = calibrate(log, cell)
     else:
         if len(log.truth()[0]):
