@@ -1,8 +1,9 @@
-"""The tag barometer's offset against motion-capture truth, for `calibrate` (dual-barometer cells).
+"""The tag barometer's offset against the truth, for `calibrate` (dual-barometer cells): motion capture,
+or the tag held at surveyed points.
 
 Two MS5611 can differ by up to 3 mbar (25 m) until they are zeroed side by side, and by a few cm after;
 the cell's `barometer.tag_offset_m` says by how much the tag barometer reads high. A wrong `base_height_m`
-looks the same and is corrected the same way. With truth in the log, every referenced raw tag height (the
+looks the same and is corrected the same way. Where the truth is known, every referenced raw tag height (the
 front end's, unfiltered: no EMA lag) is compared with the true z: the offset is the robust location of the
 difference, its sd the spread of `BLOCK_S` block medians over sqrt(blocks) (the differences stay
 correlated for seconds).
@@ -21,6 +22,7 @@ vertically by at least `MIN_TRUTH_SD_M`.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 
@@ -71,14 +73,26 @@ def with_tag_offset(cell: Cell, cal: BaroCalibration | None) -> Cell:
     return replace(cell, barometer=replace(cell.barometer, tag_offset_m=cal.tag_offset_m))
 
 
-def calibrate_barometer(log: SensorLog, cell: Cell, file: str = "") -> BaroCalibration | None:
-    """The fit for `cell` from `log` (module doc); None without two barometers or enough truth.
-    `InputError` when the barometric height moves against or apart from the truth, or the offset is more
-    than two MS5611 can have."""
+def still_truth(windows: Sequence[tuple[int, int, Sequence[float]]], step_ns: int = 50_000_000):
+    """(t_ns, p_m) truth samples from holds at surveyed points, (t_start_ns, t_end_ns, p_m) each: the point
+    every `step_ns` through its window (nothing between windows)."""
+    t, p = [], []
+    for t0, t1, point in windows:
+        ts = np.arange(int(t0), int(t1) + 1, step_ns, dtype=np.int64)
+        t.append(ts)
+        p.append(np.tile(np.asarray(point, float), (len(ts), 1)))
+    return (np.concatenate(t), np.concatenate(p)) if t else (np.zeros(0, np.int64), np.zeros((0, 3)))
+
+
+def calibrate_barometer(log: SensorLog, cell: Cell, file: str = "", truth=None) -> BaroCalibration | None:
+    """The fit for `cell` from `log` (module doc) against `truth` (t_ns, p_m), by default the log's own
+    (motion capture; `still_truth` for holds at surveyed points); None without two barometers or enough
+    truth. `InputError` when the barometric height moves against or apart from the truth, or the offset is
+    more than two MS5611 can have."""
     if cell.barometer.base_height_m is None or not (log.has_tag_baro and log.has_base_baro):
         return None
     heights = [h for inputs in ticks(log.sensor_records(), Frontend(cell)) for h in inputs.new_heights]
-    truth_t, truth_p = log.truth()
+    truth_t, truth_p = log.truth() if truth is None else truth
     if len(heights) < MIN_SAMPLES or len(truth_t) < 2:
         return None
     t_ns = np.array([h.t_ns for h in heights], dtype=np.int64)

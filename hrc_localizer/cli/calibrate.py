@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from hrc_localizer.baro_calibration import calibrate_barometer, with_tag_offset
+from hrc_localizer.baro_calibration import calibrate_barometer, still_truth, with_tag_offset
 from hrc_localizer.calibrate import calibrate, calibrated_cell
 from hrc_localizer.cell import load_cell
 from hrc_localizer.cli._common import load_inputs, note, output_path
@@ -23,9 +23,10 @@ Windows in which the ranges (or the IMU) say the tag moved are refused. docs/cal
 workflow: at least 4 points spread over the working volume, at least 5 s each.
 Impossible data is refused with the anchor named: more than 10 % impossible ranges, an offset beyond
 +-1 m, a residual spread beyond 0.5 m (the log does not belong to this cell).
-With motion capture and two barometers, the tag barometer's offset against the base one is fitted too
-(barometer.tag_offset_m; refused when the height moves against the truth: barometers swapped). Then the
-recommended estimator's covariance is checked against the truth, with offsets
+With two barometers, the tag barometer's offset against the base one is measured too, against the
+truth or the points' heights (barometer.tag_offset_m, written beyond 0.10 m; refused when the height
+moves against the truth: barometers swapped). With motion capture the recommended estimator's covariance
+is then checked against the truth, with offsets
 calibrated on one half of the log and checked on the other, both ways: where fewer than 95 % of the ticks
 fall inside its 95 % ellipsoid, the cell gets a [covariance] factor that widens it until they do; where
 more than 98 % do, one that narrows it (by at most half) to 95 % (docs/calibration.md)."""
@@ -46,14 +47,15 @@ def run(args) -> int:
     cell, log = load_inputs(args.log, args.cell)
     if points is None:
         baro = calibrate_barometer(log, cell, args.log)  # first: the range fits and the covariance check use it
-        if baro is not None:
-            print(baro.line())
         cell = with_tag_offset(cell, baro)
         cals = calibrate(log, cell)
     else:
         if len(log.truth()[0]):
             note(f"note: {args.log}: the log's ground truth is not used (calibrating from {args.points})")
         cals, windows = calibrate_still_points(log, cell, points, args.points)
+        holds = still_truth([(w.point.t_start_ns, w.point.t_end_ns, w.point.p_m) for w in windows])
+        baro = calibrate_barometer(log, cell, args.log, truth=holds)  # (ranges do not depend on it)
+        cell = with_tag_offset(cell, baro)
         print(f"{'window (s)':>15s} {'line':>5s} {'ranges':>7s} {'anchors':>7s} {'drift_m':>8s} {'imu_mps2':>9s} {'misfit_m':>9s}")
         for w in windows:
             p = w.point
@@ -61,6 +63,8 @@ def run(args) -> int:
             imu = f"{w.imu_rms_mps2:.2f}" if w.imu_rms_mps2 is not None else "-"
             print(f"{p.t_start_ns * 1e-9:7.2f}-{p.t_end_ns * 1e-9:<7.2f} {p.line:5d} {w.n_ranges:7d} {len(w.anchors):7d} "
                   f"{drift:>8s} {imu:>9s} {w.mismatch_m:9.3f}")
+    if baro is not None:
+        print(baro.line())
     print(f"{'anchor':8s} {'offset_m':>9s} {'sd_m':>7s} {'noise_m':>8s} {'n':>6s} {'outliers':>9s} {'impossible':>10s}")
     for c in cals:
         print(f"{c.anchor_id:8s} {c.offset_m:+9.3f} {c.offset_sd_m:7.3f} {c.range_sd_m:8.3f} {c.n_ranges:6d} "

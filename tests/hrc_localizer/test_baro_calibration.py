@@ -94,3 +94,18 @@ def test_calibrate_cli_writes_the_offset(tmp_path, capsys):
     assert main(["calibrate", str(csv), "--cell", str(cell_file), "--out", str(out)]) == 0
     assert "barometer: the tag's height reads +0.5" in capsys.readouterr().out  # +0.586: the pair's residual cm
     assert abs(load_cell(out).barometer.tag_offset_m - UNZEROED_M) < 0.05
+
+
+def test_still_points_at_several_heights_measure_the_offset_too(tmp_path, capsys):
+    from hrc_localizer.cli import main
+    from hrc_localizer.sensor_log import write_sensor_log
+    from hrc_localizer.still_points import write_points
+    from hrc_localizer.still_points_check import simulated_session
+    session = simulated_session(4, 5.0, seed=1, on_stand=True, tag_baro_offset_m=UNZEROED_M)
+    write_sensor_log(tmp_path / "log.csv", session.log.records, anchor_ids=list(session.cell.anchor_ids))
+    (tmp_path / "cell.toml").write_text(session.cell.to_toml())
+    write_points(tmp_path / "points.csv", [(p.t_start_ns * 1e-9, p.t_end_ns * 1e-9, p.p_m) for p in session.points])
+    assert main(["calibrate", str(tmp_path / "log.csv"), "--cell", str(tmp_path / "cell.toml"),
+                 "--points", str(tmp_path / "points.csv"), "--out", str(tmp_path / "cal.toml")]) == 0
+    assert "written to the cell" in capsys.readouterr().out
+    assert abs(load_cell(tmp_path / "cal.toml").barometer.tag_offset_m - UNZEROED_M) < 0.05
