@@ -46,6 +46,28 @@ def test_locate_writes_interfaces_header(method, workdir, capsys):
         assert "robust-ekf" in captured.err  # says which estimator it used
 
 
+def test_locate_runs_the_integrity_checks_unless_told_not_to(workdir, tmp_path, capsys):
+    """Every range frozen from 5 s on: the robust EKF alone holds a still tag there and calls it ok; the
+    integrity checks (as in the runtime) say otherwise, with the reason; --no-integrity writes the
+    estimator's own output."""
+    from hrc_localizer import faults as F
+    from hrc_localizer.sensor_log import read_sensor_log
+    cell = load_cell(workdir / "cell.toml")
+    records = F.inject(read_sensor_log(workdir / "clean.csv", cell).records, F.FrozenRanges(), 5.0)
+    write_sensor_log(tmp_path / "stuck.csv", records, anchor_ids=list(S.PAPER_ANCHORS))
+    statuses = {}
+    for flag in ([], ["--no-integrity"]):
+        out = tmp_path / f"est{len(flag)}.csv"
+        assert main(["locate", str(tmp_path / "stuck.csv"), "--cell", str(workdir / "cell.toml"), "--method",
+                     "robust-ekf", *flag, "--out", str(out)]) == 0
+        track = read_estimates(out)
+        statuses[bool(flag)] = [str(w) for w in track.status[track.t_ns > 6e9]]
+        err = capsys.readouterr().err
+        assert ("integrity: ranges frozen" in err) is not bool(flag)
+    assert statuses[True].count("ok") == len(statuses[True])  # the estimator alone: ok throughout
+    assert statuses[False].count("ok") == 0                   # the checks: none ok while frozen
+
+
 def test_locate_rate_option(workdir, capsys):
     out = workdir / "est-10hz.csv"
     assert main(["locate", str(workdir / "clean.csv"), "--cell", str(workdir / "cell.toml"), "--method", "wls",
