@@ -50,7 +50,8 @@ class BarometerConfig:
     `start_height_m`: single-barometer mode, the tag's height during the first second of a log.
     `tag_offset_m`: dual mode, how much higher the tag barometer reads than it is, relative to the base
     barometer (m; subtracted from every referenced tag height). Two MS5611 can differ by up to 3 mbar
-    (25 m) before they are zeroed; `calibrate` fits it against motion-capture truth."""
+    (25 m) before they are zeroed; `calibrate` measures it against the truth (motion capture or still
+    points) and writes it when it exceeds what a zeroed pair has."""
 
     base_height_m: float | None = None
     start_height_m: float | None = None
