@@ -12,7 +12,7 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -93,8 +93,6 @@ def simulated_session(n_points: int, hold_s: float, seed: int, on_stand: bool = 
     `hold_s` each (plus `SIM_SETTLE_S` at both ends), carrying it `SIM_MOVE_S` between them; `on_stand`:
     the tag stands alone at each point (no body in the line of sight); the tag barometer reads
     `tag_baro_offset_m` high (a pair never zeroed; the session's cell does not know it)."""
-    import dataclasses
-
     import scenarios
     from firmware_io.records import TruthSample
     from hrc_localizer.cell import load_cell
@@ -111,7 +109,7 @@ def simulated_session(n_points: int, hold_s: float, seed: int, on_stand: bool = 
     if on_stand:  # the body's NLOS bias vanishes and its dropouts become the LOS ones
         los_dropout = scenarios.config.load_data("sensors")["uwb"]["dropout_los"]
         no_body = dict(uwb__nlos__body__median_m=1e-9, uwb__nlos__body__sigma=0.0, uwb__nlos__body__dropout=los_dropout)
-    spec = dataclasses.replace(to_cell_spec(cell), tag_baro_offset_m=tag_baro_offset_m)
+    spec = replace(to_cell_spec(cell), tag_baro_offset_m=tag_baro_offset_m)
     run = scenarios.simulate(SIM_SCENARIO, seed=seed, cell=spec, duration_s=duration, motion__cycle=cycle,
                    motion__dwell_scale=[1.0, 1.0], motion__move_scale=[1.0, 1.0], motion__via_sd_m=[0.0, 0.0, 0.0],
                    motion__hand_sway_m=[0.002, 0.002, 0.002], worker__sway_m=0.002, **no_body)
