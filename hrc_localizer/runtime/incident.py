@@ -57,10 +57,12 @@ def report_at(path, t_s: float) -> tuple[str, object, dict]:
     if info.corrupt:
         lines.append(f"recording DAMAGED, read only up to the damage: {info.corrupt}")
     for _lt, g in s[T.LOG_GAP]:
-        if g["first_dropped_ns"] <= t <= g["last_dropped_ns"]:
+        missing = T.gap_topics_at(g, t)
+        if missing:
             lines.append(f"NOT RECORDED: t = {t_s:.3f} s is inside a recording gap ({g['first_dropped_ns'] / 1e9:.3f} "
                          f"to {g['last_dropped_ns'] / 1e9:.3f} s: {g['dropped_total']} log records dropped while the "
-                         "writer was behind); below is the last state recorded before it")
+                         f"writer was behind; missing at t: {', '.join(missing)}); below is the last state "
+                         "recorded before it")
     lines.append("inputs consumed by then (value, age at T):")
     for tp in (T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU):
         last = _latest(s[tp], t)

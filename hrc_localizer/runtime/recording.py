@@ -144,7 +144,7 @@ class Recorder:
         self._drain()
         if self._queued > self.buffer_bytes and self._gap is None:
             if self.drop_when_full:
-                self._gap = {"first_ns": None, "last_ns": None, "counts": Counter()}
+                self._gap = {"first_ns": None, "last_ns": None, "counts": Counter(), "spans": {}}
                 self._dropping = True
             else:
                 self._wait_for_writer(self.buffer_bytes, None)
@@ -208,9 +208,13 @@ class Recorder:
         if g is None:  # the writer is gone: nothing reaches the file any more
             self.dropped[topic] += 1
             return
-        if g["first_ns"] is None:
-            g["first_ns"] = log_time_ns
-        g["last_ns"] = log_time_ns
+        # The envelope and each topic's own span: a localizer tick's messages carry its request time and
+        # may be taken late, so one topic's dropped records can be older than another's kept ones.
+        g["first_ns"] = log_time_ns if g["first_ns"] is None else min(g["first_ns"], log_time_ns)
+        g["last_ns"] = log_time_ns if g["last_ns"] is None else max(g["last_ns"], log_time_ns)
+        span = g["spans"].get(topic)
+        g["spans"][topic] = [log_time_ns, log_time_ns] if span is None else [min(span[0], log_time_ns),
+                                                                             max(span[1], log_time_ns)]
         g["counts"][topic] += 1
         self.dropped[topic] += 1
         if log_time_ns - self._drained_ns >= DRAIN_PERIOD_NS:
@@ -226,7 +230,8 @@ class Recorder:
         self._gap, self._dropping = None, False
         if g["first_ns"] is None:  # the bound was crossed but nothing had to be dropped
             return
-        msg = T.log_gap_msg(max(t_ns, g["last_ns"]), g["first_ns"], g["last_ns"], g["counts"], self.buffer_bytes)
+        msg = T.log_gap_msg(max(t_ns, g["last_ns"]), g["first_ns"], g["last_ns"], g["counts"], self.buffer_bytes,
+                            g["spans"])
         self.gaps.append(msg)
         index = self._topics.get(T.LOG_GAP)
         if index is None:

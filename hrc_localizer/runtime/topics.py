@@ -227,13 +227,29 @@ def packed_json(topic: str, payload: bytes) -> bytes:
     raise KeyError(f"no packed form for topic {topic!r}")
 
 
-def log_gap_msg(t_ns: int, first_ns: int, last_ns: int, dropped: Mapping[str, int], buffer_bytes: int) -> dict:
-    """`/runtime/log_gap`: at t_ns the recorder resumed after dropping the log records logged from first_ns
+def log_gap_msg(t_ns: int, first_ns: int, last_ns: int, dropped: Mapping[str, int], buffer_bytes: int,
+                spans: Mapping[str, tuple[int, int]] | None = None) -> dict:
+    """`/runtime/log_gap`: at t_ns the recorder resumed after dropping log records logged from first_ns
     to last_ns (loop time, ns; both included), `dropped` of each topic; buffer_bytes is the bound that
-    filled up."""
-    return {"t_ns": int(t_ns), "first_dropped_ns": int(first_ns), "last_dropped_ns": int(last_ns),
-            "dropped": {k: int(v) for k, v in sorted(dropped.items())}, "dropped_total": int(sum(dropped.values())),
-            "buffer_bytes": int(buffer_bytes)}
+    filled up. spans: per topic, the first and last log time of its dropped records: every record of that
+    topic logged inside its span is missing. The envelope [first, last] is their union: a topic can have
+    kept records inside it (a localizer tick's messages carry its request time and may be taken late)."""
+    msg = {"t_ns": int(t_ns), "first_dropped_ns": int(first_ns), "last_dropped_ns": int(last_ns),
+           "dropped": {k: int(v) for k, v in sorted(dropped.items())}, "dropped_total": int(sum(dropped.values())),
+           "buffer_bytes": int(buffer_bytes)}
+    if spans is not None:
+        msg["spans_ns"] = {k: [int(a), int(b)] for k, (a, b) in sorted(spans.items())}
+    return msg
+
+
+def gap_topics_at(gap: Mapping[str, Any], t_ns: int) -> list[str]:
+    """The topics a `/runtime/log_gap` says are missing at loop time t_ns (ns): those whose span holds it;
+    a marker without spans (recordings before them) holds every dropped topic over its envelope."""
+    spans = gap.get("spans_ns")
+    if spans is None:
+        inside = gap["first_dropped_ns"] <= t_ns <= gap["last_dropped_ns"]
+        return sorted(gap["dropped"]) if inside else []
+    return [tp for tp, (a, b) in spans.items() if a <= t_ns <= b]
 
 
 def truth_msg(t) -> dict:
@@ -353,10 +369,12 @@ SCHEMAS: dict[str, tuple[str, dict]] = {
         ("t_ns", "sensors", "hand_status"), "health: watchdog states, hand status given to the monitor, misses")),
     LOG_GAP: ("hrc.LogGap", _obj("hrc.LogGap", {
         "t_ns": _I, "first_dropped_ns": _I, "last_dropped_ns": _I,
-        "dropped": {"type": "object", "additionalProperties": _I}, "dropped_total": _I, "buffer_bytes": _I},
+        "dropped": {"type": "object", "additionalProperties": _I}, "dropped_total": _I, "buffer_bytes": _I,
+        "spans_ns": {"type": "object", "additionalProperties": {"type": "array", "items": _I}}},
         ("t_ns", "first_dropped_ns", "last_dropped_ns", "dropped", "dropped_total"),
         "log records missing from the recording: dropped (per topic) between first and last_dropped_ns "
-        "(loop time) while the writer was behind; written at t_ns, when the recorder caught up")),
+        "(loop time) while the writer was behind, each topic's own [first, last] in spans_ns; written at t_ns, "
+        "when the recorder caught up")),
 }
 SCHEMAS[BARO_BASE] = SCHEMAS[BARO_TAG]
 SCHEMAS[SCENE] = ("foxglove.SceneUpdate", SCENE_SCHEMA)

@@ -102,8 +102,12 @@ def test_a_stopped_writer_neither_stops_nor_delays_the_monitor_and_the_gap_is_re
         assert counts[topic] + dropped[topic] == len(ticks), topic
     assert counts[T.ESTIMATE] + dropped.get(T.ESTIMATE, 0) == len(trace.est_t_ns)
     # ... and it covers the stall: the monitor ticks inside it are the dropped joint states
-    g = next(g for g in gaps if g["first_dropped_ns"] <= cont_ns and g["last_dropped_ns"] >= stop_ns)
-    inside = int(((ticks >= g["first_dropped_ns"]) & (ticks <= g["last_dropped_ns"])).sum())
+    # (the joint states' own span: the envelope also holds late-taken localizer messages with older log
+    # times, whose joint states were kept)
+    g = next(g for g in gaps if g["spans_ns"][T.JOINT_STATE][0] <= cont_ns and g["spans_ns"][T.JOINT_STATE][1] >= stop_ns)
+    first_js, last_js = g["spans_ns"][T.JOINT_STATE]
+    assert g["first_dropped_ns"] <= first_js <= last_js <= g["last_dropped_ns"]
+    inside = int(((ticks >= first_js) & (ticks <= last_js)).sum())
     assert abs(inside - g["dropped"][T.JOINT_STATE]) <= 1  # (the cut may fall inside a tick)
 
     # replay says where, compares what it can, and does not fail on the gap
@@ -114,6 +118,6 @@ def test_a_stopped_writer_neither_stops_nor_delays_the_monitor_and_the_gap_is_re
     text = capsys.readouterr().out
     assert f"recording gap: log records from {gaps[0]['first_dropped_ns'] / 1e9:.3f} s" in text
     assert "replay check: PASS up to the first recording gap" in text
-    t_in_gap = (g["first_dropped_ns"] + g["last_dropped_ns"]) / 2e9
+    t_in_gap = (first_js + last_js) / 2e9
     assert run_cli("replay", out, "--at", t_in_gap, "--plot", tmp_path / "at.png") == 0
     assert "NOT RECORDED" in capsys.readouterr().out

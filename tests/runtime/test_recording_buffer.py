@@ -88,6 +88,8 @@ def test_a_stalled_writer_costs_log_records_never_a_wait_and_the_gap_is_marked(t
         one_ms(rec, t)
         if t == 300 * MS:
             rec.write("/raw/late", t, t, PAYLOAD)  # a topic first seen while dropping
+            # a localizer tick taken late: its messages carry the request time, before the drop began
+            rec.write(T.ESTIMATE, 5 * MS, 5 * MS, PAYLOAD)
     assert rec.dropped[T.JOINT_STATE] > 0 and rec.gaps == []
     assert rec._queued <= BOUND + Recorder.send_bytes  # the bound holds (plus the chunk that crossed it)
     stalled_until = t
@@ -112,9 +114,16 @@ def test_a_stalled_writer_costs_log_records_never_a_wait_and_the_gap_is_marked(t
         produced = 430 if topic != "/raw/late" else 11
         assert written + gap["dropped"][topic] == produced, topic
     assert gap["dropped_total"] == sum(rec.dropped.values()) == sum(gap["dropped"].values())
-    # nothing logged between the first and the last dropped record was kept; the marker follows them
-    assert not [lt for tp, lt in msgs if tp != T.LOG_GAP and gap["first_dropped_ns"] < lt < gap["last_dropped_ns"]]
-    assert gap["last_dropped_ns"] >= stalled_until and gap["t_ns"] >= gap["last_dropped_ns"]
+    # no record of a topic logged inside that topic's span was kept; the envelope is the spans' union and
+    # holds kept records of other topics (the late estimate's span is 5 ms, long before the joint states')
+    spans = gap["spans_ns"]
+    for topic, (first, last) in spans.items():
+        assert not [lt for tp, lt in msgs if tp == topic and first <= lt <= last], topic
+    assert spans[T.ESTIMATE] == [5 * MS, 5 * MS] and spans[T.JOINT_STATE][0] > 20 * MS
+    assert gap["first_dropped_ns"] == min(a for a, _ in spans.values()) == 5 * MS
+    assert gap["last_dropped_ns"] == max(b for _, b in spans.values()) >= stalled_until
+    assert gap["t_ns"] >= gap["last_dropped_ns"]
+    assert T.gap_topics_at(gap, 10 * MS) == [] and T.JOINT_STATE in T.gap_topics_at(gap, spans[T.JOINT_STATE][0])
     # the topic first seen while dropping is registered before its first kept message
     i_late = next(i for i, n in names.items() if n == "/raw/late")
     order = [(k, i) for k, i, *_ in fr if i == i_late and k in (W.TOPIC, W.MESSAGE)]
