@@ -19,8 +19,11 @@ def _client(workers: int | None, scheduler: str | None):
         return Client(scheduler, timeout="30s"), None
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")  # inherited by the worker processes
+    # no dashboard; the scheduler's HTTP server (health routes) still starts: on a free port, so that a
+    # second campaign on the machine does not warn about port 8787
     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                           silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 

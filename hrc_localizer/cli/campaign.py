@@ -132,7 +132,12 @@ def run(args) -> int:
     store = ResultStore(out)
     where = args.scheduler or f"a local cluster of {args.workers or 'one worker per CPU'}"
     note(f"campaign: {len(tasks)} runs ({args.runs} x {len(names)} scenarios x {len(methods)} methods) on {where}")
-    stats = run_tasks(tasks, store, workers=args.workers, scheduler=args.scheduler, progress=_progress)
+    try:
+        stats = run_tasks(tasks, store, workers=args.workers, scheduler=args.scheduler, progress=_progress)
+    except KeyboardInterrupt:  # every finished run is in the store already; say how to go on
+        note(f"\ncampaign interrupted: {len(_planned_rows(store, tasks))} of {len(tasks)} planned runs are in "
+             f"{out / 'runs.jsonl'}; the same command resumes, --report-only reports them")
+        raise
     rows = _planned_rows(store, tasks)
     note(f"ran {stats['ran']} (resumed past {stats['skipped']}), {stats['failed']} failed, "
          f"{stats['wall_s']:.0f} s")

@@ -98,3 +98,32 @@ def test_the_report_pools_each_method_over_its_scenarios():
     g = pooled[("**all 2 scenarios**", "wls")]
     assert (g["runs"], g["runs_with_violation"]) == (4, 1)
     assert g["violation_upper_95"] == pytest.approx(clopper_pearson_upper(1, 4), rel=1e-12)
+
+
+def test_ctrl_c_stops_a_campaign_with_its_finished_runs_kept_and_the_same_command_resumes(tmp_path):
+    """SIGINT to the process group (what a terminal's Ctrl-C sends): the campaign stops, exit 130, says
+    how many runs are stored; every stored line parses; the same command then runs only the rest."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-c", "import sys; from hrc_localizer.cli import main; sys.exit(main())", "campaign", "--scenarios", "task1", "--runs", "40",
+           "--method", "wls", "--duration", "1", "--workers", "2", "--worst", "0", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                            start_new_session=True)  # its own group, SIGINT at its default (a shell's & ignores it)
+    store = out / "runs.jsonl"
+    deadline = time.monotonic() + 300
+    while not (store.exists() and store.read_text().count("\n") >= 2):  # waiting, not a timing assertion
+        assert proc.poll() is None and time.monotonic() < deadline, "the campaign ended before two runs"
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    kept = [json.loads(line) for line in store.read_text().splitlines()]
+    assert 2 <= len(kept) < 40 and f"campaign interrupted: {len(kept)} of 40 planned runs" in err
+    resumed = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"resumed past {len(kept)}" in resumed.stderr
+    assert sorted(r["index"] for r in ResultStore(out).finished()) == list(range(40))
