@@ -15,6 +15,7 @@ from hrc_localizer.estimate import LOST_VARIANCE_M2, Estimate, Status
 from hrc_localizer.frontend import FrontendParams, TickInputs
 from hrc_localizer.integrity.anchor_map import AnchorMapCheck
 from hrc_localizer.integrity.baro_motion import BaroMotion
+from hrc_localizer.integrity.height_fit import HeightFit
 from hrc_localizer.integrity.innovation import RangeInnovation
 from hrc_localizer.integrity.params import IntegrityParams
 from hrc_localizer.integrity.plausibility import BaroPlausibility, FiniteEstimate, ImuPlausibility, RangeRejects
@@ -61,7 +62,8 @@ class IntegrityMonitor:
             BaroPlausibility(cell_volume.z_range_m, params.baro),
             RangeInnovation(cell, params.innovation),
             AnchorMapCheck(cell, params.anchor_map, params.innovation.unmodelled_sd_m),
-        ) + ((BaroMotion(params.baro_motion),) if params.baro_motion.enabled else ())
+        ) + ((BaroMotion(params.baro_motion),) if params.baro_motion.enabled else ()) + (
+            (HeightFit(cell, params.height_fit, params.innovation.unmodelled_sd_m),) if params.height_fit.enabled else ())
         self._previous: Estimate | None = None
 
     def observe(self, record: SensorRecord) -> None:

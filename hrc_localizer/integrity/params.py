@@ -122,6 +122,19 @@ class BaroMotionParams:
 
 
 @dataclass(frozen=True)
+class HeightFitParams:
+    """The ranges' own 3-D fix against the fused barometric height (`height_fit`)."""
+
+    enabled: bool = True          # False: not run (recordings made before the check replay as they ran)
+    max_range_age_s: float = 0.2  # ranges older than this at a tick are left out of its fix
+    huber_k: float = 2.0          # NLOS ranges weigh linearly beyond k sd
+    max_fix_sd_m: float = 0.3     # a fix with a larger vertical sd says nothing about the height
+    window_s: float = 5.0
+    min_epochs: int = 40          # informative fixes in the window needed to judge (2 s at 20 Hz)
+    limit_m: float = 0.75         # the median disagreement that fails (real recordings reach 0.59 m clean)
+
+
+@dataclass(frozen=True)
 class AnchorMapParams:
     """The ranges fitted per tick under the cell's anchor map and, while it is in doubt, under every pairwise
     swap of two anchors (each swapped range corrected with the offset of the anchor it is assumed to come from)."""
@@ -149,5 +162,6 @@ class IntegrityParams:
     baro: BaroParams = field(default_factory=BaroParams)
     anchor_map: AnchorMapParams = field(default_factory=AnchorMapParams)
     baro_motion: BaroMotionParams = field(default_factory=BaroMotionParams)
+    height_fit: HeightFitParams = field(default_factory=HeightFitParams)
     degraded_sd_add_m: float = 0.35  # a degraded estimate gets at least this sd added on every axis: the sd
                                      # above which robust-ekf itself calls an estimate degraded

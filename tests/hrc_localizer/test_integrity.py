@@ -74,7 +74,7 @@ def clean_stream(n_ticks: int, seed: int = 0, cell=CELL):
         baro = [BaroSample(t, loc, round(height_to_pressure_pa(z) + rng.normal(0, 1.2)))
                 for loc, z in (("tag", HAND[2]), ("base", 1.914))]
         heights = (RawHeight(t, HAND[2] + float(rng.normal(0, 0.1)), 0.1),)
-        yield tick(t, ranges(t, cell, rng=rng), [imu(t, rng)], heights), estimate(t), baro
+        yield tick(t, ranges(t, cell, rng=rng), [imu(t, rng)], heights, z_m=HAND[2]), estimate(t), baro
 
 
 # --- the monitor ------------------------------------------------------------------------------------------

@@ -232,6 +232,40 @@ def test_swapped_barometers_are_lost_once_the_hand_moves_vertically(seed):
     assert all(k.out.status is Status.LOST for k in after)
 
 
+HEIGHT_FIT_SETTLE_S = 4.0  # the check judges from 40 informative fixes in its 5 s window
+
+
+@pytest.mark.parametrize("task", ["task2", "handover"])
+def test_a_wrong_base_height_the_ranges_leave_long_is_degraded_and_covered(task):
+    """`base_height_m` 0.8 m too high: the fused height is 0.8 m high, toward the paper cell's anchor plane,
+    so every range is longer than the estimate predicts, which the estimators take for NLOS and the tag's
+    range offset; without `height_fit` the estimate stays `ok` and its covariance holds almost none of the
+    true error. With it, after the window fills, the estimate is degraded and the covariance (3 sd on its
+    largest axis, as Z_d) holds the true error on at least 95 % of the ticks."""
+    import dataclasses
+    cell, records = simulated(task, 11, 20.0)
+    wrong = dataclasses.replace(cell, barometer=dataclasses.replace(
+        cell.barometer, base_height_m=cell.barometer.base_height_m + 0.8))
+    run = monitored(wrong, records)
+    truth = [r for r in records if isinstance(r, TruthSample)]
+    t0 = records[0].t_ns + HEIGHT_FIT_SETTLE_S * 1e9
+    judged = [k for k in run if k.out.t_ns >= t0]
+    t_true = [r.t_ns for r in truth]
+    true_p = np.array([np.interp([k.out.t_ns for k in judged], t_true, [r.p_m[i] for r in truth]) for i in range(3)]).T
+
+    def covered(estimates) -> float:
+        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.cov_m2)[-1], 0.0))
+                              for e, p in zip(estimates, true_p)]))
+
+    flagged = np.mean([k.report.check("height_fit").failed for k in judged])
+    raw_cov, out_cov = covered([k.raw for k in judged]), covered([k.out for k in judged])
+    print(f"\n{task} seed 11, base_height_m +0.8 m: height_fit failed on {flagged:.0%} of the ticks after "
+          f"{HEIGHT_FIT_SETTLE_S:g} s; true error within 3 sd: {raw_cov:.0%} without the monitor, {out_cov:.0%} with it")
+    assert raw_cov < 0.1  # the fault is real: the estimator alone is confidently wrong
+    assert flagged >= 0.9 and out_cov >= 0.95
+    assert clean_run(task, 11, 20.0) and not any(k.report.check("height_fit").failed for k in clean_run(task, 11, 20.0))
+
+
 # --- false alarms on clean data --------------------------------------------------------------------------
 
 def false_alarms(run: list[Tick]) -> tuple[int, int, dict]:

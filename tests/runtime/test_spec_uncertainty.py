@@ -23,7 +23,7 @@ def test_a_run_records_its_methods_shipped_calibration(spec):
 
 def test_round_trip(spec):
     back = RunSpec.from_metadata(spec.to_metadata())
-    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 4
+    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 5
     assert back.to_json() == spec.to_json()
 
 
@@ -57,6 +57,7 @@ def test_recordings_before_version_4_replay_without_the_barometer_motion_check(s
         meta = spec.to_metadata()
         d = json.loads(meta[SPEC_RECORD]["json"])
         del d["integrity"]["baro_motion"]
+        del d["integrity"]["height_fit"]
         d["version"] = version
         meta[SPEC_RECORD] = {"version": str(version), "json": json.dumps(d)}
         old = RunSpec.from_metadata(meta)
@@ -65,10 +66,25 @@ def test_recordings_before_version_4_replay_without_the_barometer_motion_check(s
         assert "baro_motion" not in names and "anchor_map" in names
 
 
+def test_recordings_before_version_5_replay_without_the_height_fit_check(spec):
+    """The `height_fit` integrity check did not run before version 5; version 4 ran `baro_motion`."""
+    from hrc_localizer.integrity import IntegrityMonitor
+    from hrc_localizer.cell import parse_cell
+    assert spec.integrity.height_fit.enabled
+    meta = spec.to_metadata()
+    d = json.loads(meta[SPEC_RECORD]["json"])
+    del d["integrity"]["height_fit"]
+    d["version"] = 4
+    meta[SPEC_RECORD] = {"version": "4", "json": json.dumps(d)}
+    old = RunSpec.from_metadata(meta)
+    names = {c.name for c in IntegrityMonitor(parse_cell(old.cell_toml), old.integrity).checks}
+    assert "height_fit" not in names and "baro_motion" in names
+
+
 def test_unknown_version_and_bad_calibration_are_refused(spec):
     meta = spec.to_metadata()
-    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="5")
-    with pytest.raises(InputError, match="version '5'"):
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="6")
+    with pytest.raises(InputError, match="version '6'"):
         RunSpec.from_metadata(meta, source="x.mcap")
     meta = spec.to_metadata()
     d = json.loads(meta[SPEC_RECORD]["json"])
