@@ -7,4 +7,5 @@ worst runs re-made with a full recording (docs/campaign.md).
     results   the JSON-lines store (append per run, resume)
     stats     Clopper-Pearson bounds
     report    DIR/report.md and its plots
+    verify    stored runs re-made with this build and compared (does the campaign speak for this code?)
 """

@@ -22,6 +22,9 @@ DIR/runs.jsonl: running the same command again resumes. DIR/report.md gives, per
 violations with the 95 % Clopper-Pearson upper bound, separations and margins, Z_d coverage, stops and task
 time; the K runs with the smallest true margin are re-run with a full recording into DIR/worst/ (open them
 with `hrc-localizer replay`). --report-only writes the report from the runs finished so far, running none.
+--verify N asks whether the stored runs speak for this build: it re-makes N of them here (half the smallest
+margins, half the most injected faults), compares every field but the timings, writes DIR/verify.json and
+exits 1 if any run came out different.
 """
 
 
@@ -39,6 +42,9 @@ def add_arguments(p) -> None:
     p.add_argument("--report-only", action="store_true",
                    help="run nothing: write DIR/report.md from the planned runs finished so far (a campaign that "
                         "was interrupted, or is still running in DIR)")
+    p.add_argument("--verify", type=int, metavar="N",
+                   help="run nothing new: re-make N stored runs with this build and compare them (exit 1 on a "
+                        "difference)")
 
 
 def _progress(done: int, total: int, elapsed_s: float) -> None:
@@ -118,6 +124,30 @@ def _report_only(out: Path, tasks, names: list[str], methods: list[str], seed: i
     return 0
 
 
+def _verify(out: Path, tasks, k: int) -> int:
+    """Re-make k stored runs here and compare (campaign.verify); DIR/verify.json; 1 if any differs."""
+    from hrc_localizer.campaign.results import ResultStore
+    from hrc_localizer.campaign.verify import verify
+    if k <= 0:
+        raise InputError(f"--verify must be positive, got {k}")
+    store = ResultStore(out, read_only=True)
+    rows = _planned_rows(store, tasks)
+    if not rows:
+        raise InputError(f"no finished runs of this plan in {out} to verify")
+    note(f"campaign: re-making {min(k, len(rows))} of {len(rows)} stored runs with this build")
+    results = verify(rows, tasks, k, progress=lambda i, n: print(f"\r  {i}/{n} runs", end="\n" if i == n else "",
+                                                                   file=sys.stderr, flush=True))
+    for r in results:
+        what = "identical" if r["identical"] else "DIFFERENT in " + ", ".join(r["differences"])
+        note(f"  {r['run_id']}  margin {r['margin_m'] if r['margin_m'] is None else round(r['margin_m'], 3)} m, "
+             f"{r['faults']} injected faults: {what}")
+    same = sum(r["identical"] for r in results)
+    path = out / "verify.json"
+    path.write_text(json.dumps({"verified": len(results), "identical": same, "runs": results}, indent=1) + "\n")
+    note(f"{same} of {len(results)} re-made runs identical ({path})")
+    return 0 if same == len(results) else 1
+
+
 def run(args) -> int:
     from hrc_localizer.campaign.execute import run_tasks
     from hrc_localizer.campaign.plan import plan
@@ -129,6 +159,8 @@ def run(args) -> int:
     tasks = plan(names, args.runs, args.seed, methods, args.duration)
     if args.report_only:
         return _report_only(out, tasks, names, methods, args.seed)
+    if args.verify is not None:
+        return _verify(out, tasks, args.verify)
     store = ResultStore(out)
     where = args.scheduler or f"a local cluster of {args.workers or 'one worker per CPU'}"
     note(f"campaign: {len(tasks)} runs ({args.runs} x {len(names)} scenarios x {len(methods)} methods) on {where}")

@@ -127,3 +127,28 @@ def test_ctrl_c_stops_a_campaign_with_its_finished_runs_kept_and_the_same_comman
     assert resumed.returncode == 0, resumed.stderr
     assert f"resumed past {len(kept)}" in resumed.stderr
     assert sorted(r["index"] for r in ResultStore(out).finished()) == list(range(40))
+
+
+def test_verify_re_makes_stored_runs_and_names_a_changed_field(tasks, tmp_path, capsys):
+    """`campaign --verify`: stored runs re-made with this build are identical; a stored field that no
+    longer matches (as after a code change) is named and the command exits 1."""
+    from hrc_localizer.campaign.verify import pick, verify
+    from hrc_localizer.campaign.worker import execute
+    from hrc_localizer.cli import main
+    store = ResultStore(tmp_path)
+    rows = [execute(t) for t in tasks]
+    for r in rows:
+        store.append(r)
+    assert all(r["identical"] for r in verify(store.finished(), tasks, len(tasks)))
+    # half by margin, half by injected faults, no run twice
+    chosen = [r["run_id"] for r in pick(store.finished(), 3)]
+    assert len(set(chosen)) == 3
+    changed = dict(rows[1], estimate_rmse_m=rows[1]["estimate_rmse_m"] + 1e-12)
+    store.append(changed)  # the last stored row of a run is the one that counts
+    argv = ["campaign", "--scenarios", "task2,task1", "--runs", "2", "--seed", "7", "--method", "wls",
+            "--duration", "2", "--out", str(tmp_path), "--verify", str(len(tasks))]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert f"{changed['run_id']}" in err and "DIFFERENT in estimate_rmse_m" in err
+    report = json.loads((tmp_path / "verify.json").read_text())
+    assert report["verified"] == len(tasks) and report["identical"] == len(tasks) - 1
