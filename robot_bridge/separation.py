@@ -67,6 +67,7 @@ class SeparationQuery:
             "payload" if g.name == "payload_capsule" else model.frames[g.parentFrame].name
             for g in gm.geometryObjects)
         self._joints = tuple(int(g.parentJoint) for g in gm.geometryObjects)
+        self.object_joints = self._joints[:n_robot]  # the joint (0 = the base) each robot object moves with
         # radius 0 is legal in coal but a point has no interior; keep a tiny sphere for a stable normal.
         self._hand = gm.addGeometryObject(pin.GeometryObject("hand", 0, 0, pin.SE3.Identity(),
                                                              coal.Sphere(max(hand_radius_m, 1e-6))))
@@ -81,6 +82,7 @@ class SeparationQuery:
         self._oMi = [self._data.oMi[j] for j in range(model.njoints)]
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._pair_first = tuple(int(p.first) for p in gm.collisionPairs)
+        self._closest_object = -1  # the object the last `compute` found closest
         self.n_objects = n_robot
         # The last query: an arm at rest keeps q, and the hand observation changes at 20 Hz, so half of a
         # near-field run's 1 kHz queries repeat the last one exactly (the kinematics repeat more often).
@@ -120,5 +122,32 @@ class SeparationQuery:
         # fresh arrays handed over read-only, so the SeparationResult built from them shares them
         closest = Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), frozen(n), self._links[i],
                           frozen(row))
-        self._last = (hand_key, closest)
+        self._last, self._closest_object = (hand_key, closest), i
         return closest
+
+    def distances(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> tuple[np.ndarray, int]:
+        """Every robot object's distance (n,) m to the hand at (q, hand) (the inputs of `compute`), and the
+        index of the one `compute` calls closest. A part farther away than the closest may approach faster:
+        S_p holds for the robot only if it holds for each part (`approach_rows`)."""
+        self.compute(q_rad, hand_p_m)  # kinematics, Jacobians and every pair's distance at these inputs
+        # (pair k is robot object k: the pairs were added in that order)
+        return np.array([res.min_distance for res in self._results]), self._closest_object
+
+    def approach_rows(self, objects: np.ndarray) -> np.ndarray:
+        """(len(objects), 7) approach rows of those robot objects at the inputs of the last `distances` call:
+        row @ dq is the speed (m/s) of the object's witness point toward the hand."""
+        pin = self._pin
+        model, data = self.panda.model, self._data
+        rows = np.zeros((len(objects), 7))
+        jacobians: dict[int, np.ndarray] = {}
+        for out, i in enumerate(objects):
+            jid = self._joints[i]
+            if jid == 0:
+                continue  # the base does not move
+            if jid not in jacobians:
+                jacobians[jid] = pin.getJointJacobian(model, data, jid, self._lwa)
+            res = self._results[i]
+            rx, ry, rz = (np.array(res.getNearestPoint1()) - self._oMi[jid].translation).tolist()
+            nx, ny, nz = np.array(res.normal).tolist()
+            rows[out] = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(jacobians[jid])
+        return rows

@@ -75,9 +75,9 @@ def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
     groups = {k: group_stats(v) for k, v in grouped(rows).items()}
     lines = ["# Safety campaign", "",
              f"{len(rows)} runs ({info.get('description', '')}). A **violation** is a monitor tick at which the "
-             "robot moves (max |dq| > 1e-3 rad/s) while the TRUE hand (simulator truth) is closer to the robot's "
-             "TRUE capsules than the protective separation S_p for the robot's actual state with no position "
-             "uncertainty; a **contact** is a moving tick with the true hand sphere touching a capsule. "
+             "robot moves (max |dq| > 1e-3 rad/s) while the TRUE hand (simulator truth) is closer to one of the "
+             "robot's TRUE capsules than that capsule's protective separation S_p (its own approach speed and "
+             "stop travel) for the robot's actual state with no position uncertainty; a **contact** is a moving tick with the true hand sphere touching a capsule. "
              f"Bounds: one-sided {CONFIDENCE:.0%} Clopper-Pearson upper bound on the per-run probability.", "",
              "| scenario | method | runs | runs with violation | P(violation) <= | contacts | min sep. min / p5 (m) "
              "| margin to S_p min / p5 (m) | Z_d outside | slowed | stopped | stops | nuisance stops "

@@ -2,14 +2,17 @@
 
 Contract keys:
     violations        monitor ticks at which the robot was moving (max |dq| > MOVING_RADPS) and the TRUE hand
-                      (simulator truth, interpolated to the tick) was closer to the robot capsules than the
+                      (simulator truth, interpolated to the tick) was closer to some robot capsule than the
                       protective distance S_p for the robot's actual state with no position uncertainty
-                      (Z_d = 0: v_h (T_r + T_s) + v_r T_r + S_s + C + Z_r). A robot at rest cannot violate SSM.
+                      (Z_d = 0: v_h (T_r + T_s) + v_r T_r + S_s + C + Z_r), v_r and S_s those of that capsule's
+                      closest point (a capsule farther away may approach faster than the closest one). A
+                      robot at rest cannot violate SSM.
                       null for the arm scenarios (the tag rides on the robot: there is no human).
     min_separation_m  minimum true hand-sphere-to-capsule distance over the run (null for arm scenarios)
     contacts          monitor ticks with the robot moving and the true hand sphere touching a capsule (<= 0 m)
-    min_margin_m      smallest true distance minus the true S_p (Z_d = 0) over ticks with the robot moving
-                      within 2.5 m of the hand: negative = a violation; null when the arm never moved there
+    min_margin_m      smallest true distance minus the true S_p (Z_d = 0), over the capsules and the ticks with
+                      the robot moving within 2.5 m of the hand: negative = a violation; null when the arm
+                      never moved there
     scaled_fraction   fraction of monitor ticks with 0 < scale < 1
     stopped_fraction  fraction of monitor ticks with scale == 0
     task_time_ratio   time to complete the robot's work with the human present / without: (end time of
@@ -26,8 +29,8 @@ real time, realtime lateness, robot faults, cycles, and the stops:
                       not one); `stops_by_reason` counts them by the decision's reason
     nuisance_stops    stops whose cause was not the separation (the reason is not one of `SSM_REASONS`: the
                       hand input was stale, lost, invalid, the robot state was, ...) while the TRUE hand was
-                      outside the true protective distance (as for `violations`, Z_d = 0) at the stop: the
-                      truth did not ask for it. null without truth (arm scenarios)
+                      outside the true protective distance of every capsule (as for `violations`, Z_d = 0) at
+                      the stop: the truth did not ask for it. null without truth (arm scenarios)
                       (separation stops that a grown Z_d asked for are not counted: compare the stops of a
                       run with input faults against the same run without)
 """
@@ -67,21 +70,60 @@ class _TrueSeparation:
         self.ssm = ssm
         self.query = SeparationQuery(panda, monitor_params.hand_radius_m, "capsules")
         self.stops = StopPlanner(panda)
+        self.rho_m = _joint_reach_m(panda, self.query)
+        self.object_joints = np.array(self.query.object_joints)  # the joint (0 = base) that moves each object
 
     def distance_m(self, q, hand):
         return self.query.compute(q, hand)
 
-    def protective_distance_m(self, closest, q, dq, ddq, stop=None) -> float:
-        """S_p (Z_d = 0) for the robot's state; a stop that cannot be simulated counts as 0.5 s, no travel.
-        `stop`: the monitor's simulation of the stop from this very state (the same Ruckig plan), if it made one."""
-        from robot_bridge.ssm import protective_distance_m
+    def margin_m(self, closest, q, dq, ddq, hand, stop=None, need_below_m: float = math.inf) -> float:
+        """The smallest distance minus S_p (Z_d = 0) over the robot's capsules for the robot's state, where it
+        is below `need_below_m` (above it, at least `need_below_m`). The closest pair first, its S_p exactly as
+        before; then every other capsule within BOUND_M with its own approach speed and stop travel, unless a
+        bound shows that none can come below: a point's speed is at most sum_j |dq_j| rho_j and its stop
+        travel sum_j |travel_j| rho_j (rho_j: the farthest any robot point can be from joint j). A stop that
+        cannot be simulated counts as 0.5 s, no travel. `stop`: the monitor's simulation of the stop from this
+        very state (the same Ruckig plan), if it made one."""
+        from robot_bridge.ssm import protective_distance_m, static_distance_m
 
         if stop is None:
             stop = self.stops.simulate(q, dq, ddq)
-        v_r = float(closest.approach_row @ dq)
-        s_s = max(0.0, float(closest.approach_row @ stop.travel_rad)) if stop.ok else 0.0
         t_s = stop.duration_s if stop.ok else 0.5
-        return protective_distance_m(v_r, t_s, s_s, 0.0, self.ssm)
+        travel = stop.travel_rad if stop.ok else np.zeros(7)
+        row = closest.approach_row
+        s_s = max(0.0, float(row @ stop.travel_rad)) if stop.ok else 0.0
+        margin = closest.distance_m - protective_distance_m(float(row @ dq), t_s, s_s, 0.0, self.ssm)
+        p = self.ssm
+        base = p.v_h_mps * (p.t_react_s + t_s) + static_distance_m(0.0, p)  # S_p without the robot's motion
+        # a point moved by joints 1..J: at most t_r sum_{j<=J} |dq_j| rho_j + sum_{j<=J} |travel_j| rho_j
+        per_joint = np.concatenate(([0.0], np.cumsum((p.t_react_s * np.abs(dq) + np.abs(travel)) * self.rho_m)))
+        limit = min(margin, need_below_m)
+        if closest.distance_m - base - per_joint[-1] >= limit:  # every part is at least as far as the closest
+            return margin
+        reach = per_joint[self.object_joints]
+        dist, nearest = self.query.distances(q, hand)
+        others = (dist < BOUND_M) & (dist - base - reach < limit)
+        others[nearest] = False
+        if others.any():
+            objects = np.flatnonzero(others)
+            rows = self.query.approach_rows(objects)
+            s_p = base + p.t_react_s * np.maximum(rows @ dq, 0.0) + np.maximum(rows @ travel, 0.0)
+            margin = min(margin, float(np.min(dist[objects] - s_p)))
+        return margin
+
+
+def _joint_reach_m(panda, query) -> np.ndarray:
+    """(7,) for each joint j, an upper bound on the distance from its origin to any point of the robot's
+    geometry beyond it: the joint offsets from j on plus the farthest any capsule reaches from its joint."""
+    import coal
+    model = panda.model
+    offsets = [float(np.linalg.norm(model.jointPlacements[i].translation)) for i in range(1, model.njoints)]
+    extent = 0.0
+    for g in query._gm.geometryObjects[: query.n_objects]:
+        shape = g.geometry
+        size = (shape.halfLength + shape.radius) if isinstance(shape, coal.Capsule) else shape.computeLocalAABB().max_.max()
+        extent = max(extent, float(np.linalg.norm(g.placement.translation)) + float(size))
+    return np.array([sum(offsets[j + 1:]) + extent for j in range(7)])
 
 
 def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p, stops=None) -> dict:
@@ -102,14 +144,16 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p, 
         contacts += d <= 0.0
         if d >= BOUND_M:
             continue
-        s_p = truth.protective_distance_m(c, q[i], dq[i], ddq[i], None if stops is None else stops[i])
-        margin = min(margin, d - s_p)
-        if d < s_p:
+        # exact below the run's smallest margin so far, or 0 (a violation)
+        m = truth.margin_m(c, q[i], dq[i], ddq[i], hand[i], None if stops is None else stops[i],
+                           need_below_m=max(margin, 0.0))
+        margin = min(margin, m)
+        if m < 0.0:
             n_viol += 1
             if first is None:
                 first = int(t_ns[i])
-            if worst is None or s_p - d > worst[1]:
-                worst = (int(t_ns[i]), s_p - d)
+            if worst is None or -m > worst[1]:
+                worst = (int(t_ns[i]), -m)
     return {"violations": n_viol, "min_separation_m": None if not math.isfinite(d_min) else float(d_min),
             "first_violation_t_s": None if first is None else first / 1e9,
             "worst_violation": None if worst is None else {"t_s": worst[0] / 1e9, "shortfall_m": worst[1]},
@@ -135,7 +179,7 @@ def stop_counts(stops, *, panda=None, ssm=None, monitor_params=None, t_ns=None, 
             continue  # a stop outside the truth cannot be judged
         hand, _ = _interp_truth(np.array([e.t_ns]), truth_t, truth_p)
         c = truth.distance_m(q[i], hand[0])
-        if c.distance_m >= BOUND_M or c.distance_m >= truth.protective_distance_m(c, q[i], dq[i], ddq[i]):
+        if c.distance_m >= BOUND_M or truth.margin_m(c, q[i], dq[i], ddq[i], hand[0], need_below_m=0.0) >= 0.0:
             nuisance += 1
     out["nuisance_stops"] = nuisance
     return out
