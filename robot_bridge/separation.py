@@ -109,21 +109,30 @@ class SeparationQuery:
         p_robot = np.array(res.getNearestPoint1())
         p_hand = np.array(res.getNearestPoint2())
         n = np.array(res.normal)  # coal: from object 1 (robot) to object 2 (hand)
-        jid = self._joints[i]
-        if jid == 0:
-            row = np.zeros(7)  # the base does not move
-        else:
-            J = pin.getJointJacobian(model, data, jid, self._lwa)
-            # v_point = J_lin dq + (J_ang dq) x r  =>  n . v_point = (n J_lin + (r x n) J_ang) dq, with r from
-            # the joint origin to the witness point (written out in floats: this runs every millisecond)
-            rx, ry, rz = (p_robot - self._oMi[jid].translation).tolist()
-            nx, ny, nz = n.tolist()
-            row = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(J)
+        row = self._approach_row(i, p_robot, n)
         # fresh arrays handed over read-only, so the SeparationResult built from them shares them
         closest = Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), frozen(n), self._links[i],
                           frozen(row))
         self._last, self._closest_object = (hand_key, closest), i
         return closest
+
+    def _approach_row(self, i: int, p_robot: np.ndarray, n: np.ndarray, jacobian: np.ndarray | None = None) -> np.ndarray:
+        """(7,) approach row of robot object i with witness point p_robot and unit normal n (robot -> hand) at
+        the current kinematics; `jacobian`: its joint's Jacobian (LOCAL_WORLD_ALIGNED) if already fetched."""
+        jid = self._joints[i]
+        if jid == 0:
+            return np.zeros(7)  # the base does not move
+        J = self._pin.getJointJacobian(self.panda.model, self._data, jid, self._lwa) if jacobian is None else jacobian
+        # v_point = J_lin dq + (J_ang dq) x r  =>  n . v_point = (n J_lin + (r x n) J_ang) dq, with r from the
+        # joint origin to the witness point (written out in floats: this runs every millisecond)
+        rx, ry, rz = (p_robot - self._oMi[jid].translation).tolist()
+        nx, ny, nz = n.tolist()
+        return np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(J)
+
+    def robot_objects(self) -> list:
+        """The robot's geometry objects (Pinocchio `GeometryObject`, placement relative to the parent joint),
+        in object order."""
+        return list(self._gm.geometryObjects)[: self.n_objects]
 
     def distances(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> tuple[np.ndarray, int]:
         """Every robot object's distance (n,) m to the hand at (q, hand) (the inputs of `compute`), and the
@@ -136,18 +145,8 @@ class SeparationQuery:
     def approach_rows(self, objects: np.ndarray) -> np.ndarray:
         """(len(objects), 7) approach rows of those robot objects at the inputs of the last `distances` call:
         row @ dq is the speed (m/s) of the object's witness point toward the hand."""
-        pin = self._pin
-        model, data = self.panda.model, self._data
-        rows = np.zeros((len(objects), 7))
-        jacobians: dict[int, np.ndarray] = {}
-        for out, i in enumerate(objects):
-            jid = self._joints[i]
-            if jid == 0:
-                continue  # the base does not move
-            if jid not in jacobians:
-                jacobians[jid] = pin.getJointJacobian(model, data, jid, self._lwa)
-            res = self._results[i]
-            rx, ry, rz = (np.array(res.getNearestPoint1()) - self._oMi[jid].translation).tolist()
-            nx, ny, nz = np.array(res.normal).tolist()
-            rows[out] = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(jacobians[jid])
-        return rows
+        pin, model, data = self._pin, self.panda.model, self._data
+        jacobians = {j: pin.getJointJacobian(model, data, j, self._lwa) for j in {self._joints[i] for i in objects} if j}
+        return np.array([self._approach_row(i, np.array(self._results[i].getNearestPoint1()),
+                                            np.array(self._results[i].normal), jacobians.get(self._joints[i]))
+                         for i in objects]).reshape(len(objects), 7)

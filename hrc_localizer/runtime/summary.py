@@ -80,8 +80,9 @@ class _TrueSeparation:
         """The smallest distance minus S_p (Z_d = 0) over the robot's capsules for the robot's state, where it
         is below `need_below_m` (above it, at least `need_below_m`). The closest pair first, its S_p exactly as
         before; then every other capsule within BOUND_M with its own approach speed and stop travel, unless a
-        bound shows that none can come below: a point's speed is at most sum_j |dq_j| rho_j and its stop
-        travel sum_j |travel_j| rho_j (rho_j: the farthest any robot point can be from joint j). A stop that
+        bound shows that it cannot come below: a point that joints 1..J move approaches at most at
+        sum_{j<=J} |dq_j| rho_j and its stop travels at most sum_{j<=J} |travel_j| rho_j (rho_j: the farthest
+        any robot point can be from joint j's origin). A stop that
         cannot be simulated counts as 0.5 s, no travel. `stop`: the monitor's simulation of the stop from this
         very state (the same Ruckig plan), if it made one."""
         from robot_bridge.ssm import protective_distance_m, static_distance_m
@@ -115,14 +116,14 @@ class _TrueSeparation:
 def _joint_reach_m(panda, query) -> np.ndarray:
     """(7,) for each joint j, an upper bound on the distance from its origin to any point of the robot's
     geometry beyond it: the joint offsets from j on plus the farthest any capsule reaches from its joint."""
-    import coal
     model = panda.model
     offsets = [float(np.linalg.norm(model.jointPlacements[i].translation)) for i in range(1, model.njoints)]
     extent = 0.0
-    for g in query._gm.geometryObjects[: query.n_objects]:
+    for g in query.robot_objects():
         shape = g.geometry
-        size = (shape.halfLength + shape.radius) if isinstance(shape, coal.Capsule) else shape.computeLocalAABB().max_.max()
-        extent = max(extent, float(np.linalg.norm(g.placement.translation)) + float(size))
+        shape.computeLocalAABB()  # the shape lies within aabb_radius of its box's centre
+        size = float(np.linalg.norm(shape.aabb_center)) + float(shape.aabb_radius)
+        extent = max(extent, float(np.linalg.norm(g.placement.translation)) + size)
     return np.array([sum(offsets[j + 1:]) + extent for j in range(7)])
 
 
