@@ -75,3 +75,34 @@ def test_calibrated_on_one_run_the_default_beats_the_plain_fix_on_another(layout
     assert rmse <= 0.8 * plain_rmse and p95 <= 0.8 * plain_p95, (rmse, plain_rmse, p95, plain_p95)
     assert rmse < wls_rmse
     assert 0.90 <= inside <= 0.99
+
+
+def errors_while(log: SensorLog, cell, method: str | None, t0_s: float, t1_s: float, frontend=None) -> np.ndarray:
+    """(n, 3) estimate minus truth over the ticks in [t0_s, t1_s]."""
+    kw = {} if frontend is None else {"frontend_params": frontend}
+    out = localize(log.records, cell, make_estimator(method, cell), **kw)
+    t = np.array([e.t_ns for e in out])
+    p = np.array([e.p_m for e in out])
+    truth, known = interpolate_truth(t, *log.truth())
+    ok = known & np.isfinite(p).all(axis=1) & (t >= t0_s * 1e9) & (t <= t1_s * 1e9)
+    return p[ok] - truth[ok]
+
+
+def test_a_still_tag_is_held_without_more_bias_or_error_than_the_plain_fix():
+    """Issue 13's "still tags": the tag lies on the floor for 50 s (the first layout) with slow range errors
+    and NLOS. Over the still phase (after 2 s) the recommended estimator's horizontal bias (the mean error's
+    length) and its RMSE are no worse than the plain per-epoch fix's: the filter does not drift while the
+    tag rests. (A lab's recording showed a 0.45 m bias there.)"""
+    anchors, trajectory, duration_s = LAYOUTS["4x4, still on the floor first"]
+    lo, hi = np.min(list(anchors.values()), axis=0) - 0.5, np.max(list(anchors.values()), axis=0) + 0.5
+    base = replace(S.make_cell(anchors, base_height_m=BASE_HEIGHT_M),
+                   room=RoomBox((lo[0], lo[1], 0.0), (hi[0], hi[1], 2.6)))
+    calibration, other = run_of(anchors, trajectory, duration_s, 1), run_of(anchors, trajectory, duration_s, 2)
+    cell = replace(calibrated_cell(base, calibrate(calibration, base)),
+                   covariance=fit_covariance(calibration, base)[0])
+    ours, plain = (errors_while(other, cell, m, 2.0, 49.0, f) for m, f in ((None, None), ("wls", PLAIN_FRONTEND)))
+    bias, plain_bias = (float(np.linalg.norm(e[:, :2].mean(axis=0))) for e in (ours, plain))
+    rmse, plain_rmse = (float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) for e in (ours, plain))
+    print(f"\nstill 47 s: horizontal bias {bias:.3f} m (plain fix {plain_bias:.3f}), RMSE {rmse:.3f} m ({plain_rmse:.3f})")
+    assert bias <= plain_bias + 0.01 and bias < 0.10
+    assert rmse <= plain_rmse
