@@ -13,6 +13,7 @@ own, so a change to a distribution does not change the sensor noise of a run, an
 """
 from __future__ import annotations
 
+import functools
 import zlib
 from typing import Any, Mapping, Sequence
 
@@ -82,6 +83,19 @@ def draw_faults(rng: np.random.Generator, faults: Mapping[str, Any], duration_s:
             "baro__tag_drift_pa_per_min": round(drift, 4)}
 
 
+@functools.lru_cache(maxsize=None)
+def _scenario_kind_and_duration(name: str) -> tuple[str, float]:
+    """(kind, duration_s) of a scenario file, parsed once per process (a 10^4-run plan draws 10^4 times)."""
+    scn = config.load_scenario(name)
+    return scn["kind"], float(scn["duration_s"])
+
+
+@functools.lru_cache(maxsize=1)
+def _distributions() -> Mapping[str, Any]:
+    """scenarios/data/campaign.toml, parsed once per process (only read: `sample` takes values from it)."""
+    return config.load_data("campaign")
+
+
 def draw(name: str, run_seed: int, duration_s: float | None = None) -> dict[str, Any]:
     """The overrides (key path -> value, plain JSON) of run `run_seed` (a non-negative integer) of scenario
     `name`, `duration_s` long (default the scenario's; fault windows fall inside it, and it is then one of
@@ -89,17 +103,17 @@ def draw(name: str, run_seed: int, duration_s: float | None = None) -> dict[str,
     scenario gets the [faults]. Values are rounded to 1e-4 (0.1 mm, 0.1 ms) so the overrides print exactly."""
     if not isinstance(run_seed, (int, np.integer)) or isinstance(run_seed, bool) or run_seed < 0:
         raise ValueError(f"run_seed must be a non-negative integer, got {run_seed!r}")
-    scn = config.load_scenario(name)
-    dist = config.load_data("campaign")
+    kind, own_duration_s = _scenario_kind_and_duration(name)
+    dist = _distributions()
     rng = np.random.default_rng(np.random.SeedSequence([int(run_seed), zlib.crc32(name.encode()), DRAW_STREAM]))
-    tables = ([NEARFIELD_TABLE] if scn["kind"] == "nearfield" else []) + [name]
+    tables = ([NEARFIELD_TABLE] if kind == "nearfield" else []) + [name]
     overrides: dict[str, Any] = {}
     for table in tables:
         params = dist.get("parameters", {}).get(table, {})
         for key in sorted(params):
             value = sample(rng, params[key], f"campaign.parameters.{table}.{key}")
             overrides[key] = round(value, 4) if isinstance(value, float) else value
-    length = float(scn["duration_s"] if duration_s is None else duration_s)
+    length = float(own_duration_s if duration_s is None else duration_s)
     if not length > 0:
         raise ValueError(f"duration_s must be positive, got {duration_s!r}")
     overrides.update(draw_faults(rng, dist["faults"], length))
