@@ -32,7 +32,7 @@ R_J_PER_MOL_K = 8.3144598
 G_MPS2 = 9.80665
 M_KG_PER_MOL = 0.0289644
 P0_PA = 101325.0
-BARO_EXPONENT = R_J_PER_MOL_K * LAPSE_K_PER_M / (G_MPS2 * M_KG_PER_MOL)  # 0.190263
+BARO_EXPONENT = R_J_PER_MOL_K * LAPSE_K_PER_M / (G_MPS2 * M_KG_PER_MOL)  # 0.1902664 (often quoted as 0.190263)
 
 MS5611_TEMP_RANGE_C = (-40.0, 85.0)  # operating range: a temperature outside it is not air
 NOISE_AVG_WEIGHT = 0.005             # weight of one sample in the online raw-noise variance average

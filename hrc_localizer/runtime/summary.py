@@ -190,16 +190,18 @@ def accuracy(est_t, est_p, est_status, truth_t, truth_p, skip_s: float = 1.0) ->
     """3D error of the estimates against interpolated truth (ticks with a finite estimate, after skip_s)."""
     est_t = np.asarray(est_t, dtype=np.int64)
     p = np.asarray(est_p, dtype=float).reshape(-1, 3)
-    if not len(est_t) or not len(truth_t):
+    st = Counter(est_status)
+    statuses = {"hand_status_fractions": {k: v / max(len(est_status), 1) for k, v in sorted(st.items())}}
+    if not len(est_t):
         return {}
+    if not len(truth_t):  # a live run: no error to score, but the statuses are known
+        return statuses
     tp, inside = _interp_truth(est_t, truth_t, truth_p)
     ok = inside & np.isfinite(p).all(axis=1) & (est_t >= est_t[0] + skip_s * 1e9)
     err = np.linalg.norm(p[ok] - tp[ok], axis=1)
-    st = Counter(est_status)
-    n = max(len(est_status), 1)
     return {"estimate_rmse_m": float(np.sqrt(np.mean(err ** 2))) if len(err) else None,
             "estimate_p95_m": _pct(err, 95), "estimate_max_m": float(err.max()) if len(err) else None,
-            "hand_status_fractions": {k: v / n for k, v in sorted(st.items())}}
+            **statuses}
 
 
 def summarize(trace, *, panda, monitor, program, nominal_cycle_s: float | None, scripted: bool,

@@ -39,3 +39,12 @@ def test_without_truth_there_is_no_nuisance_count():
     out = stop_counts(EVENTS)
     assert out == {"stops": 3, "stops_by_reason": {"hand_lost": 1, "hand_stale": 1, "ssm_stop": 1},
                    "nuisance_stops": None}
+
+
+def test_a_run_without_truth_still_reports_its_hand_statuses():
+    """A live run has no truth: no error to score, but the fractions of ok / degraded / lost hand estimates
+    are known and reported (they used to be left out with the error)."""
+    from hrc_localizer.runtime.summary import accuracy
+    t = np.arange(4, dtype=np.int64) * 50_000_000
+    out = accuracy(t, np.zeros((4, 3)), ["ok", "ok", "degraded", "lost"], np.array([], dtype=np.int64), np.zeros((0, 3)))
+    assert out == {"hand_status_fractions": {"degraded": 0.25, "lost": 0.25, "ok": 0.5}}
