@@ -40,7 +40,7 @@ def study(log_path: str, cell_path: str) -> dict:
     return {"log": log_path, "cell": cell_path, "ticks": len(estimates), "informative_fixes": informative[0],
             "judged_ticks": len(judged), "window_median_min_m": min(judged, default=None),
             "window_median_max_m": max(judged, default=None),
-            "flagged_ticks": sum("the ranges put the hand" in (e.reason or "") for e in estimates)}
+            "flagged_ticks": sum("barometric height contradicted" in (e.reason or "") for e in estimates)}
 
 
 if __name__ == "__main__":

@@ -107,9 +107,9 @@ class HeightFit:
         if abs(offset) > p.limit_m:
             self._held = CheckResult(
                 self.name, Status.DEGRADED, offset, p.limit_m, "m",
-                f"the ranges put the hand {offset:+.2f} m from the barometric height (median over "
-                f"{len(self._window)} fixes in {p.window_s:g} s): base_height_m or barometer.tag_offset_m wrong? "
-                "(hrc-localizer calibrate measures the offset)", var_add_m2=offset * offset)
+                f"barometric height contradicted by the ranges: they put the hand {offset:+.2f} m from it "
+                f"(median over {len(self._window)} fixes in {p.window_s:g} s); base_height_m or "
+                "barometer.tag_offset_m wrong? (hrc-localizer calibrate measures the offset)", var_add_m2=offset * offset)
             return self._held
         if self._held is not None and abs(offset) >= p.limit_m / 2.0:
             return self._held
