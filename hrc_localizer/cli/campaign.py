@@ -39,12 +39,13 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--worst", type=int, default=3, help="re-run this many worst runs with a recording (default 3)")
     p.add_argument("--out", required=True, help="campaign directory (runs.jsonl, report.md, worst/)")
-    p.add_argument("--report-only", action="store_true",
-                   help="run nothing: write DIR/report.md from the planned runs finished so far (a campaign that "
-                        "was interrupted, or is still running in DIR)")
-    p.add_argument("--verify", type=int, metavar="N",
-                   help="run nothing new: re-make N stored runs with this build and compare them (exit 1 on a "
-                        "difference)")
+    only = p.add_mutually_exclusive_group()
+    only.add_argument("--report-only", action="store_true",
+                      help="run nothing: write DIR/report.md from the planned runs finished so far (a campaign "
+                           "that was interrupted, or is still running in DIR)")
+    only.add_argument("--verify", type=int, metavar="N",
+                      help="run nothing new: re-make N stored runs with this build and compare them (exit 1 on "
+                           "a difference)")
 
 
 def _progress(done: int, total: int, elapsed_s: float) -> None:
