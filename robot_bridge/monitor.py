@@ -57,6 +57,10 @@ class MonitorParams:
     50, 75, 100, 150 and 450 ms: shorter stops the arm far more often (each stop costs its resume hold),
     longer keeps it slow near the hand (150 ms doubled the task time of task3; 0.45 s: every slow-down
     reaches rest), see docs/robot_bridge.md.
+    parts: which robot parts the ISO/TS 15066 factor holds to their own S_p: "closest" (the capsule closest to
+    the hand, the default so far) or "near" (also every capsule within ``parts_band_m`` of it: a part a
+    little farther away can approach faster, being farther from the turning joint; the smallest scale
+    wins). The truth (the run summary) judges every capsule.
     Hysteresis: the scale falls at once, but rises only by at least ``rise_band`` (or to 1); after a 0 it
     resumes only when the allowed scale stayed >= ``resume_min_scale`` for ``resume_hold_ns``.
     """
@@ -72,6 +76,8 @@ class MonitorParams:
     approach_fit_min_mps: float = 0.02
     decision_period_ns: int = 1_000_000
     slow_down_horizon_ns: int = 75_000_000
+    parts: str = "closest"
+    parts_band_m: float = 0.5
     rise_band: float = 0.05
     resume_min_scale: float = 0.1
     resume_hold_ns: int = 200_000_000
@@ -84,6 +90,8 @@ class MonitorParams:
         if (self.hand_age_budget_ns <= 0 or self.robot_state_budget_ns <= 0 or self.resume_hold_ns < 0
                 or self.decision_period_ns < 0 or self.slow_down_horizon_ns < 0):
             raise RobotBridgeError("MonitorParams: budgets must be > 0 ns")
+        if self.parts not in ("closest", "near") or not self.parts_band_m >= 0.0:
+            raise RobotBridgeError("MonitorParams: parts must be 'closest' or 'near', parts_band_m >= 0")
 
 
 def _nan_separation(t_ns: int, age_ms: float = math.nan) -> SeparationResult:
@@ -282,18 +290,35 @@ class SafetyMonitor:
                              nominal, rows, rows, math.inf)
 
     def _ssm_factor(self, t_ns, hand_p, z_d, js: JointState, motion, age_ms):
-        """(scale, reason, context or None): context None only when no stop could be simulated."""
+        """(scale, reason, context or None): context None only when no stop could be simulated. With
+        `parts` "near", every capsule within `parts_band_m` of the closest is held to its own S_p too, and
+        the smallest scale wins (ties keep the closest pair); the context is the binding pair's, with the
+        smallest scale S_p allows over those pairs."""
         q, dq = js.q_rad, js.dq_radps
         ddq = js.ddq_radps2 if js.ddq_radps2 is not None else np.zeros(7)
         c = self._query.compute(q, hand_p)
-        row = c.approach_row
-        v_r = float(row.dot(dq))
         stop = self.stop_sim = self._stops.simulate(q, dq, ddq)
         if not stop.ok:
             return 0.0, "stop_model_failed", None
+        outlook = self._outlook(t_ns, motion, dq)
+        best = self._pair_scale(t_ns, c, z_d, stop, outlook, q, dq, age_ms)
+        if self.params.parts == "closest":
+            return best
+        s_max = best[2].s_max
+        for other in self._query.near(self.params.parts_band_m):
+            result = self._pair_scale(t_ns, other, z_d, stop, outlook, q, dq, age_ms)
+            s_max = min(s_max, result[2].s_max)
+            if result[0] < best[0]:
+                best = result
+        return best[0], best[1], best[2]._replace(s_max=s_max)
+
+    def _pair_scale(self, t_ns, c, z_d, stop, outlook, q, dq, age_ms):
+        """(scale, reason, context) the ISO/TS 15066 factor allows for one robot/hand pair `c` (a
+        `separation.Closest`), given the stop simulated from the current state and the player's outlook."""
+        row = c.approach_row
+        v_r = float(row.dot(dq))
         s_s = max(0.0, float(row.dot(stop.travel_rad)))
         s_p_now = protective_distance_m(v_r, stop.duration_s, s_s, z_d, self.ssm)
-        outlook = self._outlook(t_ns, motion, dq)
         # stopping: the rest of the stop may overshoot the current speed a little at first
         v_stop = (self._box_speed(row, *outlook.stop.box(outlook.stop_elapsed_s, dq))
                   if outlook is not None and outlook.stop is not None else 0.0)

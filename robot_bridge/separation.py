@@ -129,6 +129,21 @@ class SeparationQuery:
         nx, ny, nz = n.tolist()
         return np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)).dot(J)
 
+    def near(self, band_m: float) -> list[Closest]:
+        """The robot objects other than the closest within `band_m` of its distance, at the inputs of the
+        last `compute`, each as a `Closest` (nearest first)."""
+        c = self._last[1] if self._last is not None else None
+        if c is None:
+            return []
+        out = []
+        for i, res in enumerate(self._results):  # (pair k is robot object k)
+            d = float(res.min_distance)
+            if i != self._closest_object and d <= c.distance_m + band_m:
+                p_robot, n = np.array(res.getNearestPoint1()), np.array(res.normal)
+                out.append(Closest(d, frozen(p_robot), frozen(np.array(res.getNearestPoint2())), frozen(n),
+                                   self._links[i], frozen(self._approach_row(i, p_robot, n))))
+        return sorted(out, key=lambda x: x.distance_m)
+
     def robot_objects(self) -> list:
         """The robot's geometry objects (Pinocchio `GeometryObject`, placement relative to the parent joint),
         in object order."""
