@@ -48,6 +48,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=positive,
                    help="seconds to run (default: the whole scenario; live: until Ctrl-C)")
     p.add_argument("--realtime", action="store_true", help="pace the loop on the monotonic clock (wall time)")
+    p.add_argument("--monitor-parts", choices=("closest", "near"), default="closest",
+                   help="robot parts the safety monitor holds to their own S_p: the capsule closest to the hand "
+                        "(default) or also every capsule within 0.5 m of it (safer, ~2.5x the monitor's CPU; "
+                        "docs/robot_bridge.md)")
     p.add_argument("--robot", choices=("sim", "franka"), default="sim",
                    help="sim: the simulated Panda (default); franka: a real Panda through pylibfranka, whose 1 kHz "
                         "control cycle paces the loop (needs --robot-ip and the franka extra)")
@@ -122,7 +126,8 @@ def run(args) -> int:
                       realtime=args.realtime, foxglove=args.foxglove, out=args.out, summary=args.summary,
                       cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params,
                       live=args.live, log=args.log, robot=args.robot, robot_ip=args.robot_ip,
-                      robot_interface=args.robot_interface, uncertainty=args.uncertainty)
+                      robot_interface=args.robot_interface, uncertainty=args.uncertainty,
+                      monitor_parts=args.monitor_parts)
     if args.live:
         until = f"for {args.duration:g} s" if args.duration else "until Ctrl-C"
         note(f"run live on the devices of {args.cell} {until}")

@@ -61,3 +61,19 @@ def test_the_arm_never_approaches_faster_than_s_p_assumed_within_the_reaction_ti
 def test_with_only_the_nominal_velocity_it_does(motion, monkeypatch):
     excess, _ = _excess_over_assumed(motion, monkeypatch)
     assert (excess > 1e-3).mean() > 0.05 and excess.max() > 0.02
+
+
+def test_run_monitor_parts_near_is_recorded_in_the_spec_and_replays(tmp_path):
+    """`run --monitor-parts near`: the run spec records it, so replay rebuilds the same monitor."""
+    from hrc_localizer.cli import main
+    from hrc_localizer.runtime.recording import RecordingInfo, iter_recording
+    from hrc_localizer.runtime.replay import replay
+    from hrc_localizer.runtime.spec import RunSpec
+    out = tmp_path / "near.mcap"
+    assert main(["run", "--scenario", "lunge", "--duration", "2", "--monitor-parts", "near", "--no-plot",
+                 "--out", str(out)]) == 0
+    info = RecordingInfo()
+    for _ in iter_recording(out, info):
+        pass
+    assert RunSpec.from_metadata(info.metadata).monitor.parts == "near"
+    assert replay(out).ok
