@@ -305,12 +305,35 @@ class SafetyMonitor:
         if self.params.parts == "closest":
             return best
         s_max = best[2].s_max
-        for other in self._query.near(self.params.parts_band_m):
+        for other in self._undominated(c, self._query.near(self.params.parts_band_m), stop, outlook, dq):
             result = self._pair_scale(t_ns, other, z_d, stop, outlook, q, dq, age_ms)
             s_max = min(s_max, result[2].s_max)
             if result[0] < best[0]:
                 best = result
         return best[0], best[1], best[2]._replace(s_max=s_max)
+
+    def _undominated(self, c, others: list, stop, outlook, dq) -> list:
+        """The pairs of `others` not dominated by the closest pair `c`, the only ones evaluated: a pair at
+        least as far away whose approach now, stop travel, stop-in-progress approach and path-ahead approach
+        per unit of scale are all at most the closest pair's has no larger S_p term than it. (Its braking fit
+        could still differ, so this is a prune, not a proof: on 20 campaign runs it changed no decision,
+        and the truth judges every capsule.)"""
+        if not others:
+            return []
+        rows = np.array([c.approach_row] + [o.approach_row for o in others])
+        v = rows @ dq
+        s = rows @ stop.travel_rad
+        w = ((outlook.path_rows @ rows.T).max(axis=0) if outlook is not None and len(outlook.path_rows)
+             else np.zeros(len(rows)))
+        if outlook is not None and outlook.stop is not None:
+            lo, hi = outlook.stop.box(outlook.stop_elapsed_s, dq)
+            v_stop = np.maximum(rows * lo, rows * hi).sum(axis=1)
+        else:
+            v_stop = np.zeros(len(rows))
+        d = np.array([c.distance_m] + [o.distance_m for o in others])
+        held = (d[1:] >= d[0]) & (v[1:] <= max(v[0], 0.0)) & (s[1:] <= max(s[0], 0.0)) \
+            & (w[1:] <= max(w[0], 0.0)) & (v_stop[1:] <= max(v_stop[0], 0.0))
+        return [o for o, h in zip(others, held) if not h]
 
     def _pair_scale(self, t_ns, c, z_d, stop, outlook, q, dq, age_ms):
         """(scale, reason, context) the ISO/TS 15066 factor allows for one robot/hand pair `c` (a

@@ -50,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="pace the loop on the monotonic clock (wall time)")
     p.add_argument("--monitor-parts", choices=("closest", "near"), default="closest",
                    help="robot parts the safety monitor holds to their own S_p: the capsule closest to the hand "
-                        "(default) or also every capsule within 0.5 m of it (safer, ~2.5x the monitor's CPU; "
+                        "(default) or also every capsule within 0.5 m of it (safer, ~2.4x the CPU of a headless run; "
                         "docs/robot_bridge.md)")
     p.add_argument("--robot", choices=("sim", "franka"), default="sim",
                    help="sim: the simulated Panda (default); franka: a real Panda through pylibfranka, whose 1 kHz "
