@@ -152,3 +152,12 @@ def test_verify_re_makes_stored_runs_and_names_a_changed_field(tasks, tmp_path, 
     assert f"{changed['run_id']}" in err and "DIFFERENT in estimate_rmse_m" in err
     report = json.loads((tmp_path / "verify.json").read_text())
     assert report["verified"] == len(tasks) and report["identical"] == len(tasks) - 1
+
+
+def test_a_campaign_can_hold_every_near_part_to_its_s_p_and_its_rows_say_so():
+    """`--monitor-parts near` reaches every run's monitor (the run spec of its recording) and each row names
+    it; rows of the default keep the keys they always had (stored campaigns still verify)."""
+    from hrc_localizer.campaign.worker import execute
+    near = plan(["lunge"], 1, 3, ["recommended"], 1.0, "near")[0]
+    default = plan(["lunge"], 1, 3, ["recommended"], 1.0)[0]
+    assert execute(near)["monitor_parts"] == "near" and "monitor_parts" not in execute(default)
