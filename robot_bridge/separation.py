@@ -81,7 +81,6 @@ class SeparationQuery:
         self._results = [self._gd.distanceResults[k] for k in range(len(gm.collisionPairs))]
         self._oMi = [self._data.oMi[j] for j in range(model.njoints)]
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        self._pair_first = tuple(int(p.first) for p in gm.collisionPairs)
         self._closest_object = -1  # the object the last `compute` found closest
         self.n_objects = n_robot
         # The last query: an arm at rest keeps q, and the hand observation changes at 20 Hz, so half of a
@@ -104,17 +103,20 @@ class SeparationQuery:
             return self._last[1]
         self._hand_placement.translation = hand_p_m
         k = pin.computeDistances(gm, gd)
-        res = self._results[k]
-        i = self._pair_first[k]
+        closest = self._closest_of(k)  # (pair k is robot object k)
+        self._last, self._closest_object = (hand_key, closest), k
+        return closest
+
+    def _closest_of(self, i: int) -> Closest:
+        """Robot object i's pair at the current distances (pair k is robot object k: added in that order)."""
+        res = self._results[i]
         p_robot = np.array(res.getNearestPoint1())
         p_hand = np.array(res.getNearestPoint2())
         n = np.array(res.normal)  # coal: from object 1 (robot) to object 2 (hand)
         row = self._approach_row(i, p_robot, n)
         # fresh arrays handed over read-only, so the SeparationResult built from them shares them
-        closest = Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), frozen(n), self._links[i],
-                          frozen(row))
-        self._last, self._closest_object = (hand_key, closest), i
-        return closest
+        return Closest(float(res.min_distance), frozen(p_robot), frozen(p_hand), frozen(n), self._links[i],
+                       frozen(row))
 
     def _approach_row(self, i: int, p_robot: np.ndarray, n: np.ndarray, jacobian: np.ndarray | None = None) -> np.ndarray:
         """(7,) approach row of robot object i with witness point p_robot and unit normal n (robot -> hand) at
@@ -135,13 +137,8 @@ class SeparationQuery:
         c = self._last[1] if self._last is not None else None
         if c is None:
             return []
-        out = []
-        for i, res in enumerate(self._results):  # (pair k is robot object k)
-            d = float(res.min_distance)
-            if i != self._closest_object and d <= c.distance_m + band_m:
-                p_robot, n = np.array(res.getNearestPoint1()), np.array(res.normal)
-                out.append(Closest(d, frozen(p_robot), frozen(np.array(res.getNearestPoint2())), frozen(n),
-                                   self._links[i], frozen(self._approach_row(i, p_robot, n))))
+        out = [self._closest_of(i) for i, res in enumerate(self._results)
+               if i != self._closest_object and res.min_distance <= c.distance_m + band_m]
         return sorted(out, key=lambda x: x.distance_m)
 
     def robot_objects(self) -> list:

@@ -106,7 +106,7 @@ class Recorder:
         self._queued = 0        # bytes in the queue not yet in the pipe
         self._head_sent = 0     # bytes of the queue's first chunk already in the pipe
         self._drained_ns = 0    # log time of the last drain attempt
-        self._gap: dict | None = None  # the gap being dropped: first_ns, last_ns, counts
+        self._gap: dict | None = None  # the gap being dropped: counts and [first, last] log time per topic
         self._broken = False    # the pipe broke (the writer is gone): everything is dropped
         self._dropping = False  # either of the two: write() drops
         self._error: str | None = None
@@ -144,7 +144,7 @@ class Recorder:
         self._drain()
         if self._queued > self.buffer_bytes and self._gap is None:
             if self.drop_when_full:
-                self._gap = {"first_ns": None, "last_ns": None, "counts": Counter(), "spans": {}}
+                self._gap = {"counts": Counter(), "spans": {}}
                 self._dropping = True
             else:
                 self._wait_for_writer(self.buffer_bytes, None)
@@ -208,13 +208,10 @@ class Recorder:
         if g is None:  # the writer is gone: nothing reaches the file any more
             self.dropped[topic] += 1
             return
-        # The envelope and each topic's own span: a localizer tick's messages carry its request time and
-        # may be taken late, so one topic's dropped records can be older than another's kept ones.
-        g["first_ns"] = log_time_ns if g["first_ns"] is None else min(g["first_ns"], log_time_ns)
-        g["last_ns"] = log_time_ns if g["last_ns"] is None else max(g["last_ns"], log_time_ns)
-        span = g["spans"].get(topic)
-        g["spans"][topic] = [log_time_ns, log_time_ns] if span is None else [min(span[0], log_time_ns),
-                                                                             max(span[1], log_time_ns)]
+        # each topic's own span: a localizer tick's messages carry its request time and may be taken late,
+        # so one topic's dropped records can be older than another's kept ones
+        span = g["spans"].setdefault(topic, [log_time_ns, log_time_ns])
+        span[0], span[1] = min(span[0], log_time_ns), max(span[1], log_time_ns)
         g["counts"][topic] += 1
         self.dropped[topic] += 1
         if log_time_ns - self._drained_ns >= DRAIN_PERIOD_NS:
@@ -228,10 +225,10 @@ class Recorder:
         if g is None or self._broken or (not force and self._queued > self.buffer_bytes // 2):
             return
         self._gap, self._dropping = None, False
-        if g["first_ns"] is None:  # the bound was crossed but nothing had to be dropped
+        if not g["spans"]:  # the bound was crossed but nothing had to be dropped
             return
-        msg = T.log_gap_msg(max(t_ns, g["last_ns"]), g["first_ns"], g["last_ns"], g["counts"], self.buffer_bytes,
-                            g["spans"])
+        first, last = min(a for a, _ in g["spans"].values()), max(b for _, b in g["spans"].values())
+        msg = T.log_gap_msg(max(t_ns, last), first, last, g["counts"], self.buffer_bytes, g["spans"])
         self.gaps.append(msg)
         index = self._topics.get(T.LOG_GAP)
         if index is None:
@@ -331,7 +328,7 @@ class Recorder:
             raise RecordingError(self._failure())
         deadline = time.monotonic() + timeout_s
         if self._gap is not None:  # still dropping: the recording says so before it ends
-            self._resume(self._gap["last_ns"] or 0, force=True)
+            self._resume(0, force=True)  # (the marker is then dated at the last dropped record)
         self._frame(W.CLOSE, 0, 0, 0)
         self._queue.append(self._buf)
         self._queued += len(self._buf)

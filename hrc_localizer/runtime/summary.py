@@ -92,7 +92,7 @@ class _TrueSeparation:
         t_s = stop.duration_s if stop.ok else 0.5
         travel = stop.travel_rad if stop.ok else np.zeros(7)
         row = closest.approach_row
-        s_s = max(0.0, float(row @ stop.travel_rad)) if stop.ok else 0.0
+        s_s = max(0.0, float(row @ travel))
         margin = closest.distance_m - protective_distance_m(float(row @ dq), t_s, s_s, 0.0, self.ssm)
         p = self.ssm
         base = p.v_h_mps * (p.t_react_s + t_s) + static_distance_m(0.0, p)  # S_p without the robot's motion

@@ -46,13 +46,30 @@ def run_of(anchors, trajectory, duration_s: float, seed: int) -> SensorLog:
     return SensorLog(f"run-{seed}.csv", tuple(S.generate(anchors, trajectory, cfg)), tuple(anchors), (), True, True, False)
 
 
-def scored(log: SensorLog, cell, method: str | None, frontend=None) -> tuple[float, float, float]:
-    """(3D RMSE, P95, fraction inside the 95 % ellipsoid) after the first 2 s."""
+def calibrated_and_other(layout: str):
+    """(the layout's cell calibrated on run 1, with its room and covariance factor; run 2 of it)."""
+    anchors, trajectory, duration_s = LAYOUTS[layout]
+    lo, hi = np.min(list(anchors.values()), axis=0) - 0.5, np.max(list(anchors.values()), axis=0) + 0.5
+    base = replace(S.make_cell(anchors, base_height_m=BASE_HEIGHT_M),
+                   room=RoomBox((lo[0], lo[1], 0.0), (hi[0], hi[1], 2.6)))
+    calibration, other = run_of(anchors, trajectory, duration_s, 1), run_of(anchors, trajectory, duration_s, 2)
+    cell = replace(calibrated_cell(base, calibrate(calibration, base)),
+                   covariance=fit_covariance(calibration, base)[0])
+    return cell, other
+
+
+def estimates(log: SensorLog, cell, method: str | None, frontend=None):
+    """(t_ns, positions, covariances, truth at t, truth known) of `method` over `log`."""
     kw = {} if frontend is None else {"frontend_params": frontend}
     out = localize(log.records, cell, make_estimator(method, cell), **kw)
     t = np.array([e.t_ns for e in out])
-    p, cov = np.array([e.p_m for e in out]), np.array([e.cov_m2 for e in out])
     truth, known = interpolate_truth(t, *log.truth())
+    return t, np.array([e.p_m for e in out]), np.array([e.cov_m2 for e in out]), truth, known
+
+
+def scored(log: SensorLog, cell, method: str | None, frontend=None) -> tuple[float, float, float]:
+    """(3D RMSE, P95, fraction inside the 95 % ellipsoid) after the first 2 s."""
+    t, p, cov, truth, known = estimates(log, cell, method, frontend)
     ok = known & np.isfinite(p).all(axis=1) & (t > 2e9)
     err = p[ok] - truth[ok]
     n = np.linalg.norm(err, axis=1)
@@ -62,13 +79,7 @@ def scored(log: SensorLog, cell, method: str | None, frontend=None) -> tuple[flo
 
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_calibrated_on_one_run_the_default_beats_the_plain_fix_on_another(layout):
-    anchors, trajectory, duration_s = LAYOUTS[layout]
-    lo, hi = np.min(list(anchors.values()), axis=0) - 0.5, np.max(list(anchors.values()), axis=0) + 0.5
-    base = replace(S.make_cell(anchors, base_height_m=BASE_HEIGHT_M),
-                   room=RoomBox((lo[0], lo[1], 0.0), (hi[0], hi[1], 2.6)))
-    calibration, other = run_of(anchors, trajectory, duration_s, 1), run_of(anchors, trajectory, duration_s, 2)
-    cell = replace(calibrated_cell(base, calibrate(calibration, base)),
-                   covariance=fit_covariance(calibration, base)[0])
+    cell, other = calibrated_and_other(layout)
     plain_rmse, plain_p95, _ = scored(other, cell, "wls", PLAIN_FRONTEND)
     wls_rmse, _, _ = scored(other, cell, "wls")
     rmse, p95, inside = scored(other, cell, None)
@@ -79,11 +90,7 @@ def test_calibrated_on_one_run_the_default_beats_the_plain_fix_on_another(layout
 
 def errors_while(log: SensorLog, cell, method: str | None, t0_s: float, t1_s: float, frontend=None) -> np.ndarray:
     """(n, 3) estimate minus truth over the ticks in [t0_s, t1_s]."""
-    kw = {} if frontend is None else {"frontend_params": frontend}
-    out = localize(log.records, cell, make_estimator(method, cell), **kw)
-    t = np.array([e.t_ns for e in out])
-    p = np.array([e.p_m for e in out])
-    truth, known = interpolate_truth(t, *log.truth())
+    t, p, _cov, truth, known = estimates(log, cell, method, frontend)
     ok = known & np.isfinite(p).all(axis=1) & (t >= t0_s * 1e9) & (t <= t1_s * 1e9)
     return p[ok] - truth[ok]
 
@@ -93,13 +100,7 @@ def test_a_still_tag_is_held_without_more_bias_or_error_than_the_plain_fix():
     and NLOS. Over the still phase (after 2 s) the recommended estimator's horizontal bias (the mean error's
     length) and its RMSE are no worse than the plain per-epoch fix's: the filter does not drift while the
     tag rests. (A lab's recording showed a 0.45 m bias there.)"""
-    anchors, trajectory, duration_s = LAYOUTS["4x4, still on the floor first"]
-    lo, hi = np.min(list(anchors.values()), axis=0) - 0.5, np.max(list(anchors.values()), axis=0) + 0.5
-    base = replace(S.make_cell(anchors, base_height_m=BASE_HEIGHT_M),
-                   room=RoomBox((lo[0], lo[1], 0.0), (hi[0], hi[1], 2.6)))
-    calibration, other = run_of(anchors, trajectory, duration_s, 1), run_of(anchors, trajectory, duration_s, 2)
-    cell = replace(calibrated_cell(base, calibrate(calibration, base)),
-                   covariance=fit_covariance(calibration, base)[0])
+    cell, other = calibrated_and_other("4x4, still on the floor first")
     ours, plain = (errors_while(other, cell, m, 2.0, 49.0, f) for m, f in ((None, None), ("wls", PLAIN_FRONTEND)))
     bias, plain_bias = (float(np.linalg.norm(e[:, :2].mean(axis=0))) for e in (ours, plain))
     rmse, plain_rmse = (float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) for e in (ours, plain))
