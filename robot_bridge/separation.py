@@ -81,31 +81,44 @@ class SeparationQuery:
         self._results = [self._gd.distanceResults[k] for k in range(len(gm.collisionPairs))]
         self._oMi = [self._data.oMi[j] for j in range(model.njoints)]
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        self._closest_object = -1  # the object the last `compute` found closest
         self.n_objects = n_robot
         # The last query: an arm at rest keeps q, and the hand observation changes at 20 Hz, so half of a
         # near-field run's 1 kHz queries repeat the last one exactly (the kinematics repeat more often).
         self._kinematics_of: bytes | None = None  # q (bytes) the scratch data's kinematics are for
-        self._last: tuple[bytes, Closest] | None = None  # (hand centre bytes, answer) at that q
+        self._distances_of: bytes | None = None  # hand centre (bytes) the distances are for, at that q
+        self._closest_object = -1  # the object closest at those inputs
+        self._closest: Closest | None = None  # its pair, once `compute` built it
 
     def compute(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> Closest:
         """Closest pair at joint angles q (7,) rad and hand centre hand_p_m (3,) m, float arrays. Inputs must
         be finite. The same inputs as the last call give the same answer (the same object: read-only arrays)."""
+        k = self._update(q_rad, hand_p_m)
+        if self._closest is None:
+            self._closest = self._closest_of(k)  # (pair k is robot object k)
+        return self._closest
+
+    def distance_m(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> float:
+        """`compute(q_rad, hand_p_m).distance_m` without building the pair's witnesses and approach row (the
+        Python around them costs three times the kinematics and distances)."""
+        return float(self._results[self._update(q_rad, hand_p_m)].min_distance)
+
+    def _update(self, q_rad: np.ndarray, hand_p_m: np.ndarray) -> int:
+        """Kinematics at q and every pair's distance to the hand at hand_p_m, each only if its inputs changed
+        since the last call; returns the closest object."""
         pin = self._pin
-        model, data, gm, gd = self.panda.model, self._data, self._gm, self._gd
         q_key, hand_key = np.asarray(q_rad, dtype=float).tobytes(), np.asarray(hand_p_m, dtype=float).tobytes()
         if q_key != self._kinematics_of:
-            self._kinematics_of, self._last = None, None  # (a failing call leaves no stale kinematics behind)
-            pin.computeJointJacobians(model, data, q_rad)  # also does the forward kinematics (oMi)
-            pin.updateGeometryPlacements(model, data, gm, gd)
+            # (a failing call leaves no stale kinematics or distances behind)
+            self._kinematics_of, self._distances_of, self._closest = None, None, None
+            pin.computeJointJacobians(self.panda.model, self._data, q_rad)  # also the forward kinematics (oMi)
+            pin.updateGeometryPlacements(self.panda.model, self._data, self._gm, self._gd)
             self._kinematics_of = q_key
-        elif self._last is not None and self._last[0] == hand_key:
-            return self._last[1]
-        self._hand_placement.translation = hand_p_m
-        k = pin.computeDistances(gm, gd)
-        closest = self._closest_of(k)  # (pair k is robot object k)
-        self._last, self._closest_object = (hand_key, closest), k
-        return closest
+        if hand_key != self._distances_of:
+            self._distances_of, self._closest = None, None
+            self._hand_placement.translation = hand_p_m
+            self._closest_object = pin.computeDistances(self._gm, self._gd)
+            self._distances_of = hand_key
+        return self._closest_object
 
     def _closest_of(self, i: int) -> Closest:
         """Robot object i's pair at the current distances (pair k is robot object k: added in that order)."""
@@ -134,7 +147,7 @@ class SeparationQuery:
     def near(self, band_m: float) -> list[Closest]:
         """The robot objects other than the closest within `band_m` of its distance, at the inputs of the
         last `compute`, each as a `Closest` (nearest first)."""
-        c = self._last[1] if self._last is not None else None
+        c = self._closest
         if c is None:
             return []
         out = [self._closest_of(i) for i, res in enumerate(self._results)
@@ -150,9 +163,9 @@ class SeparationQuery:
         """Every robot object's distance (n,) m to the hand at (q, hand) (the inputs of `compute`), and the
         index of the one `compute` calls closest. A part farther away than the closest may approach faster:
         S_p holds for the robot only if it holds for each part (`approach_rows`)."""
-        self.compute(q_rad, hand_p_m)  # kinematics, Jacobians and every pair's distance at these inputs
+        k = self._update(q_rad, hand_p_m)  # kinematics, Jacobians and every pair's distance at these inputs
         # (pair k is robot object k: the pairs were added in that order)
-        return np.array([res.min_distance for res in self._results]), self._closest_object
+        return np.array([res.min_distance for res in self._results]), k
 
     def approach_rows(self, objects: np.ndarray) -> np.ndarray:
         """(len(objects), 7) approach rows of those robot objects at the inputs of the last `distances` call:

@@ -73,8 +73,27 @@ class _TrueSeparation:
         self.rho_m = _joint_reach_m(panda, self.query)
         self.object_joints = np.array(self.query.object_joints)  # the joint (0 = base) that moves each object
 
-    def distance_m(self, q, hand):
+    def closest(self, q, hand):
         return self.query.compute(q, hand)
+
+    def margin_floor_m(self, dq: np.ndarray, stops) -> np.ndarray:
+        """(N,) per tick, what the closest distance minus it bounds every capsule's margin from below: S_p
+        with each joint's reach bound (`margin_m`), from the monitor's stop at the tick (`stops`, the trace's);
+        inf where it made none (then no bound)."""
+        from robot_bridge.ssm import static_distance_m
+
+        p = self.ssm
+        floor = np.full(len(dq), math.inf)
+        given = [i for i, s in enumerate(stops or ()) if s is not None]
+        if not given:
+            return floor
+        t_s = np.array([stops[i].duration_s if stops[i].ok else 0.5 for i in given])
+        travel = np.array([stops[i].travel_rad if stops[i].ok else np.zeros(7) for i in given]).reshape(-1, 7)
+        base = p.v_h_mps * (p.t_react_s + t_s) + static_distance_m(0.0, p)
+        # the same sums, in the same order, as margin_m's per-joint bound (so the same floats)
+        reach = np.cumsum((p.t_react_s * np.abs(dq[given]) + np.abs(travel)) * self.rho_m, axis=1)[:, -1]
+        floor[given] = base + reach
+        return floor
 
     def margin_m(self, closest, q, dq, ddq, hand, stop=None, need_below_m: float = math.inf) -> float:
         """The smallest distance minus S_p (Z_d = 0) over the robot's capsules for the robot's state, where it
@@ -133,11 +152,11 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p, 
     truth = _TrueSeparation(panda, ssm, monitor_params)
     hand, inside = _interp_truth(t_ns, truth_t, truth_p)
     moving = np.abs(dq).max(axis=1) > MOVING_RADPS
+    floor = truth.margin_floor_m(dq, stops)
     d_min, n_viol, first, margin, contacts = math.inf, 0, None, math.inf, 0
     worst = None
     for i in np.flatnonzero(inside):
-        c = truth.distance_m(q[i], hand[i])
-        d = c.distance_m
+        d = truth.query.distance_m(q[i], hand[i])
         if d < d_min:
             d_min = d
         if not moving[i]:
@@ -146,8 +165,11 @@ def true_safety(panda, ssm, monitor_params, t_ns, q, dq, ddq, truth_t, truth_p, 
         if d >= BOUND_M:
             continue
         # exact below the run's smallest margin so far, or 0 (a violation)
-        m = truth.margin_m(c, q[i], dq[i], ddq[i], hand[i], None if stops is None else stops[i],
-                           need_below_m=max(margin, 0.0))
+        need = max(margin, 0.0)
+        if d - floor[i] >= need:  # no capsule's margin is below it (margin_m's first bound, per tick)
+            continue
+        m = truth.margin_m(truth.closest(q[i], hand[i]), q[i], dq[i], ddq[i], hand[i],
+                           None if stops is None else stops[i], need_below_m=need)
         margin = min(margin, m)
         if m < 0.0:
             n_viol += 1
@@ -179,7 +201,7 @@ def stop_counts(stops, *, panda=None, ssm=None, monitor_params=None, t_ns=None, 
         if i >= len(t_ns) or t_ns[i] != e.t_ns or not truth_t[0] <= e.t_ns <= truth_t[-1]:
             continue  # a stop outside the truth cannot be judged
         hand, _ = _interp_truth(np.array([e.t_ns]), truth_t, truth_p)
-        c = truth.distance_m(q[i], hand[0])
+        c = truth.closest(q[i], hand[0])
         if c.distance_m >= BOUND_M or truth.margin_m(c, q[i], dq[i], ddq[i], hand[0], need_below_m=0.0) >= 0.0:
             nuisance += 1
     out["nuisance_stops"] = nuisance

@@ -45,6 +45,25 @@ def test_approach_row_gives_the_witness_point_velocity_by_finite_differences():
     assert (c0.distance_m - c1.distance_m) / h == pytest.approx(float(c0.approach_row @ DQ), rel=1e-3, abs=1e-6)
 
 
+def test_distance_only_queries_agree_with_compute_in_any_order():
+    # distance_m skips building the pair; interleaved with compute on one query (as the summary uses it),
+    # every answer must be a fresh query's, whichever of q or the hand changed
+    rng = np.random.default_rng(3)
+    shared = SeparationQuery(PANDA)
+    q, hp = PANDA.q_ready, np.array([0.6, 0.3, 0.5])
+    for k in range(60):
+        q = q + rng.normal(0.0, 0.05, 7) * (k % 3 != 0)  # every third step keeps q
+        hp = hp + rng.normal(0.0, 0.05, 3) * (k % 4 != 1)  # every fourth keeps the hand
+        fresh = SeparationQuery(PANDA).compute(q, hp)
+        if k % 2:
+            assert shared.distance_m(q, hp) == fresh.distance_m
+        c = shared.compute(q, hp)
+        assert (c.distance_m, c.link) == (fresh.distance_m, fresh.link)
+        assert np.array_equal(c.approach_row, fresh.approach_row)
+        assert np.array_equal(c.witness_robot_m, fresh.witness_robot_m)
+        assert shared.distance_m(q, hp) == c.distance_m
+
+
 def test_payload_capsule_reduces_the_distance_below_the_hand():
     hp = PANDA.ee_position_m(PANDA.q_ready) + [0.0, 0.0, -0.35]
     bare = SeparationQuery(PANDA).compute(PANDA.q_ready, hp)
