@@ -153,6 +153,7 @@ class SafetyMonitor:
         self._assumed: deque[tuple[int, float]] = deque()  # (t_ns, largest scale S_p assumed), rising values
         self._previous = 0.0  # the last decision's scale (starting at 0 is not a stop)
         self._nominal_stop: tuple[bytes, BrakingModel | None] = (b"", None)  # (row, its stop fitted in joint space)
+        self._path_cache: tuple = (None, None)  # (an outlook's read-only path rows, their `_path_facts`)
         self.stops: list[StopEvent] = []
         # the stop this tick simulated from the joint state (None when it simulated none): a summary judging
         # the same states against the truth reuses it instead of planning the same stop again
@@ -277,7 +278,7 @@ class SafetyMonitor:
     def _outlook(self, t_ns: int, motion, dq: np.ndarray) -> MotionOutlook | None:
         """The player's outlook, or one made from a bare nominal velocity (None when it is not finite)."""
         if isinstance(motion, MotionOutlook):
-            return motion if np.isfinite(motion.path_rows).all() else None
+            return motion if self._path_facts(motion.path_rows)[0] else None
         nominal = dq if motion is None else np.asarray(motion, dtype=float)
         if nominal.shape != (7,) or not np.isfinite(nominal).all():
             return None
@@ -362,15 +363,14 @@ class SafetyMonitor:
             return 0.0, "outlook_too_short", ctx
         rows = outlook.path_rows
         approach = rows.dot(row)  # approach speed per unit of scale of each row, m/s
-        norms = np.sqrt((rows * rows).sum(axis=1))  # joint-space speed per unit of scale, rad/s
         w = max(float(approach.max()), 0.0) if len(rows) else 0.0
-        n = float(norms.max()) if len(rows) else 0.0
+        _, n, fastest = self._path_facts(rows)
         ctx = ctx._replace(w_path=w, horizon_s=horizon)
         if n <= 0.0:  # the path ahead does not move: no scale shrinks the separation, only the hand does
             if c.distance_m - s_p_now < self.ssm.v_h_mps * delay:  # S_p fails before the next decision acts
                 return 0.0, "ssm_stop", ctx
             return 1.0, "clear", ctx._replace(s_max=1.0)
-        braking = self._braking(ctx, outlook.peak_rows[int(np.argmax(norms))], n)
+        braking = self._braking(ctx, outlook.peak_rows[fastest], n)
         if braking is None:
             return 0.0, "stop_model_failed", ctx
         s_now = outlook.scale + ramp.overshoot(outlook.scale_rate)
@@ -390,6 +390,21 @@ class SafetyMonitor:
         if s <= 0.0:  # a slow-down can no longer keep S_p: stop while S_p still holds
             return 0.0, "ssm_stop", ctx
         return s, ("clear" if s >= 1.0 else "ssm_speed_limit"), ctx
+
+    def _path_facts(self, rows: np.ndarray) -> tuple[bool, float, int]:
+        """(finite, n, k) of an outlook's path rows: whether they are all finite, the fastest joint-space
+        speed per unit of scale among them (rad/s, 0 without rows) and its row. Worked out once for rows
+        nobody can change (read-only, own data): a stop's and the rest's resume rows are one array for
+        every tick of them, most of a near-field run."""
+        cached_rows, facts = self._path_cache
+        if cached_rows is rows:
+            return facts
+        norms = np.sqrt((rows * rows).sum(axis=1))  # joint-space speed per unit of scale, rad/s
+        facts = (bool(np.isfinite(rows).all()), float(norms.max()) if len(rows) else 0.0,
+                 int(np.argmax(norms)) if len(rows) else 0)
+        if rows.base is None and not rows.flags.writeable:
+            self._path_cache = (rows, facts)
+        return facts
 
     def _braking(self, ctx: _Ssm, peak: np.ndarray, n: float) -> BrakingModel | None:
         """The robot's stop per unit of scale (T_s(s) = T_d + s / alpha), None if no stop could be simulated.

@@ -294,8 +294,6 @@ class TrajectoryPlayer:
         cached = self._resume_cache
         if cached is None or cached[0] is not self._seg or cached[1:3] != (self._goal, path):
             rows, peaks = self._window_rows(self._seg, 0.0, path)
-            rows.setflags(write=False)
-            peaks.setflags(write=False)
             cached = self._resume_cache = (self._seg, self._goal, path, rows, peaks)
         return cached[3], cached[4]
 
@@ -312,7 +310,8 @@ class TrajectoryPlayer:
                 break
             seg, goal = self._segment_after(goal)
             tau = 0.0
-        return (np.array(rows), np.array(peaks)) if rows else (_NO_ROWS, _NO_ROWS)
+        # read-only: the monitor may then work out what depends on the rows alone once per outlook
+        return (frozen(np.array(rows)), frozen(np.array(peaks))) if rows else (_NO_ROWS, _NO_ROWS)
 
     def _advance(self, dt: float, target: float) -> None:
         if dt > 0.0 and self.s == target and self.sd == 0.0:

@@ -238,6 +238,19 @@ def test_an_outlook_shorter_than_the_reaction_time_stops_the_arm():
     assert (d.scale, d.reason) == (0.0, "outlook_too_short")
 
 
+def test_a_players_path_rows_written_in_place_are_read_again():
+    # the monitor keeps what it worked out from read-only rows; a robot hook may reuse a writable buffer
+    player = TrajectoryPlayer(PANDA, [PANDA.q_ready, PANDA.q_ready + 0.5])
+    m = SafetyMonitor(PANDA, params=NO_HOLD)
+    o = player.outlook()
+    buffer = np.array(o.path_rows)  # writable, the same numbers
+    d, _ = m.tick(0, hand(0, [2.0, 0.0, 0.5]), still(0), o._replace(path_rows=buffer))
+    assert d.reason != "nominal_velocity_invalid"
+    buffer[0, 0] = np.nan
+    d, _ = m.tick(MS, hand(MS, [2.0, 0.0, 0.5]), still(MS), o._replace(path_rows=buffer))
+    assert (d.scale, d.reason) == (0.0, "nominal_velocity_invalid")
+
+
 @pytest.mark.parametrize("age_ms, scale, reason", [(149, 1.0, "clear"), (151, 0.5, "hand_stale"),
                                                   (300, 0.5, "hand_stale"), (301, 0.0, "hand_timeout")])
 def test_the_hand_age_budget_caps_and_the_budget_plus_t_r_stops(age_ms, scale, reason):
