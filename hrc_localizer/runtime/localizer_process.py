@@ -53,13 +53,15 @@ class LocalizerTick:
 
 class _Runner:
     """One localizer tick: poll the devices, feed the stage, tick it; collects what the stage emits
-    (nothing when `record` is False: a headless run keeps no messages)."""
+    (nothing when `record` is False: a headless run keeps no messages, so none is built: the stage gets
+    no `emit`)."""
 
     def __init__(self, devices, make_stage, record: bool = True) -> None:
         self.devices = devices
         self._started = False
+        self._record = record
         self._messages: list = []
-        self.stage = make_stage(self._emit if record else _discard)
+        self.stage = make_stage(self._emit if record else None)
 
     def start(self, origin_ns: int) -> None:
         """The loop starts: devices not yet open (`LiveDeviceSpec`) open on its time base (loop time 0 =
@@ -94,16 +96,13 @@ class _Runner:
                 stage.record(now, item)
         truth = []
         for s in devices.poll_truth(now):
-            self._emit(T.TRUTH, now, s.t_ns, T.truth_msg(s))
+            if self._record:
+                self._emit(T.TRUTH, now, s.t_ns, T.truth_msg(s))
             truth.append((s.t_ns, s.p_m))
         stage.tick(now)
         messages, self._messages = self._messages, []
         return LocalizerTick(j, now, stage.hand, stage.estimate, messages, truth, time.perf_counter_ns() - w0,
                              {s.sensor: s.state for s in stage.statuses})
-
-
-def _discard(topic: str, log_time_ns: int, publish_time_ns: int, msg) -> None:
-    pass
 
 
 def _with_loop_counts(res: LocalizerTick, misses: dict, late: dict) -> LocalizerTick:

@@ -48,9 +48,10 @@ def watchdog_for(configs: Sequence[DeviceConfig], params, extra_streams: Sequenc
 
 
 class LocalizerStage:
-    """Parsing, health and localisation. `hand` is the latest `HandObservation` (None before the first tick)."""
+    """Parsing, health and localisation. `hand` is the latest `HandObservation` (None before the first tick).
+    `emit` None: nobody listens (a headless run), so the messages are not even built."""
 
-    def __init__(self, cell, estimator, device_configs: Sequence[DeviceConfig], params, emit: Emit,
+    def __init__(self, cell, estimator, device_configs: Sequence[DeviceConfig], params, emit: Emit | None,
                  record_streams: Sequence[str] = (), integrity=None, uncertainty=None) -> None:
         from firmware_io.sources import DeviceDecoder
         from hrc_localizer.frontend import Frontend
@@ -77,7 +78,8 @@ class LocalizerStage:
     # -- inputs -----------------------------------------------------------------------------------------
     def capture(self, t_ns: int, cap: CaptureRecord) -> None:
         """One chunk of device bytes consumed at loop time `t_ns`: log it, parse it, feed the records."""
-        self.emit(T.RAW_PREFIX + cap.port, t_ns, cap.t_ns, T.raw_msg(cap))
+        if self.emit is not None:
+            self.emit(T.RAW_PREFIX + cap.port, t_ns, cap.t_ns, T.raw_msg(cap))
         for _dev, item in self.decoder.ingest(cap):
             if isinstance(item, ParseErrorEvent):
                 self.parse_errors += 1
@@ -89,7 +91,8 @@ class LocalizerStage:
         topic = T.sensor_topic(rec)
         if topic is None:
             return  # e.g. an MS5611 PROM: parser-internal
-        self.emit(topic, t_ns, rec.t_ns, T.sensor_msg(topic, rec))
+        if self.emit is not None:
+            self.emit(topic, t_ns, rec.t_ns, T.sensor_msg(topic, rec))
         key = sensor_key(rec)
         if key in self.watchdog.params:
             self.watchdog.observe_record(rec, key)
@@ -100,7 +103,8 @@ class LocalizerStage:
     def source_status(self, t_ns: int, st: SensorStatus) -> None:
         """A source's connect/disconnect word about a device consumed at loop time `t_ns` (an input: logged,
         so replay reproduces a disconnect): applies to every stream the device carries."""
-        self.emit(T.SOURCE_STATUS, t_ns, st.t_ns, T.source_status_msg(st))
+        if self.emit is not None:
+            self.emit(T.SOURCE_STATUS, t_ns, st.t_ns, T.source_status_msg(st))
         cfg = self.configs.get(st.sensor)
         for stream in cfg.streams if cfg else ():
             if stream in self.watchdog.params:
@@ -130,6 +134,8 @@ class LocalizerStage:
         self.estimate = est
         self.hand, self._last_finite_p = hand_observation(t_ns, est, states, self._last_range_ns,
                                                           self._last_finite_p, self._anchor_centroid)
+        if self.emit is None:
+            return
         age_ns, status = self.hand.age_ns, self.hand.status
         self.emit(T.ESTIMATE, t_ns, t_ns, T.estimate_msg(est, age_ns))
         if report is not None:
