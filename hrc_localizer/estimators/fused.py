@@ -60,6 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrc_localizer.estimate import Estimate, Status
+from hrc_localizer.estimators import small_linalg
 from hrc_localizer.estimators.robust_ekf import RobustEkf
 from hrc_localizer.estimators.wls import WlsEstimator
 from hrc_localizer.frontend import TickInputs
@@ -72,8 +73,8 @@ MAX_D2 = 1e6             # one tick's squared Mahalanobis distance enters the me
 def covariance_intersection(p1: np.ndarray, c1: np.ndarray, p2: np.ndarray, c2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     t1, t2 = float(np.trace(c1)), float(np.trace(c2))
     w = t2 / (t1 + t2)
-    i1, i2 = np.linalg.inv(c1), np.linalg.inv(c2)
-    cov = np.linalg.inv(w * i1 + (1.0 - w) * i2)
+    i1, i2 = small_linalg.inv(c1), small_linalg.inv(c2)
+    cov = small_linalg.inv(w * i1 + (1.0 - w) * i2)
     return cov @ (w * i1 @ p1 + (1.0 - w) * i2 @ p2), cov
 
 
@@ -105,6 +106,7 @@ class SnapshotSupervisor:
         self._mean_cov = np.zeros((2, 2))
         self._n = 0
         self._min_ticks = max(1, int(round(params.window_s / TICK_S)))
+        self._mean_weight = 1.0 - math.exp(-TICK_S / params.window_s)  # of one tick in the averages
         fit = ekf.cell.covariance
         self._cov_scale = fit.factor * fit.factor if fit is not None and fit.factor != 1.0 else None
 
@@ -129,10 +131,10 @@ class SnapshotSupervisor:
         fix = self.snapshot.step(inputs)
         if not self.p.enabled:
             return e
-        if e.status is Status.LOST or fix.status is Status.LOST or not np.all(np.isfinite(fix.p_m)):
+        if e.status is Status.LOST or fix.status is Status.LOST or not np.isfinite(fix.p_m).all():
             self._forget()
             return e
-        w = 1.0 - math.exp(-TICK_S / self.p.window_s)
+        w = self._mean_weight
         self._mean_d += w * ((fix.p_m[:2] - e.p_m[:2]) - self._mean_d)
         self._mean_cov += w * (fix.cov_m2[:2, :2] - self._mean_cov)
         self._n += 1
@@ -143,7 +145,7 @@ class SnapshotSupervisor:
         if offset < self.p.min_offset_m:
             return e
         sigma = e.cov_m2[:2, :2] + self._mean_cov
-        if float(d @ np.linalg.solve(sigma, d)) <= self.p.trigger_chi2:
+        if float(d @ small_linalg.solve(sigma, d)) <= self.p.trigger_chi2:
             return e
         # persistently away from what the current ranges say: re-anchor on the averaged fix, with a
         # covariance that admits the disagreement
@@ -194,6 +196,17 @@ class LearnedGuard:
         self.range_max_m = range_max_m
         self.lo = np.asarray(input_ranges["ranges_unit_min"], float) - params.input_margin if input_ranges else None
         self.hi = np.asarray(input_ranges["ranges_unit_max"], float) + params.input_margin if input_ranges else None
+        # the support counts by integer voxel index: a key "i,j,k" is found by exactly the (i, j, k) it is
+        # written from, so only keys in that form are kept (`_support_count` looks up 27 voxels per tick)
+        self._support_origin_m = np.asarray(support["origin_m"]) if support is not None else None
+        self._support_counts: dict[tuple[int, int, int], int] = {}
+        for key, n in (support["counts"].items() if support is not None else ()):
+            try:
+                index = tuple(int(v) for v in key.split(","))
+            except ValueError:
+                continue
+            if len(index) == 3 and key == f"{index[0]},{index[1]},{index[2]}":
+                self._support_counts[index] = n
         self.unusual: list[str] = []  # the anchors whose range was outside the training range at the last check
         self._d2: list[float] = []
         self._window = max(1, int(round(params.agreement_window_s / TICK_S)))
@@ -207,16 +220,15 @@ class LearnedGuard:
         return f"no {' or '.join(missing)} in the manifest: not checked" if missing else ""
 
     def _support_count(self, p_m: np.ndarray) -> int:
-        s = self.support
-        if not np.all(np.isfinite(p_m)):
+        if not np.isfinite(p_m).all():
             return 0  # no position: nowhere the network was trained
-        idx = np.floor((np.asarray(p_m) - np.asarray(s["origin_m"])) / s["voxel_m"]).astype(int)
-        counts = s["counts"]
+        i, j, k = np.floor((np.asarray(p_m) - self._support_origin_m) / self.support["voxel_m"]).astype(int).tolist()
+        counts = self._support_counts
         total = 0
         for di in (-1, 0, 1):  # the voxel and its neighbours: a tag at a voxel's edge is not unlike training
             for dj in (-1, 0, 1):
                 for dk in (-1, 0, 1):
-                    total += counts.get(f"{idx[0] + di},{idx[1] + dj},{idx[2] + dk}", 0)
+                    total += counts.get((i + di, j + dj, k + dk), 0)
         return total
 
     def ranges_outside_training(self, inputs: TickInputs) -> list[str]:
@@ -243,7 +255,7 @@ class LearnedGuard:
         t = inputs.t_ns
         diff = n.p_m - f.p_m
         try:
-            d2 = float(diff @ np.linalg.solve(f.cov_m2 + n.cov_m2, diff))
+            d2 = float(diff @ small_linalg.solve(f.cov_m2 + n.cov_m2, diff))
         except np.linalg.LinAlgError:
             d2 = math.inf
         self._d2.append(d2 if filter_healthy else 0.0)  # the window judges the network against a sound filter only
@@ -302,8 +314,8 @@ class EkfWithLearned:
     def step(self, inputs: TickInputs) -> Estimate:
         g = self.learned.step(inputs)
         e = self.ekf.step(inputs)
-        if (e.status is Status.LOST or g.status is Status.LOST or not np.all(np.isfinite(g.p_m))
-                or not np.all(np.isfinite(e.p_m))):
+        if (e.status is Status.LOST or g.status is Status.LOST or not np.isfinite(g.p_m).all()
+                or not np.isfinite(e.p_m).all()):
             return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, e.reason)
         healthy = getattr(self.ekf, "healthy", None)
         use, why = self.guard.check(inputs, e, g, bool(healthy and healthy(inputs.t_ns)))

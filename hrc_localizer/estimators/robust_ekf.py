@@ -60,6 +60,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from operator import itemgetter
 
 import numpy as np
 
@@ -170,6 +171,8 @@ class RobustEkf:
         self.cell = cell
         self.p = params
         self.anchor_pos = {a.id: np.array(a.position_m, dtype=float) for a in cell.anchors}
+        # an anchor whose mean innovation is above this (m) is NLOS (`healthy`)
+        self._nlos_limit_m = {a.id: params.nlos_bias_threshold * a.range_sd_m for a in cell.anchors}
         self.anchor_index = {a.id: IO + i for i, a in enumerate(cell.anchors)}
         cal_sd = np.array([a.range_offset_sd_m if a.range_offset_sd_m is not None else UNCALIBRATED_OFFSET_SD_M
                            for a in cell.anchors])
@@ -465,8 +468,7 @@ class RobustEkf:
         """True when the filter's own checks find nothing wrong: no anchor flagged NLOS, no range rejected
         in the last `recent_window_s`, and the innovation NIS not above `healthy_nis_scale`. A supervisor
         can then trust this filter over a second opinion that disagrees with it (estimators/fused.py)."""
-        if any(mean > self.p.nlos_bias_threshold * self.cell.anchor(a).range_sd_m
-               for a, (_, mean) in self._nlos_mean.items()):
+        if any(mean > self._nlos_limit_m[a] for a, (_, mean) in self._nlos_mean.items()):
             return False
         horizon = t_ns - int(self.p.recent_window_s * 1e9)
         if any(not ok for tt, _, ok in self._history if tt >= horizon):
@@ -481,7 +483,7 @@ class RobustEkf:
             self._nis.popleft()
         if not self._nis:
             return 1.0
-        return max(1.0, sum(v for _, v in self._nis) / len(self._nis))
+        return max(1.0, sum(map(itemgetter(1), self._nis)) / len(self._nis))
 
     def _output(self, t_ns: int, reason: str = "", status: Status = Status.OK) -> Estimate:
         P = self.P[:3, :3]

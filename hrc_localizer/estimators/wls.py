@@ -18,6 +18,7 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import LOST_VARIANCE_M2, Estimate, Status
+from hrc_localizer.estimators import small_linalg
 from hrc_localizer.frontend import TickInputs
 
 
@@ -28,6 +29,11 @@ class GaussNewtonResult:
     residuals_m: np.ndarray  # measured - predicted range per anchor used
     converged: bool
     condition: float         # ratio of largest to smallest eigenvalue of the information matrix (nan: not asked)
+
+
+# keeps the solve defined at a singular point (2-D fix at a fixed height, 3-D fix)
+_RIDGE_XY = 1e-9 * np.eye(2)
+_RIDGE_XYZ = 1e-9 * np.eye(3)
 
 
 def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
@@ -42,8 +48,7 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
     free = slice(0, 2) if z_fixed_m is not None else slice(0, 3)
     w = 1.0 / np.square(sd_m)
     converged = False
-    info = np.eye(3)
-    ridge = 1e-9 * np.eye(2 if z_fixed_m is not None else 3)  # keeps the solve defined at a singular point
+    ridge = _RIDGE_XY if z_fixed_m is not None else _RIDGE_XYZ
     for _ in range(iterations):
         diff = p - anchors_m
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
@@ -53,11 +58,11 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
         info = jac.T @ (jac * w[:, None])
         grad = jac.T @ (w * res)
         try:
-            step = np.linalg.solve(info + ridge, grad)
+            step = small_linalg.solve(info + ridge, grad)
         except np.linalg.LinAlgError:
             break
         p[free] += step
-        if float(np.max(np.abs(step))) < tol_m:
+        if np.abs(step).max() < tol_m:
             converged = True
             break
     diff = p - anchors_m
@@ -66,7 +71,7 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
         return GaussNewtonResult(p, None, ranges_m - dist, converged, float("nan"))
     jac = (diff / dist[:, None])[:, free]
     info = jac.T @ (jac * w[:, None])
-    eig = np.linalg.eigvalsh(info)
+    eig = small_linalg.eigvalsh(info)
     cond = float(eig[-1] / max(eig[0], 1e-12))
     cov = np.zeros((3, 3))
     cov[free, free] = np.linalg.pinv(info) if eig[0] > 1e-12 else np.eye(info.shape[0]) * LOST_VARIANCE_M2
@@ -83,12 +88,12 @@ def robust_gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.nd
     """`gauss_newton` with asymmetric Huber reweighting (IRLS): each round inflates the sd of a range
     whose normalised residual exceeds the Huber threshold by |e| / k, then refits from the last fit (only
     the last fit's covariance is computed)."""
-    sd = np.asarray(sd_m, float)
-    fit = gauss_newton(anchors_m, ranges_m, sd, p0_m, z_fixed_m, covariance=IRLS_ROUNDS == 0)
+    sd_nominal = np.asarray(sd_m, float)
+    fit = gauss_newton(anchors_m, ranges_m, sd_nominal, p0_m, z_fixed_m, covariance=IRLS_ROUNDS == 0)
     for i in range(IRLS_ROUNDS):
         e = fit.residuals_m / sd_m
         k = np.where(e > 0, HUBER_K_LONG, HUBER_K_SHORT)
-        sd = np.asarray(sd_m, float) * np.sqrt(np.maximum(np.abs(e) / k, 1.0))
+        sd = sd_nominal * np.sqrt(np.maximum(np.abs(e) / k, 1.0))
         fit = gauss_newton(anchors_m, ranges_m, sd, fit.p_m, z_fixed_m, covariance=i == IRLS_ROUNDS - 1)
     return fit
 
@@ -152,6 +157,16 @@ class WlsEstimator:
         self.max_condition = max_condition
         self.side = cell.room_side  # anchors on one line: the room's side of it (hrc_localizer/anchor_line.py)
         self._last: np.ndarray | None = None
+        self._anchor_rows: dict[tuple[str, ...], np.ndarray] = {}  # anchor ids -> their positions (n, 3), m
+
+    def _anchors_m(self, anchor_ids: tuple[str, ...]) -> np.ndarray:
+        """The positions of `anchor_ids` as rows (read-only; built once per set of anchors in range)."""
+        rows = self._anchor_rows.get(anchor_ids)
+        if rows is None:
+            rows = np.array([self.positions[a] for a in anchor_ids])
+            rows.setflags(write=False)
+            self._anchor_rows[anchor_ids] = rows
+        return rows
 
     def step(self, inputs: TickInputs) -> Estimate:
         return self.solve(inputs.t_ns, inputs)
@@ -161,7 +176,7 @@ class WlsEstimator:
         h = inputs.height
         if len(obs) < 3:
             return Estimate.lost(t_ns, self.method, f"{len(obs)} fresh ranges: too few for a fix", self._last)
-        anchors = np.array([self.positions[o.anchor_id] for o in obs])
+        anchors = self._anchors_m(tuple(o.anchor_id for o in obs))
         ranges = np.array([o.range_m for o in obs])
         sd = np.array([o.sd_m for o in obs])
         z = h.z_m if h is not None else None
@@ -178,7 +193,7 @@ class WlsEstimator:
             cov[2, 2] = h.var_m2
         reasons = []
         status = Status.OK
-        if fit.condition > self.max_condition or not np.all(np.isfinite(p)):
+        if fit.condition > self.max_condition or not np.isfinite(p).all():
             return Estimate.lost(t_ns, self.method, "geometry cannot support a fix", self._last)
         if h is None and self.cell.is_coplanar():
             reasons.append("coplanar anchors without barometer: z weakly observable")

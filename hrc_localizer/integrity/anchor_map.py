@@ -27,6 +27,7 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
+from hrc_localizer.estimators import small_linalg
 from hrc_localizer.estimators.wls import start_point
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import AnchorMapParams, InnovationParams
@@ -43,6 +44,8 @@ def chi2_bound(dof: int, alpha: float) -> float:
 
 GN_ITERATIONS = 10     # Gauss-Newton steps at most (warm-started fixes converge in 2-3)
 GN_TOLERANCE_M = 1e-4  # ... stopping once every step is below this
+_RIDGE_XY = 1e-9 * np.eye(2)   # keeps the solves defined at a singular point (fix at a fixed height)
+_RIDGE_XYZ = 1e-9 * np.eye(3)  # ... (3-D fix)
 
 
 def batched_fit(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
@@ -55,7 +58,7 @@ def batched_fit(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p
         p[:, 2] = z_fixed_m
     free = slice(0, 2) if z_fixed_m is not None else slice(0, 3)
     w = 1.0 / np.square(sd_m)
-    eye = 1e-9 * np.eye(2 if z_fixed_m is not None else 3)
+    eye = _RIDGE_XY if z_fixed_m is not None else _RIDGE_XYZ
     for _ in range(GN_ITERATIONS):
         diff = p[:, None, :] - anchors_m
         dist = np.maximum(np.sqrt(np.einsum("hij,hij->hi", diff, diff)), 1e-6)
@@ -63,11 +66,11 @@ def batched_fit(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p
         info = np.einsum("hij,hik->hjk", jac * w[None, :, None], jac) + eye
         grad = np.einsum("hij,hi->hj", jac, w * (ranges_m - dist))
         try:
-            step = np.linalg.solve(info, grad[..., None])[..., 0]
+            step = small_linalg.solve(info, grad[..., None])[..., 0]
         except np.linalg.LinAlgError:
             break
         p[:, free] += step
-        if float(np.max(np.abs(step), initial=0.0)) < GN_TOLERANCE_M:
+        if np.abs(step).max(initial=0.0) < GN_TOLERANCE_M:
             break
     diff = p[:, None, :] - anchors_m
     return p, ranges_m - np.sqrt(np.einsum("hij,hij->hi", diff, diff))
@@ -102,6 +105,9 @@ class AnchorMapCheck:
         self._last_fix: dict[Swap | None, np.ndarray] = {}  # warm starts: each hypothesis' previous fix
         self._first_ns: int | None = None                   # the first tick with a fix (start-up)
         self._next_swap = 0                                 # the swaps are fitted in turn, a slice per tick
+        # the cell's map (the hypothesis of every tick) per tuple of range labels: (anchors (1, n, 3) m,
+        # range offsets (1, n) m), read-only
+        self._own_map: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def observe(self, record) -> None:
         pass
@@ -110,19 +116,34 @@ class AnchorMapCheck:
                z: float | None) -> np.ndarray:
         """Robust cost of a fix of the raw ranges measured under `labels`, per hypothesis: the cell's map (None)
         or the two anchors of a swap exchanged."""
-        sources = [labels if h is None else [h[1] if x == h[0] else h[0] if x == h[1] else x for x in labels] for h in hypotheses]
-        anchors = np.array([[self.anchor_m[a] for a in src] for src in sources])
-        ranges = raw[None, :] - np.array([[self.offset_m[a] for a in src] for src in sources])
+        if hypotheses == [None]:
+            anchors, offsets = self._cell_map(tuple(labels))
+        else:
+            sources = [labels if h is None else [h[1] if x == h[0] else h[0] if x == h[1] else x for x in labels] for h in hypotheses]
+            anchors = np.array([[self.anchor_m[a] for a in src] for src in sources])
+            offsets = np.array([[self.offset_m[a] for a in src] for src in sources])
+        ranges = raw[None, :] - offsets
         starts = np.array([self._last_fix[h] if h in self._last_fix else start_point(a, r, z)
                            for h, a, r in zip(hypotheses, anchors, ranges)])
         fixes, residuals = batched_fit(anchors, ranges, sd, starts, z)
         costs = np.sum(huber(residuals / sd, self.p.huber_k), axis=1)
         for h, fix, cost in zip(hypotheses, fixes, costs):
-            if np.isfinite(cost) and np.all(np.isfinite(fix)):
+            if np.isfinite(cost) and np.isfinite(fix).all():
                 self._last_fix[h] = fix
             else:
                 self._last_fix.pop(h, None)
         return np.where(np.isfinite(costs), costs, math.inf)
+
+    def _cell_map(self, labels: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """`_costs`' anchors and offsets of the cell's map alone for ranges measured under `labels` (built once
+        per tuple of labels: it is every tick's hypothesis)."""
+        arrays = self._own_map.get(labels)
+        if arrays is None:
+            arrays = (np.array([[self.anchor_m[a] for a in labels]]), np.array([[self.offset_m[a] for a in labels]]))
+            for a in arrays:
+                a.setflags(write=False)
+            self._own_map[labels] = arrays
+        return arrays
 
     def _epoch(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> _Epoch | None:
         t = inputs.t_ns
@@ -133,7 +154,8 @@ class AnchorMapCheck:
             return None
         speed = 0.0
         if previous is not None and estimate.t_ns > previous.t_ns:
-            step = float(np.linalg.norm(estimate.p_m - previous.p_m))  # the hand's speed blurs older ranges
+            moved = estimate.p_m - previous.p_m
+            step = math.sqrt(moved.dot(moved))  # = np.linalg.norm (its 1-D path); the hand's speed blurs older ranges
             speed = step / ((estimate.t_ns - previous.t_ns) * 1e-9) if math.isfinite(step) else 0.0
         labels = [o.anchor_id for o in obs]
         raw = np.array([o.range_m + self.offset_m[o.anchor_id] for o in obs])

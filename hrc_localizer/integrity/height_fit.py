@@ -26,11 +26,13 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
+from hrc_localizer.estimators import small_linalg
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import HeightFitParams
 from hrc_localizer.integrity.report import CheckResult
 
 GN_ITERATIONS = 4  # from the estimate (a few cm off): the fix converges in 2-3
+_RIDGE = 1e-9 * np.eye(3)  # keeps the solve defined at a singular point
 
 
 def robust_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
@@ -39,22 +41,22 @@ def robust_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0
     residual in sd (NLOS ranges are long by up to metres); sd inf when the geometry cannot say z."""
     p = np.array(p0_m, dtype=float)
     w0 = 1.0 / np.square(sd_m)
-    w = w0
+    sqrt_w0 = np.sqrt(w0)
     info = np.zeros((3, 3))
     for _ in range(GN_ITERATIONS):
         diff = p - anchors_m
         dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", diff, diff)), 1e-6)
         jac = diff / dist[:, None]
         res = ranges_m - dist
-        u = np.abs(res) * np.sqrt(w0)
+        u = np.abs(res) * sqrt_w0
         w = w0 * np.minimum(1.0, huber_k / np.maximum(u, 1e-12))
         info = jac.T @ (jac * w[:, None])
         try:
-            p += np.linalg.solve(info + 1e-9 * np.eye(3), jac.T @ (w * res))
+            p += small_linalg.solve(info + _RIDGE, jac.T @ (w * res))
         except np.linalg.LinAlgError:
             return p, math.inf
     try:
-        var_z = float(np.linalg.inv(info)[2, 2])
+        var_z = float(small_linalg.inv(info)[2, 2])
     except np.linalg.LinAlgError:
         return p, math.inf
     return p, math.sqrt(var_z) if var_z > 0.0 else math.inf
@@ -79,7 +81,7 @@ class HeightFit:
     def _disagreement(self, inputs: TickInputs, estimate: Estimate) -> float | None:
         """fix z - fused z at this tick (m), None when the tick cannot tell."""
         h = inputs.height
-        if h is None or not math.isfinite(h.z_m) or not np.all(np.isfinite(estimate.p_m)):
+        if h is None or not math.isfinite(h.z_m) or not np.isfinite(estimate.p_m).all():
             return None
         t = inputs.t_ns
         obs = [o for o in inputs.latest.values() if (t - o.t_ns) * 1e-9 <= self.p.max_range_age_s]
@@ -89,7 +91,7 @@ class HeightFit:
         ranges = np.array([o.range_m for o in obs])
         sd = np.sqrt(np.array([o.sd_m ** 2 for o in obs]) + self.u2)
         fix, sd_z = robust_fix(anchors, ranges, sd, estimate.p_m, self.p.huber_k)
-        if not sd_z <= self.p.max_fix_sd_m or not np.all(np.isfinite(fix)):
+        if not sd_z <= self.p.max_fix_sd_m or not np.isfinite(fix).all():
             return None
         return float(fix[2] - h.z_m)
 

@@ -53,7 +53,7 @@ def short_side_bound(n: int, alpha: float) -> float:
 
 def position_at(t_ns: int, estimate: Estimate, previous: Estimate | None) -> np.ndarray:
     """The estimate's position at `t_ns`, linear between the previous and this tick (held outside them)."""
-    if previous is None or not np.all(np.isfinite(previous.p_m)) or estimate.t_ns <= previous.t_ns:
+    if previous is None or not np.isfinite(previous.p_m).all() or estimate.t_ns <= previous.t_ns:
         return estimate.p_m
     w = min(max((t_ns - previous.t_ns) / (estimate.t_ns - previous.t_ns), 0.0), 1.0)
     return previous.p_m + w * (estimate.p_m - previous.p_m)
@@ -76,7 +76,7 @@ class RangeInnovation:
         u2, clip2 = p.unmodelled_sd_m ** 2, p.clip_sigma ** 2
         for o in inputs.new_ranges:
             d = position_at(o.t_ns, estimate, previous) - self.anchor_m[o.anchor_id]
-            dist = float(np.linalg.norm(d))
+            dist = math.sqrt(d.dot(d))  # = np.linalg.norm(d) (its 1-D path), without its dispatch
             if dist < 1e-6:
                 continue
             h = d / dist
@@ -86,7 +86,8 @@ class RangeInnovation:
 
     def step(self, inputs: TickInputs, estimate: Estimate, previous: Estimate | None) -> CheckResult:
         p = self.p
-        usable = estimate.status is not Status.LOST and np.all(np.isfinite(estimate.p_m)) and np.all(np.isfinite(estimate.cov_m2))
+        usable = (estimate.status is not Status.LOST and np.isfinite(estimate.p_m).all()
+                  and np.isfinite(estimate.cov_m2).all())
         if usable:
             self._add(inputs, estimate, previous)
         horizon = inputs.t_ns - int(p.window_s * 1e9)
