@@ -60,7 +60,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators import small_linalg
 from hrc_localizer.estimators.robust_ekf import RobustEkf
 from hrc_localizer.estimators.wls import WlsEstimator
 from hrc_localizer.frontend import TickInputs
@@ -73,8 +72,8 @@ MAX_D2 = 1e6             # one tick's squared Mahalanobis distance enters the me
 def covariance_intersection(p1: np.ndarray, c1: np.ndarray, p2: np.ndarray, c2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     t1, t2 = float(np.trace(c1)), float(np.trace(c2))
     w = t2 / (t1 + t2)
-    i1, i2 = small_linalg.inv(c1), small_linalg.inv(c2)
-    cov = small_linalg.inv(w * i1 + (1.0 - w) * i2)
+    i1, i2 = np.linalg.inv(c1), np.linalg.inv(c2)
+    cov = np.linalg.inv(w * i1 + (1.0 - w) * i2)
     return cov @ (w * i1 @ p1 + (1.0 - w) * i2 @ p2), cov
 
 
@@ -145,7 +144,7 @@ class SnapshotSupervisor:
         if offset < self.p.min_offset_m:
             return e
         sigma = e.cov_m2[:2, :2] + self._mean_cov
-        if float(d @ small_linalg.solve(sigma, d)) <= self.p.trigger_chi2:
+        if float(d @ np.linalg.solve(sigma, d)) <= self.p.trigger_chi2:
             return e
         # persistently away from what the current ranges say: re-anchor on the averaged fix, with a
         # covariance that admits the disagreement
@@ -255,7 +254,7 @@ class LearnedGuard:
         t = inputs.t_ns
         diff = n.p_m - f.p_m
         try:
-            d2 = float(diff @ small_linalg.solve(f.cov_m2 + n.cov_m2, diff))
+            d2 = float(diff @ np.linalg.solve(f.cov_m2 + n.cov_m2, diff))
         except np.linalg.LinAlgError:
             d2 = math.inf
         self._d2.append(d2 if filter_healthy else 0.0)  # the window judges the network against a sound filter only

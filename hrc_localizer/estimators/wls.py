@@ -18,7 +18,6 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import LOST_VARIANCE_M2, Estimate, Status
-from hrc_localizer.estimators import small_linalg
 from hrc_localizer.frontend import TickInputs
 
 
@@ -58,7 +57,7 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
         info = jac.T @ (jac * w[:, None])
         grad = jac.T @ (w * res)
         try:
-            step = small_linalg.solve(info + ridge, grad)
+            step = np.linalg.solve(info + ridge, grad)
         except np.linalg.LinAlgError:
             break
         p[free] += step
@@ -71,7 +70,7 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
         return GaussNewtonResult(p, None, ranges_m - dist, converged, float("nan"))
     jac = (diff / dist[:, None])[:, free]
     info = jac.T @ (jac * w[:, None])
-    eig = small_linalg.eigvalsh(info)
+    eig = np.linalg.eigvalsh(info)
     cond = float(eig[-1] / max(eig[0], 1e-12))
     cov = np.zeros((3, 3))
     cov[free, free] = np.linalg.pinv(info) if eig[0] > 1e-12 else np.eye(info.shape[0]) * LOST_VARIANCE_M2

@@ -27,7 +27,6 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators import small_linalg
 from hrc_localizer.estimators.wls import start_point
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import AnchorMapParams, InnovationParams
@@ -66,7 +65,7 @@ def batched_fit(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p
         info = np.einsum("hij,hik->hjk", jac * w[None, :, None], jac) + eye
         grad = np.einsum("hij,hi->hj", jac, w * (ranges_m - dist))
         try:
-            step = small_linalg.solve(info, grad[..., None])[..., 0]
+            step = np.linalg.solve(info, grad[..., None])[..., 0]
         except np.linalg.LinAlgError:
             break
         p[:, free] += step

@@ -26,7 +26,6 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators import small_linalg
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import HeightFitParams
 from hrc_localizer.integrity.report import CheckResult
@@ -52,11 +51,11 @@ def robust_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0
         w = w0 * np.minimum(1.0, huber_k / np.maximum(u, 1e-12))
         info = jac.T @ (jac * w[:, None])
         try:
-            p += small_linalg.solve(info + _RIDGE, jac.T @ (w * res))
+            p += np.linalg.solve(info + _RIDGE, jac.T @ (w * res))
         except np.linalg.LinAlgError:
             return p, math.inf
     try:
-        var_z = float(small_linalg.inv(info)[2, 2])
+        var_z = float(np.linalg.inv(info)[2, 2])
     except np.linalg.LinAlgError:
         return p, math.inf
     return p, math.sqrt(var_z) if var_z > 0.0 else math.inf

@@ -9,7 +9,6 @@ import numpy as np
 
 from firmware_io.records import BaroSample
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators import small_linalg
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.height import pressure_to_height_m
 from hrc_localizer.integrity.params import BaroParams, ImuParams, RangeRejectParams
@@ -35,7 +34,7 @@ class FiniteEstimate:
         if bad:
             return CheckResult(self.name, Status.LOST, float(bad), 0.0, "bad values",
                                f"estimate not finite (position {p.tolist()})")
-        eig = small_linalg.eigvalsh(0.5 * (cov + cov.T))
+        eig = np.linalg.eigvalsh(0.5 * (cov + cov.T))
         if eig[0] < -PSD_TOLERANCE * max(abs(float(eig[-1])), 1.0):
             return CheckResult(self.name, Status.LOST, 1.0, 0.0, "bad values",
                                f"covariance not positive semi-definite (eigenvalue {eig[0]:.3g} m^2)")

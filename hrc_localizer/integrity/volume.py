@@ -12,7 +12,6 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators import small_linalg
 from hrc_localizer.estimators.sgl import convex_hull_order
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import VolumeParams
@@ -80,7 +79,7 @@ class VolumeCheck:
         p = estimate.p_m
         if estimate.status is Status.LOST or not np.isfinite(p).all() or not np.isfinite(estimate.cov_m2).all():
             return CheckResult.idle(self.name, math.nan, "m")
-        sd_max = math.sqrt(max(float(small_linalg.eigvalsh(estimate.cov_m2)[-1]), 0.0))
+        sd_max = math.sqrt(max(float(np.linalg.eigvalsh(estimate.cov_m2)[-1]), 0.0))
         allowance = self.p.gate_sigma * sd_max
         outside = self.volume.distance_outside_m(p)
         if outside <= allowance:
