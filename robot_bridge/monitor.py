@@ -103,7 +103,8 @@ _APPROACH_RESIDUE_MPS = 1e-3  # approach speeds below this (1 mm/s) are rounding
 
 
 class _Ssm(NamedTuple):
-    """What the ISO/TS 15066 factor found at one tick, for the S_p of the final decision."""
+    """What the ISO/TS 15066 factor found at one tick, for the S_p of the final decision. The last four fields
+    are what the path ahead allows; their defaults (no scale) stand where the factor returned before that."""
 
     closest: object  # separation.Closest
     v_r: float  # actual approach speed, m/s
@@ -113,14 +114,14 @@ class _Ssm(NamedTuple):
     s_p_now: float  # S_p for a stop starting now
     z_d: float
     outlook: MotionOutlook
-    w_path: float  # fastest nominal approach per unit of scale over the outlook, m/s
     v_stop: float  # fastest approach during the rest of a stop being played, m/s
-    braking: BrakingModel | None  # the stop per unit of scale
-    s_max: float  # the largest scale S_p allows (<= 1): the ramp target S_p assumes
-    horizon_s: float  # the reaction time, from the player's state
     age_ms: float
     q: np.ndarray
     dq: np.ndarray
+    w_path: float = 0.0  # fastest nominal approach per unit of scale over the outlook, m/s
+    horizon_s: float = 0.0  # the reaction time, from the player's state
+    braking: BrakingModel | None = None  # the stop per unit of scale
+    s_max: float = 0.0  # the largest scale S_p allows (<= 1): the ramp target S_p assumes
 
 
 class SafetyMonitor:
@@ -339,54 +340,58 @@ class SafetyMonitor:
     def _pair_scale(self, t_ns, c, z_d, stop, outlook, q, dq, age_ms):
         """(scale, reason, context) the ISO/TS 15066 factor allows for one robot/hand pair `c` (a
         `separation.Closest`), given the stop simulated from the current state and the player's outlook."""
+        ssm, p = self.ssm, self.params
         row = c.approach_row
         v_r = float(row.dot(dq))
         s_s = max(0.0, float(row.dot(stop.travel_rad)))
-        s_p_now = protective_distance_m(v_r, stop.duration_s, s_s, z_d, self.ssm)
+        s_p_now = protective_distance_m(v_r, stop.duration_s, s_s, z_d, ssm)
         # stopping: the rest of the stop may overshoot the current speed a little at first
         v_stop = (self._box_speed(row, *outlook.stop.box(outlook.stop_elapsed_s, dq))
                   if outlook is not None and outlook.stop is not None else 0.0)
-        ctx = _Ssm(c, v_r, stop.duration_s, s_s, stop.travel_rad, s_p_now, z_d, outlook, 0.0, v_stop, None, 0.0,
-                   0.0, age_ms, q, dq)  # S_p allows no scale until shown otherwise
+        # the context's fields known now; each return adds what it found of the path ahead (one NamedTuple
+        # per return, not a chain of _replace: this runs every millisecond)
+        found = (c, v_r, stop.duration_s, s_s, stop.travel_rad, s_p_now, z_d, outlook, v_stop, age_ms, q, dq)
         if not c.distance_m >= s_p_now:
-            return 0.0, "separation_violated", ctx
+            return 0.0, "separation_violated", _Ssm(*found)  # S_p allows no scale until shown otherwise
         if outlook is None:
-            return 0.0, "nominal_velocity_invalid", ctx
-        if v_stop > 0.0 and protective_distance_m(v_stop, stop.duration_s, s_s, z_d, self.ssm) > c.distance_m:
-            return 0.0, "ssm_stop", ctx
-        horizon = self.ssm.t_react_s + max(t_ns - outlook.t_ns, 0) * 1e-9
+            return 0.0, "nominal_velocity_invalid", _Ssm(*found)
+        if v_stop > 0.0 and protective_distance_m(v_stop, stop.duration_s, s_s, z_d, ssm) > c.distance_m:
+            return 0.0, "ssm_stop", _Ssm(*found)
+        lag_s = max(t_ns - outlook.t_ns, 0) * 1e-9  # the outlook's age
+        horizon = ssm.t_react_s + lag_s
         ramp = outlook.ramp
-        delay = self.params.decision_period_ns * 1e-9 + max(t_ns - outlook.t_ns, 0) * 1e-9 + ramp.reversal_s
+        delay = p.decision_period_ns * 1e-9 + lag_s + ramp.reversal_s
         # the outlook must cover the reaction time and the slow-down (it lasts at most delay + 1 / s'_max)
-        slow_down_s = min(self.params.slow_down_horizon_ns * 1e-9, delay + 1.0 / ramp.sd_max)
+        slow_down_horizon_s = p.slow_down_horizon_ns * 1e-9
+        slow_down_s = min(slow_down_horizon_s, delay + 1.0 / ramp.sd_max)
         if outlook.horizon_s < max(horizon, slow_down_s):
-            return 0.0, "outlook_too_short", ctx
+            return 0.0, "outlook_too_short", _Ssm(*found)
         rows = outlook.path_rows
         approach = rows.dot(row)  # approach speed per unit of scale of each row, m/s
         w = max(float(approach.max()), 0.0) if len(rows) else 0.0
         _, n, fastest = self._path_facts(rows)
-        ctx = ctx._replace(w_path=w, horizon_s=horizon)
+        ctx = _Ssm(*found, w, horizon)
         if n <= 0.0:  # the path ahead does not move: no scale shrinks the separation, only the hand does
-            if c.distance_m - s_p_now < self.ssm.v_h_mps * delay:  # S_p fails before the next decision acts
+            if c.distance_m - s_p_now < ssm.v_h_mps * delay:  # S_p fails before the next decision acts
                 return 0.0, "ssm_stop", ctx
-            return 1.0, "clear", ctx._replace(s_max=1.0)
+            return 1.0, "clear", _Ssm(*found, w, horizon, None, 1.0)
         braking = self._braking(ctx, outlook.peak_rows[fastest], n)
         if braking is None:
             return 0.0, "stop_model_failed", ctx
         s_now = outlook.scale + ramp.overshoot(outlook.scale_rate)
-        s_max = max_scale(c.distance_m, z_d, braking, w, self.ssm)
-        ctx = ctx._replace(braking=braking, s_max=min(s_max, 1.0))
+        s_max = max_scale(c.distance_m, z_d, braking, w, ssm)
         # the next decision, or the jerk limit turning the scale, acts only after ``delay``
-        s_then = max_scale(c.distance_m, z_d, braking._replace(delay_s=braking.delay_s + delay), w, self.ssm)
+        s_then = max_scale(c.distance_m, z_d, BrakingModel(braking.delay_s + delay, braking.decel_mps2), w, ssm)
         if s_now > s_then:
             # even slowing down from here lets the arm faster within T_r than S_p allows: stop now (S_p
             # holds for a stop now, checked above)
-            return 0.0, "ssm_stop", ctx._replace(s_max=0.0)
+            return 0.0, "ssm_stop", _Ssm(*found, w, horizon, braking, 0.0)
+        ctx = _Ssm(*found, w, horizon, braking, min(s_max, 1.0))
         # the ramp may overshoot its target by max_overshoot: the target stays that far below the answer
-        s_slow = ramp_feasible_scale(c.distance_m, z_d, braking, w, ramp.sd_max, delay, self.ssm,
-                                     horizon_s=self.params.slow_down_horizon_ns * 1e-9,
-                                     at_most=1.0 + ramp.max_overshoot)
-        s = min(1.0, s_slow - ramp.max_overshoot)
+        max_overshoot = ramp.max_overshoot
+        s_slow = ramp_feasible_scale(c.distance_m, z_d, braking, w, ramp.sd_max, delay, ssm,
+                                     horizon_s=slow_down_horizon_s, at_most=1.0 + max_overshoot)
+        s = min(1.0, s_slow - max_overshoot)
         if s <= 0.0:  # a slow-down can no longer keep S_p: stop while S_p still holds
             return 0.0, "ssm_stop", ctx
         return s, ("clear" if s >= 1.0 else "ssm_speed_limit"), ctx
