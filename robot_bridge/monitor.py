@@ -405,8 +405,14 @@ class SafetyMonitor:
         if cached_rows is rows:
             return facts
         norms = np.sqrt((rows * rows).sum(axis=1))  # joint-space speed per unit of scale, rad/s
-        facts = (bool(np.isfinite(rows).all()), float(norms.max()) if len(rows) else 0.0,
-                 int(np.argmax(norms)) if len(rows) else 0)
+        if len(rows):
+            fastest = int(norms.argmax())  # (the first NaN if there is one, as max() would return it)
+            n = float(norms[fastest])
+            # a finite fastest speed means finite rows (a NaN or inf in a row makes its norm one); else look
+            # at the rows themselves (a huge finite row can overflow its norm)
+            facts = (math.isfinite(n) or bool(np.isfinite(rows).all()), n, fastest)
+        else:
+            facts = (True, 0.0, 0)
         if rows.base is None and not rows.flags.writeable:
             self._path_cache = (rows, facts)
         return facts

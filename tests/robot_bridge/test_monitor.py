@@ -257,3 +257,24 @@ def test_the_hand_age_budget_caps_and_the_budget_plus_t_r_stops(age_ms, scale, r
     d, sep = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, hand(0, [2.5, 0.0, 0.5], age=age_ms * MS), still(0))
     assert (d.scale, d.reason) == (scale, reason)
     assert sep.z_d_m == pytest.approx(SsmParams().z_d_k * 0.05 + 2.0 * age_ms * 1e-3)
+
+
+@pytest.mark.parametrize("rows", [
+    [[0.1] * 7, [0.3] * 7, [0.2] * 7],
+    [[0.3] * 7, [np.nan] + [0.0] * 6],  # a NaN in a slower row
+    [[np.nan] * 7, [np.nan] * 7, [0.1] * 7],
+    [[0.1] * 7, [np.inf] + [0.0] * 6],
+    [[0.1] * 7, [-np.inf] + [0.0] * 6],
+    [[1e200] * 7, [0.1] * 7],  # finite rows whose norm overflows
+    [[0.0] * 7, [0.0] * 7],
+    [],
+])
+def test_path_facts_are_the_rows_finiteness_fastest_speed_and_its_row(rows):
+    # the fastest row's norm stands in for the finiteness check where it can: the facts stay the definitions
+    rows = np.array(rows, dtype=float).reshape(-1, 7)
+    with np.errstate(over="ignore", invalid="ignore"):
+        norms = np.sqrt((rows * rows).sum(axis=1))
+        finite, n, fastest = SafetyMonitor(PANDA)._path_facts(rows)
+    assert finite == bool(np.isfinite(rows).all())
+    assert np.array_equal(n, float(norms.max()) if len(rows) else 0.0, equal_nan=True)
+    assert fastest == (int(np.argmax(norms)) if len(rows) else 0)
