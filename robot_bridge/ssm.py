@@ -62,7 +62,7 @@ class SsmParams:
         """k such that k * sqrt(lambda_max) bounds the hand position at ``confidence`` (4.03 at 99.9 %)."""
         return _chi3_quantile(self.confidence)
 
-    @property
+    @functools.cached_property  # (frozen: worked out once; S_p asks for it several times a millisecond)
     def t_react_s(self) -> float:
         """The reaction time S_p assumes (s): T_r plus the sensing latency."""
         return self.t_r_s + self.sensing_latency_s
@@ -176,6 +176,8 @@ class _SlowDown(NamedTuple):
     v_h: float
     r: float  # the scale's falling rate, 1/s^2
     delay: float
+    curvature: float  # of h as a parabola in s: w (1/r - 1/alpha)
+    s_star: float  # its stationary point (x - v_h / r) / curvature, a minimum; NaN unless curvature > 0
 
     def top(self, s0: float) -> float:
         """The margin at s0 after the delay (the full-stop S_p at s0 then)."""
@@ -192,11 +194,9 @@ class _SlowDown(NamedTuple):
         or at its stationary point)."""
         s_end = max(s0 - fall, 0.0)
         m = min(self.top(s0), self.at(s_end, s0))
-        curvature = self.w * (1.0 / self.r - self.inv_a)
-        if curvature > 0.0:
-            s_star = (self.x - self.v_h / self.r) / curvature
-            if s_end < s_star < s0:
-                m = min(m, self.at(s_star, s0))
+        s_star = self.s_star
+        if s_end < s_star < s0:  # (never for a NaN)
+            m = min(m, self.at(s_star, s0))
         return m
 
 
@@ -233,12 +233,15 @@ def ramp_feasible_scale(distance_m: float, z_d_m: float, braking: BrakingModel, 
     gamma = distance_m - static_distance_m(z_d_m, params) - v_h * t - v_h * delay_s
     if gamma <= 0.0:
         return 0.0
-    slow = _SlowDown(gamma, w, inv_a, x, v_h, r, delay_s)
-    to_rest = _to_rest(slow)
+    # (what does not depend on s0 is worked out once: the bounded slow-down evaluates h at several s0)
+    curvature = w * (1.0 / r - inv_a)
+    s_star = (x - v_h / r) / curvature if curvature > 0.0 else math.nan
+    slow = _SlowDown(gamma, w, inv_a, x, v_h, r, delay_s, curvature, s_star)
+    to_rest, at_top = _to_rest(slow)
     fall = r * max(horizon_s - delay_s, 0.0)  # how far s falls within the horizon
     if to_rest <= fall or to_rest >= at_most:  # the slow-down reaches rest within the horizon
         return min(to_rest, at_most)
-    hi = min(_largest_root(0.5 * w * inv_a, w * delay_s + x, gamma), at_most)  # h(s0) >= 0: an upper bound
+    hi = min(at_top, at_most)  # h(s0) >= 0: an upper bound
     m_hi = slow.least(hi, fall)
     if m_hi >= 0.0:
         return hi
@@ -262,20 +265,21 @@ def ramp_feasible_scale(distance_m: float, z_d_m: float, braking: BrakingModel, 
     return lo
 
 
-def _to_rest(slow: _SlowDown) -> float:
-    """Largest s0 whose slow-down keeps the margin >= 0 all the way to rest (closed form, see above)."""
+def _to_rest(slow: _SlowDown) -> tuple[float, float]:
+    """(largest s0 whose slow-down keeps the margin >= 0 all the way to rest (closed form, see above), largest
+    s0 with h(s0) >= 0)."""
     w, inv_a, x, v_h, r, delay, gamma = slow.w, slow.inv_a, slow.x, slow.v_h, slow.r, slow.delay, slow.gamma
     # h(s0) >= 0: the full-stop S_p at s0 after the delay; h(0) >= 0: the gap left at rest
     at_top = _largest_root(0.5 * w * inv_a, w * delay + x, gamma)
     at_rest = _largest_root(0.5 * w / r, w * delay + v_h / r, gamma)
-    curvature = w * (1.0 / r - inv_a)
+    curvature = slow.curvature
     if curvature <= 0.0:  # concave (or straight): the minimum is at an end
-        return min(at_top, at_rest)
-    s_star = (x - v_h / r) / curvature
+        return min(at_top, at_rest), at_top
+    s_star = slow.s_star
     if s_star <= 0.0:  # h rises with s: the minimum is at rest
-        return at_rest
+        return at_rest, at_top
     # h falls with s below s*: the minimum is at s0 while s0 <= s*, at s* beyond
     if at_top <= s_star:
-        return at_top
+        return at_top, at_top
     gamma_star = gamma + s_star * v_h / r + 0.5 * curvature * s_star * s_star - x * s_star
-    return _largest_root(0.5 * w / r, w * delay + v_h / r, gamma_star)
+    return _largest_root(0.5 * w / r, w * delay + v_h / r, gamma_star), at_top
