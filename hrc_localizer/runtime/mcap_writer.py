@@ -148,18 +148,22 @@ def serve(inp: BinaryIO) -> int:
 
 
 # The writer yields the CPU to the loop and the localizer when they compete for it (2 cores, 3 processes):
-# the safety path goes first. A simulated run's loop still waits for the writer when its queue is full
-# (back-pressure: nothing is lost), and a realtime run records anything it drops as a gap. Measured on the
-# 60 s demo (2 vCPUs): the localizer tick p99 6.6-7.5 ms over 5 runs instead of 8.2-8.4 ms over 2, the
-# loop 7.7-8.3x real time instead of 7.2-7.5x.
+# the safety path goes first. A realtime run records anything it drops as a gap, so its writer keeps a
+# share of a contended CPU (NICENESS). A simulated run's loop waits for the writer when its queue is full
+# (back-pressure: nothing is lost), so that writer yields all it can (YIELDING_NICENESS, the recorder's
+# argument). Measured on the 60 s demo (2 vCPUs): nice 10 took the localizer tick p99 from 8.2-8.4 ms to
+# 6.6-7.5 ms (15 Dec 2026); with the loop on a CPU of its own (`timing.pin_loop_cpu`), nice 19 instead of
+# 10 took it from 3.8-3.9 ms to 1.5-1.9 ms (24 Dec 2026, 3 runs each), the loop's speed unchanged.
 NICENESS = 10
+YIELDING_NICENESS = 19
 
 
-def main() -> int:
+def main(argv: list[str]) -> int:
+    """argv: [niceness] (default NICENESS)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if hasattr(os, "nice"):
-        os.nice(NICENESS)
+        os.nice(int(argv[0]) if argv else NICENESS)
     try:
         return serve(sys.stdin.buffer)
     except Exception as exc:  # noqa: BLE001 - reported to the runtime through stderr and the exit status
@@ -168,4 +172,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

@@ -111,7 +111,9 @@ class Recorder:
         self._dropping = False  # either of the two: write() drops
         self._error: str | None = None
         self._closed = False
-        self._proc = subprocess.Popen([sys.executable, "-m", "hrc_localizer.runtime.mcap_writer"],
+        # a writer the loop waits for (nothing dropped) yields the CPU fully; one that may drop keeps a share
+        niceness = W.NICENESS if drop_when_full else W.YIELDING_NICENESS
+        self._proc = subprocess.Popen([sys.executable, "-m", "hrc_localizer.runtime.mcap_writer", str(niceness)],
                                       stdin=subprocess.PIPE, stderr=subprocess.PIPE)
         self._fd = self._proc.stdin.fileno()
         os.set_blocking(self._fd, False)

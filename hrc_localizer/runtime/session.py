@@ -83,7 +83,7 @@ def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress, real_robo
     from hrc_localizer.runtime.loop import CellLoop
     from hrc_localizer.runtime.provenance import CLOCK_RECORD, clock_record
     from hrc_localizer.runtime.scene import SceneBuilder
-    from hrc_localizer.runtime.timing import SimulatedPacer, realtime_setup, realtime_teardown
+    from hrc_localizer.runtime.timing import SimulatedPacer, pin_loop_cpu, realtime_setup, realtime_teardown, unpin
 
     spec, params = inputs.spec, inputs.spec.runtime
     realtime = spec.mode != "simulated"
@@ -92,13 +92,15 @@ def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress, real_robo
     schedule = (params.localizer_period_ns, params.localizer_phase_ns, inputs.duration_ns) if exact else None
     # the localizer process starts first: it loads its model while this process builds the rest
     localizer = LocalizerProcess(spec, inputs.devices, schedule)
-    setup = None
+    setup = pinned = None
     try:
         parts = compose.build_monitor(spec, recorder.write)
         scene = SceneBuilder(spec.cell(), parts.panda, recorder.write) if params.scene_period_ns else None
         localizer.wait_ready()
         if realtime:  # after every start-up allocation (gc.freeze) and once the helper processes run
             setup = realtime_setup((localizer.pid, recorder.pid))
+        else:  # the loop and the localizer on CPUs of their own here too (the localizer's tick tail)
+            pinned = pin_loop_cpu((localizer.pid, recorder.pid))
         clock, pacer = _clock_and_pacer(realtime, params)
         recorder.add_metadata(CLOCK_RECORD, clock_record(clock, spec.mode))  # what log time 0 is
         if real_robot is not None:  # the robot's packets pace the loop
@@ -119,6 +121,7 @@ def _run_loop(opts: RunOptions, inputs: RunInputs, recorder, progress, real_robo
             if setup is not None:
                 realtime_teardown(setup)
     finally:
+        unpin(pinned)
         localizer.close()
     return trace, parts, robot, setup
 

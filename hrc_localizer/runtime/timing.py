@@ -115,6 +115,34 @@ class RobotPacer:
 LOOP_RT_PRIORITY = 50  # SCHED_FIFO priority of the loop thread in --realtime runs (1..99)
 
 
+def pin_loop_cpu(helper_pids: tuple[int, ...] = ()) -> dict | None:
+    """With two CPUs or more, the calling process (the loop) on a CPU of its own (the last one) and the
+    helper processes (localizer, writer) on the others, so that they never preempt one another: what was
+    applied ({"loop", "helpers", "before"}), None when nothing was (one CPU, not Linux, not allowed).
+    `unpin` undoes it for the calling process.
+
+    Measured (60 s task2 demo, 2 vCPUs, 3 runs each): unpinned, the 20 Hz tick's p99 was 3.3-4.3 ms at a
+    1.2 ms median, almost all of it waiting for the CPU (the tick's CPU time: p99 1.5 ms); pinned, with
+    the simulated run's writer at `mcap_writer.YIELDING_NICENESS`, 1.5-1.9 ms."""
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < 2:
+            return None
+        loop_cpu, others = cpus[-1], set(cpus[:-1])
+        for pid in helper_pids:
+            os.sched_setaffinity(pid, others)
+        os.sched_setaffinity(0, {loop_cpu})
+        return {"loop": loop_cpu, "helpers": sorted(others), "before": cpus}
+    except (AttributeError, OSError):  # not Linux, or not allowed: run unpinned
+        return None
+
+
+def unpin(pinned: dict | None) -> None:
+    """The calling process back on the CPUs it had before `pin_loop_cpu`."""
+    if pinned:
+        os.sched_setaffinity(0, set(pinned["before"]))
+
+
 def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
     """Timer slack 1 ns (prctl through ctypes, Linux), `gc.freeze()` of everything allocated during
     start-up, SCHED_FIFO for the loop thread where allowed and, with two CPUs or more, the loop on a CPU of
@@ -127,16 +155,7 @@ def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
             out["timerslack_ns"] = 1
     except (OSError, AttributeError):
         pass
-    try:
-        cpus = sorted(os.sched_getaffinity(0))
-        if len(cpus) >= 2:
-            loop_cpu, others = cpus[-1], set(cpus[:-1])
-            for pid in helper_pids:
-                os.sched_setaffinity(pid, others)
-            os.sched_setaffinity(0, {loop_cpu})
-            out["cpu_affinity"] = {"loop": loop_cpu, "helpers": sorted(others), "before": cpus}
-    except (AttributeError, OSError):  # not Linux, or not allowed: run unpinned
-        pass
+    out["cpu_affinity"] = pin_loop_cpu(helper_pids)
     try:  # a real-time priority where the machine allows it (Linux, root or CAP_SYS_NICE): nothing preempts
         # the loop but the kernel; it sleeps most of each millisecond, and RT throttling guards the rest
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(LOOP_RT_PRIORITY))
@@ -151,9 +170,7 @@ def realtime_setup(helper_pids: tuple[int, ...] = ()) -> dict[str, object]:
 
 def realtime_teardown(setup: dict[str, object]) -> None:
     """Undo what `realtime_setup` changed for the calling process (CPU affinity, scheduling, gc freeze)."""
-    pinned = setup.get("cpu_affinity")
-    if pinned:
-        os.sched_setaffinity(0, set(pinned["before"]))
+    unpin(setup.get("cpu_affinity"))
     if setup.get("sched_fifo_priority"):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     gc.unfreeze()
