@@ -34,6 +34,10 @@ from hrc_localizer.integrity.params import InnovationParams
 from hrc_localizer.integrity.report import CheckResult
 
 HALF_NORMAL_MEAN_SQUARE = 0.5  # E[min(e, 0)^2] for a standard normal e
+# window sizes whose bound is worked out when the check is built (8 anchors at 16 Hz over 1 s; the paper
+# cell's runs fill 8-80): the first bound imports scipy (0.5 s) and each new size is a root find (0.3 ms),
+# which inside the loop stalled a recorded run's second 20 Hz tick by 0.35-0.8 s
+PRECOMPUTED_WINDOW_RANGES = 128
 
 
 @functools.lru_cache(maxsize=4096)
@@ -67,6 +71,8 @@ class RangeInnovation:
         self.anchor_m = {a.id: np.array(a.position_m, float) for a in cell.anchors}
         self._window: deque[tuple[int, float, bool, bool]] = deque()  # (t_ns, clipped short e^2, gross short, gross long)
         self._long: tuple[int, CheckResult] | None = None  # the newest long-side detection (tick t_ns, result)
+        for n in range(params.min_ranges, PRECOMPUTED_WINDOW_RANGES + 1):  # (cached for the process)
+            short_side_bound(n, params.alpha)
 
     def observe(self, record) -> None:
         pass

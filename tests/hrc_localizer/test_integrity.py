@@ -338,6 +338,22 @@ def test_innovation_passes_consistent_ranges_and_nlos():
     assert not any(r.failed for r in _innovation_run(nlos, 100, HAND, bias={"A": 1.0}))
 
 
+def test_innovation_bounds_are_worked_out_when_the_check_is_built(monkeypatch):
+    # in the loop a new window size would import scipy (0.5 s, at the first check) or find a root (0.3 ms)
+    from scipy import optimize
+
+    from hrc_localizer.integrity.innovation import PRECOMPUTED_WINDOW_RANGES
+    short_side_bound.cache_clear()
+    params = RangeInnovation(CELL).p
+
+    def no_root_in_the_loop(*args, **kwargs):
+        raise AssertionError("a window bound was computed after the check was built")
+    monkeypatch.setattr(optimize, "brentq", no_root_in_the_loop)
+    assert all(short_side_bound(n, params.alpha) > 0.0
+               for n in range(params.min_ranges, PRECOMPUTED_WINDOW_RANGES + 1))
+    assert not any(r.failed for r in _innovation_run(RangeInnovation(CELL), 40, HAND))
+
+
 def test_innovation_one_gross_short_outlier_is_not_a_fault():
     def one_outlier(k, t, rng):
         obs = list(ranges(t, rng=rng))
