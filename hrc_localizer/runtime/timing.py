@@ -121,9 +121,9 @@ def pin_loop_cpu(helper_pids: tuple[int, ...] = ()) -> dict | None:
     applied ({"loop", "helpers", "before"}), None when nothing was (one CPU, not Linux, not allowed).
     `unpin` undoes it for the calling process.
 
-    Measured (60 s task2 demo, 2 vCPUs, 3 runs each): unpinned, the 20 Hz tick's p99 was 3.3-4.3 ms at a
-    1.2 ms median, almost all of it waiting for the CPU (the tick's CPU time: p99 1.5 ms); pinned, with
-    the simulated run's writer at `mcap_writer.YIELDING_NICENESS`, 1.5-1.9 ms."""
+    Measured (60 s task2 demo, 2 vCPUs): unpinned, the 20 Hz tick's p99 was 3.3-4.3 ms at a 1.2 ms median
+    (3 runs), almost all of it waiting for the CPU (the tick's CPU time: p99 1.5 ms); pinned, with the
+    simulated run's writer at `mcap_writer.YIELDING_NICENESS`, 1.5-2.9 ms (9 runs)."""
     try:
         cpus = sorted(os.sched_getaffinity(0))
         if len(cpus) < 2:
