@@ -9,13 +9,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 # the run's inputs, made in one process and handed to the localizer's as a run hands them to its child
 MAKE_INPUTS = """
 import pickle, sys
 from hrc_localizer.runtime.inputs import RunOptions, inputs_for
-inputs = inputs_for(RunOptions(scenario=sys.argv[1], duration_s=4.0, plot=False))
+method = sys.argv[3] if sys.argv[3] != "recommended" else None
+inputs = inputs_for(RunOptions(scenario=sys.argv[1], method=method, duration_s=4.0, plot=False))
 p = inputs.spec.runtime
 pickle.dump((inputs.spec.to_metadata(), inputs.devices, p.localizer_phase_ns, p.localizer_period_ns),
             open(sys.argv[2], "wb"))
@@ -70,9 +73,11 @@ def _python(code: str, *args: str) -> str:
     return done.stdout
 
 
-def test_the_localizer_imports_nothing_while_it_ticks(tmp_path: Path):
+@pytest.mark.parametrize("scenario, method", [("handover", "recommended"), ("dropout-near", "recommended"),
+                                              ("task2", "wls"), ("lunge", "robust-ekf")])
+def test_the_localizer_imports_nothing_while_it_ticks(tmp_path: Path, scenario, method):
     inputs = tmp_path / "inputs.pkl"
-    _python(MAKE_INPUTS, "handover", str(inputs))
+    _python(MAKE_INPUTS, scenario, str(inputs), method)
     assert json.loads(_python(LOCALIZER_TICKS, str(inputs)).splitlines()[-1]) == []
 
 
