@@ -76,23 +76,34 @@ class _TrueSeparation:
     def closest(self, q, hand):
         return self.query.compute(q, hand)
 
-    def margin_floor_m(self, dq: np.ndarray, stops) -> np.ndarray:
-        """(N,) per tick, what the closest distance minus it bounds every capsule's margin from below: S_p
-        with each joint's reach bound (`margin_m`), from the monitor's stop at the tick (`stops`, the trace's);
-        inf where it made none (then no bound)."""
+    def _stop_terms(self, stop) -> tuple[float, np.ndarray]:
+        """(T_s s, joint travel (7,) rad) of a simulated stop; one that failed counts as 0.5 s, no travel."""
+        return (stop.duration_s, stop.travel_rad) if stop.ok else (0.5, np.zeros(7))
+
+    def _motionless_s_p_m(self, t_s):
+        """S_p without the robot's motion (m) for stop time(s) t_s (s)."""
         from robot_bridge.ssm import static_distance_m
 
         p = self.ssm
+        return p.v_h_mps * (p.t_react_s + t_s) + static_distance_m(0.0, p)
+
+    def _joint_bounds_m(self, dq: np.ndarray, travel: np.ndarray) -> np.ndarray:
+        """(..., 7) for a point moved by joints 1..J (entry J-1), an upper bound on the robot's motion in S_p:
+        t_r sum_{j<=J} |dq_j| rho_j + sum_{j<=J} |travel_j| rho_j (m); per tick for (N, 7) inputs."""
+        return np.cumsum((self.ssm.t_react_s * np.abs(dq) + np.abs(travel)) * self.rho_m, axis=-1)
+
+    def margin_floor_m(self, dq: np.ndarray, stops) -> np.ndarray:
+        """(N,) per tick, what the closest distance minus it bounds every capsule's margin from below: S_p
+        with each joint's reach bound (`margin_m`'s first test), from the monitor's stop at the tick (`stops`,
+        the trace's); inf where it made none (then no bound)."""
         floor = np.full(len(dq), math.inf)
         given = [i for i, s in enumerate(stops or ()) if s is not None]
         if not given:
             return floor
-        t_s = np.array([stops[i].duration_s if stops[i].ok else 0.5 for i in given])
-        travel = np.array([stops[i].travel_rad if stops[i].ok else np.zeros(7) for i in given]).reshape(-1, 7)
-        base = p.v_h_mps * (p.t_react_s + t_s) + static_distance_m(0.0, p)
-        # the same sums, in the same order, as margin_m's per-joint bound (so the same floats)
-        reach = np.cumsum((p.t_react_s * np.abs(dq[given]) + np.abs(travel)) * self.rho_m, axis=1)[:, -1]
-        floor[given] = base + reach
+        terms = [self._stop_terms(stops[i]) for i in given]
+        t_s = np.array([t for t, _ in terms])
+        travel = np.array([tr for _, tr in terms]).reshape(-1, 7)
+        floor[given] = self._motionless_s_p_m(t_s) + self._joint_bounds_m(dq[given], travel)[:, -1]
         return floor
 
     def margin_m(self, closest, q, dq, ddq, hand, stop=None, need_below_m: float = math.inf) -> float:
@@ -104,19 +115,17 @@ class _TrueSeparation:
         any robot point can be from joint j's origin). A stop that
         cannot be simulated counts as 0.5 s, no travel. `stop`: the monitor's simulation of the stop from this
         very state (the same Ruckig plan), if it made one."""
-        from robot_bridge.ssm import protective_distance_m, static_distance_m
+        from robot_bridge.ssm import protective_distance_m
 
         if stop is None:
             stop = self.stops.simulate(q, dq, ddq)
-        t_s = stop.duration_s if stop.ok else 0.5
-        travel = stop.travel_rad if stop.ok else np.zeros(7)
+        t_s, travel = self._stop_terms(stop)
         row = closest.approach_row
         s_s = max(0.0, float(row @ travel))
         margin = closest.distance_m - protective_distance_m(float(row @ dq), t_s, s_s, 0.0, self.ssm)
         p = self.ssm
-        base = p.v_h_mps * (p.t_react_s + t_s) + static_distance_m(0.0, p)  # S_p without the robot's motion
-        # a point moved by joints 1..J: at most t_r sum_{j<=J} |dq_j| rho_j + sum_{j<=J} |travel_j| rho_j
-        per_joint = np.concatenate(([0.0], np.cumsum((p.t_react_s * np.abs(dq) + np.abs(travel)) * self.rho_m)))
+        base = self._motionless_s_p_m(t_s)
+        per_joint = np.concatenate(([0.0], self._joint_bounds_m(dq, travel)))  # indexed by joint id (0: the base)
         limit = min(margin, need_below_m)
         if closest.distance_m - base - per_joint[-1] >= limit:  # every part is at least as far as the closest
             return margin
