@@ -70,9 +70,11 @@ class SsmParams:
 
 @functools.lru_cache(maxsize=16)
 def _chi3_quantile(confidence: float) -> float:
-    from scipy.stats import chi2
+    """sqrt of the chi-square(3) quantile: scipy.stats.chi2.ppf(confidence, 3) to the last bit (it is this
+    expression), without importing scipy.stats (0.2 s of every run's start-up)."""
+    from scipy import special
 
-    return float(math.sqrt(chi2.ppf(confidence, 3)))
+    return float(math.sqrt(2.0 * special.gammaincinv(1.5, confidence)))
 
 
 class BrakingModel(NamedTuple):

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
-from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 from scenarios.trajectories import min_jerk_profile
@@ -26,7 +25,19 @@ def ar1(rng: np.random.Generator, n: int, dims: int, dt_s: float, corr_s: float)
     phi = float(np.exp(-dt_s / max(corr_s, 1e-9)))
     e = rng.standard_normal((n, dims))
     e[0] /= np.sqrt(1.0 - phi ** 2)  # start in the stationary distribution
-    return lfilter([np.sqrt(1.0 - phi ** 2)], [1.0, -phi], e, axis=0)
+    return _first_order_filter(e, phi, np.sqrt(1.0 - phi ** 2))
+
+
+def _first_order_filter(x: np.ndarray, phi: float, gain: float) -> np.ndarray:
+    """y[k] = phi * y[k-1] + gain * x[k] along axis 0, from y[-1] = 0: `scipy.signal.lfilter([gain],
+    [1, -phi], x, axis=0)` to the last bit (the same operations in the same order), without importing
+    scipy.signal (0.2 s of every run's start-up, in two processes)."""
+    y = np.empty_like(x)
+    state = np.zeros(x.shape[1:])
+    for k in range(len(x)):
+        state = state * phi + gain * x[k]
+        y[k] = state
+    return y
 
 
 def quantise(x: np.ndarray, step: float) -> np.ndarray:

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from firmware_io.records import BaroSample, ImuSample, RangeFrame, SensorRecord, TruthSample
@@ -230,6 +229,7 @@ def replay(t_s: np.ndarray, p_m: np.ndarray, seed: int, cell: CellSpec, name: st
     kernel = np.ones(width) / width
     padded = np.pad(path, ((width // 2, width - 1 - width // 2), (0, 0)), mode="edge")
     path = np.stack([np.convolve(padded[:, k], kernel, mode="valid") for k in range(3)], axis=1)
+    from scipy.interpolate import CubicSpline  # (here: scipy.interpolate is 0.2 s of every run's start-up)
     spline = CubicSpline(grid, path, axis=0)
     tag = lambda tt: spline(np.clip(np.asarray(tt, float), 0.0, grid[-1]))  # noqa: E731
     rotation = lambda tt: Rotation.identity(len(np.atleast_1d(tt)))  # noqa: E731

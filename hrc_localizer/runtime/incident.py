@@ -20,7 +20,7 @@ import numpy as np
 
 from hrc_localizer.errors import InputError
 from hrc_localizer.runtime import topics as T
-from hrc_localizer.runtime.recording import read_messages
+from hrc_localizer.runtime.recording import cyclic_gc_paused, read_messages
 
 _SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU, T.LOG_GAP,
            T.JOINT_STATE}
@@ -28,10 +28,11 @@ _SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_T
 
 def load_series(path, topics=_SERIES):
     """(RecordingInfo, {topic: [(log_time_ns, msg), ...]}) in file order."""
-    info, msgs = read_messages(path, set(topics))
-    out: dict[str, list] = {t: [] for t in topics}
-    for tp, lt, _pt, m in msgs:
-        out[tp].append((lt, m))
+    with cyclic_gc_paused():
+        info, msgs = read_messages(path, set(topics))
+        out: dict[str, list] = {t: [] for t in topics}
+        for tp, lt, _pt, m in msgs:
+            out[tp].append((lt, m))
     return info, out
 
 

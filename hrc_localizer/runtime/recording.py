@@ -21,11 +21,13 @@ damaged data ends it and sets `corrupt` (where, what was read, what was lost). P
 """
 from __future__ import annotations
 
+import gc
 import json
 import os
 import pickle
 import signal
 from collections import Counter, deque
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
@@ -466,8 +468,24 @@ def read_messages(path: str | os.PathLike[str], topics: set[str] | None = None, 
                   info: RecordingInfo | None = None) -> tuple[RecordingInfo, list[tuple[str, int, int, dict]]]:
     """All (topic, log_time, publish_time, decoded JSON) messages in file order plus the `RecordingInfo`."""
     info = info if info is not None else RecordingInfo()
-    out = [(tp, lt, pt, json.loads(d)) for tp, lt, pt, d in iter_recording(path, info, topics, validate_crcs)]
+    with cyclic_gc_paused():
+        out = [(tp, lt, pt, json.loads(d)) for tp, lt, pt, d in iter_recording(path, info, topics, validate_crcs)]
     return info, out
+
+
+@contextmanager
+def cyclic_gc_paused():
+    """The cyclic garbage collector paused. Decoding makes hundreds of thousands of small containers that
+    stay alive (none in a cycle), and each of them counts towards the collector's next pass over everything
+    alive: paused, the 183 600 messages of `run`'s overview plot (60 s) decode in 1.2 s instead of 2.3 s.
+    Nothing is lost: what is unreachable is still freed by reference counting."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 def recording_loss(info: RecordingInfo) -> str | None:

@@ -30,6 +30,13 @@ def test_z_d_is_k_sqrt_lambda_max_with_k_403_at_999():
     assert z_d_from_covariance(cov, SsmParams()) == pytest.approx(SsmParams().z_d_k * 0.2)
 
 
+@pytest.mark.parametrize("confidence", [0.5, 0.9, 0.95, 0.99, 0.999, 0.9999, 0.999999])
+def test_z_d_k_is_scipys_chi_square_quantile_to_the_last_bit(confidence):
+    from scipy.stats import chi2  # (the reference; the runtime does not import scipy.stats)
+
+    assert SsmParams(confidence=confidence).z_d_k == math.sqrt(chi2.ppf(confidence, 3))
+
+
 def test_fitted_braking_reproduces_the_simulated_stop():
     b = fit_braking(0.8, 0.35, 0.16)
     assert b.stop_time_s(0.8) == pytest.approx(0.35)

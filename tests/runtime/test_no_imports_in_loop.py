@@ -83,3 +83,24 @@ def test_the_localizer_imports_nothing_while_it_ticks(tmp_path: Path, scenario, 
 
 def test_the_loop_imports_nothing_while_it_ticks():
     assert json.loads(_python(LOOP_TICKS, "handover").splitlines()[-1]) == []
+
+
+# scipy subpackages that each cost ~0.2 s to import and that the loop's side of a run does not need: a run
+# starts its localizer process only after building its inputs, so they would delay every run's first tick
+HEAVY_AT_START_UP = ("scipy.signal", "scipy.interpolate", "scipy.stats", "matplotlib")
+
+LOOP_START_UP = """
+import json, sys
+from hrc_localizer.runtime import compose
+from hrc_localizer.runtime.inputs import RunOptions, inputs_for
+from firmware_io.clock import ManualClock
+inputs = inputs_for(RunOptions(scenario=sys.argv[1], duration_s=3.0, plot=False))
+parts = compose.build_monitor(inputs.spec, lambda *message: None)
+compose.build_robot(inputs.spec, parts, ManualClock(0), inputs.joints)
+print(json.dumps(sorted(set(sys.modules) & set(sys.argv[2:]))))
+"""
+
+
+@pytest.mark.parametrize("scenario", ["task2", "handover"])
+def test_the_loops_start_up_imports_no_heavy_scipy_subpackage(scenario):
+    assert json.loads(_python(LOOP_START_UP, scenario, *HEAVY_AT_START_UP).splitlines()[-1]) == []

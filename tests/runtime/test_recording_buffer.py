@@ -250,3 +250,20 @@ def test_metadata_added_later_is_in_the_recording(tmp_path):
     info = RecordingInfo()
     assert len(list(iter_recording(path, info))) == 2
     assert info.metadata["first"] == {"a": "1"} and info.metadata["clock"] == {"log_time_zero_utc_ns": "123"}
+
+
+def test_reading_a_recording_pauses_the_cyclic_collector_and_restores_it(tmp_path):
+    import gc
+
+    from hrc_localizer.errors import InputError
+    from hrc_localizer.runtime.recording import read_messages
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file at all")
+    for enabled in (True, False):
+        (gc.enable if enabled else gc.disable)()
+        try:
+            with pytest.raises(InputError):
+                read_messages(bad)
+            assert gc.isenabled() is enabled
+        finally:
+            gc.enable()

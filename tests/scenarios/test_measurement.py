@@ -1,8 +1,9 @@
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from scenarios import config
-from scenarios.measurement import barometers, imu, uwb_ranges
+from scenarios.measurement import _first_order_filter, ar1, barometers, imu, uwb_ranges
 from scenarios.world import BODY, FURNITURE, LOS, METAL
 
 PARAMS = config.load_data("sensors")
@@ -12,6 +13,24 @@ def _uwb(**changes):
     p = dict(PARAMS["uwb"])
     p.update(changes)
     return p
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_ar1_filter_is_scipys_lfilter_to_the_last_bit(seed):
+    from scipy.signal import lfilter  # (the reference; the simulator does not import scipy.signal)
+
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((int(rng.integers(1, 3000)), int(rng.integers(1, 9))))
+    phi = float(np.exp(-rng.uniform(0.001, 0.1) / rng.uniform(0.01, 10.0)))
+    gain = np.sqrt(1.0 - phi ** 2)
+    assert np.array_equal(_first_order_filter(x, phi, gain), lfilter([gain], [1.0, -phi], x, axis=0))
+
+
+def test_ar1_is_stationary_with_unit_variance_and_its_time_constant():
+    z = ar1(np.random.default_rng(3), 200_000, 2, 0.05, 1.0)
+    assert np.std(z, axis=0) == pytest.approx([1.0, 1.0], abs=0.05)
+    lag = int(round(1.0 / 0.05))  # the autocorrelation at one time constant is 1/e
+    assert np.corrcoef(z[:-lag, 0], z[lag:, 0])[0, 1] == pytest.approx(np.exp(-1.0), abs=0.05)
 
 
 def test_los_noise_sd_matches_the_parameter():
