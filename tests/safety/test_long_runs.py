@@ -2,9 +2,8 @@
 
 The campaign's runs last 20 s. Its tag-barometer drift (scenarios/data/campaign.toml: normal, sd 3 Pa/min)
 moves the barometric height by at most ~0.2 m in that time. Over 60 s the same draw moves it by 0.5 m. Every
-estimator follows it: with the paper's anchors all at 1.914 m and the hand about 1 m below them, the ranges
-say little about height. The recommended estimator's z sd stays about 0.1 m while its z error grows to 0.45 m
-(docs/NOTES.md). Judged by the truth, Z_d then misses the hand on 2 % of the ticks. The control run is the
+estimator follows it: with two barometers z comes from the barometric height fusion. The recommended
+estimator's z sd stays about 0.1 m while its z error grows to 0.45 m (docs/NOTES.md). Judged by the truth, Z_d then misses the hand on 2 % of the ticks. The control run is the
 same world with the drift set to zero, and it keeps the hand inside Z_d: the drift is the cause.
 """
 from __future__ import annotations
