@@ -146,17 +146,22 @@ def _plots(d: Path, rows: list[dict]) -> list[Path]:
     for key, title in (("min_separation_m", "minimum true hand-robot separation (m)"),
                        ("min_margin_m", "smallest true margin to S_p (m; < 0 = violation)")):
         fig, ax = plt.subplots(figsize=(7, 4))
+        curves = 0
         for (scn, method), rs in grouped(rows).items():
             v = np.sort([r[key] for r in rs if r.get(key) is not None])
             if len(v):
                 ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=f"{scn} {method}")
+                curves += 1
         if key == "min_margin_m":
             ax.axvline(0.0, color="red", lw=1)
         ax.set_xlabel(title)
         ax.set_ylabel("fraction of runs")
         ax.set_title(f"CDF over runs: {title}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if curves:
+            ax.legend(fontsize=7)
+        else:  # (no run has the value yet: a margin exists only where the arm moved)
+            ax.text(0.5, 0.5, "no run has this value yet", transform=ax.transAxes, ha="center")
         fig.tight_layout()
         p = d / f"{key}_cdf.png"
         fig.savefig(p, dpi=110)
