@@ -30,9 +30,12 @@ class GaussNewtonResult:
     condition: float         # ratio of largest to smallest eigenvalue of the information matrix (nan: not asked)
 
 
-# keeps the solve defined at a singular point (2-D fix at a fixed height, 3-D fix)
-_RIDGE_XY = 1e-9 * np.eye(2)
-_RIDGE_XYZ = 1e-9 * np.eye(3)
+# added to a fix's information matrix: keeps the solve defined at a singular point (2-D fix at a fixed
+# height, 3-D fix); shared by every Gauss-Newton fix in the package, read-only
+RIDGE_XY = 1e-9 * np.eye(2)
+RIDGE_XYZ = 1e-9 * np.eye(3)
+RIDGE_XY.setflags(write=False)
+RIDGE_XYZ.setflags(write=False)
 
 
 def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
@@ -47,7 +50,7 @@ def gauss_newton(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, 
     free = slice(0, 2) if z_fixed_m is not None else slice(0, 3)
     w = 1.0 / np.square(sd_m)
     converged = False
-    ridge = _RIDGE_XY if z_fixed_m is not None else _RIDGE_XYZ
+    ridge = RIDGE_XY if z_fixed_m is not None else RIDGE_XYZ
     for _ in range(iterations):
         diff = p - anchors_m
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))

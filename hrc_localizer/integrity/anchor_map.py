@@ -27,7 +27,7 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators.wls import start_point
+from hrc_localizer.estimators.wls import RIDGE_XY, RIDGE_XYZ, start_point
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import AnchorMapParams, InnovationParams
 from hrc_localizer.integrity.report import CheckResult
@@ -43,8 +43,6 @@ def chi2_bound(dof: int, alpha: float) -> float:
 
 GN_ITERATIONS = 10     # Gauss-Newton steps at most (warm-started fixes converge in 2-3)
 GN_TOLERANCE_M = 1e-4  # ... stopping once every step is below this
-_RIDGE_XY = 1e-9 * np.eye(2)   # keeps the solves defined at a singular point (fix at a fixed height)
-_RIDGE_XYZ = 1e-9 * np.eye(3)  # ... (3-D fix)
 
 
 def batched_fit(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
@@ -57,7 +55,7 @@ def batched_fit(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p
         p[:, 2] = z_fixed_m
     free = slice(0, 2) if z_fixed_m is not None else slice(0, 3)
     w = 1.0 / np.square(sd_m)
-    eye = _RIDGE_XY if z_fixed_m is not None else _RIDGE_XYZ
+    eye = RIDGE_XY if z_fixed_m is not None else RIDGE_XYZ
     for _ in range(GN_ITERATIONS):
         diff = p[:, None, :] - anchors_m
         dist = np.maximum(np.sqrt(np.einsum("hij,hij->hi", diff, diff)), 1e-6)

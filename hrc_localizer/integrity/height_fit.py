@@ -26,12 +26,12 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
+from hrc_localizer.estimators.wls import RIDGE_XYZ
 from hrc_localizer.frontend import TickInputs
 from hrc_localizer.integrity.params import HeightFitParams
 from hrc_localizer.integrity.report import CheckResult
 
 GN_ITERATIONS = 4  # from the estimate (a few cm off): the fix converges in 2-3
-_RIDGE = 1e-9 * np.eye(3)  # keeps the solve defined at a singular point
 
 
 def robust_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0_m: np.ndarray,
@@ -51,7 +51,7 @@ def robust_fix(anchors_m: np.ndarray, ranges_m: np.ndarray, sd_m: np.ndarray, p0
         w = w0 * np.minimum(1.0, huber_k / np.maximum(u, 1e-12))
         info = jac.T @ (jac * w[:, None])
         try:
-            p += np.linalg.solve(info + _RIDGE, jac.T @ (w * res))
+            p += np.linalg.solve(info + RIDGE_XYZ, jac.T @ (w * res))
         except np.linalg.LinAlgError:
             return p, math.inf
     try:

@@ -137,8 +137,13 @@ class FeatureExtractor:
         return TickFeatures(inputs.t_ns, ranges, held, age, filled, prior, prior_held)
 
 
+def unit_row(f: TickFeatures, norm: Normalization) -> tuple[np.ndarray, np.ndarray]:
+    """One tick's normalised (N,) ranges and (3,) prior, float32 (the ONNX input type)."""
+    return norm.ranges_to_unit(f.ranges_m).astype(np.float32), norm.pos_to_unit(f.prior_m).astype(np.float32)
+
+
 def unit_window(features: list[TickFeatures], norm: Normalization) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised (T, N) ranges and (T, 3) prior of a list of ticks, float32 (the ONNX input type)."""
-    r = np.stack([norm.ranges_to_unit(f.ranges_m) for f in features]).astype(np.float32)
-    p = np.stack([norm.pos_to_unit(f.prior_m) for f in features]).astype(np.float32)
-    return r, p
+    """Normalised (T, N) ranges and (T, 3) prior of a list of ticks, float32: the ticks' `unit_row`s stacked
+    (the cast is elementwise, so casting each row first gives the same numbers)."""
+    rows = [unit_row(f, norm) for f in features]
+    return np.stack([r for r, _ in rows]), np.stack([p for _, p in rows])

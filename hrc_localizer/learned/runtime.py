@@ -22,7 +22,7 @@ from hrc_localizer.cell import Cell
 from hrc_localizer.errors import InputError
 from hrc_localizer.estimate import Estimate, Status
 from hrc_localizer.frontend import TickInputs
-from hrc_localizer.learned.features import FeatureExtractor, TickFeatures
+from hrc_localizer.learned.features import FeatureExtractor, unit_row
 from hrc_localizer.learned.manifest import Manifest, find_model, verified_manifest
 
 GRAPH_OPT_LEVEL = ort.GraphOptimizationLevel.ORT_ENABLE_ALL  # pinned (docs/facts.md)
@@ -95,8 +95,7 @@ class LearnedEstimator:
         self.norm = m.normalization
         self.features = FeatureExtractor(cell, tuple(m.anchor_ids), self.norm)
         self.base_cov = np.array(m.residual_cov_m2, float)
-        # the last T ticks' network inputs, normalised once when they arrive: per tick exactly the rows
-        # `features.unit_window` would make of them (the cast to float32 is elementwise)
+        # the last T ticks' network inputs, normalised once when they arrive (`features.unit_row`)
         self._window: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=self.T)  # (ranges (N,), prior (3,))
         self._last_p: np.ndarray | None = None
 
@@ -104,14 +103,9 @@ class LearnedEstimator:
     def sha256(self) -> str:
         return self.model.manifest.sha256
 
-    def _unit_row(self, f: TickFeatures) -> tuple[np.ndarray, np.ndarray]:
-        """One tick's normalised float32 (ranges, prior): its row of `unit_window` (training's features)."""
-        return (self.norm.ranges_to_unit(f.ranges_m).astype(np.float32),
-                self.norm.pos_to_unit(f.prior_m).astype(np.float32))
-
     def step(self, inputs: TickInputs) -> Estimate:
         f = self.features.step(inputs)
-        self._window.append(self._unit_row(f))
+        self._window.append(unit_row(f, self.norm))
         if f.filled.all():
             return Estimate.lost(inputs.t_ns, self.method, "no UWB range from any anchor within 0.5 s", self._last_p)
         rows = list(self._window)
