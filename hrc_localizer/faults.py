@@ -165,6 +165,26 @@ class BaroStep:
         return record
 
 
+class BaroDrift:
+    """The `location` barometer reads as if it climbed at `rate_mps` from the window's first sample (a tag
+    barometer warming on the hand drifts against the base one; 1 Pa/min is about 1.4 mm/s)."""
+
+    def __init__(self, rate_mps: float, location: str = "tag") -> None:
+        self.rate_mps, self.location = rate_mps, location
+        self._t0_ns: int | None = None
+
+    def watch(self, record: SensorRecord) -> None:
+        pass
+
+    def rewrite(self, record: SensorRecord) -> SensorRecord:
+        if not (isinstance(record, BaroSample) and record.location == self.location):
+            return record
+        if self._t0_ns is None:
+            self._t0_ns = record.t_ns
+        climb_m = self.rate_mps * (record.t_ns - self._t0_ns) * 1e-9
+        return replace(record, pressure_pa=height_to_pressure_pa(pressure_to_height_m(record.pressure_pa) + climb_m))
+
+
 class SwappedBaros:
     """The tag and base barometers' locations exchanged (a device table or its ports miswired): the fused
     height becomes the hand mirrored through the base barometer's height."""

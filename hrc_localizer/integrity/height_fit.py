@@ -16,6 +16,12 @@ vertical information and is left out. Over a window of `window_s` the median of 
 informative ticks is the disagreement; beyond `limit_m` on at least `min_epochs` ticks the estimate is
 `degraded` with that much variance added, the reason naming the likely cause. A calibration error does not
 heal: the verdict stands until the disagreement is back below half the limit.
+
+Below the limit the check passes, but a disagreement d beyond `widen_above_m` = a (the ranges' own clean bias:
+NLOS moves their height by up to about 0.3 m in the paper cell) adds d^2 - a^2 to the z variance: the share
+of the disagreement the fix's own bias does not explain, so the z sd reaches about |d| soon above a.
+A tag barometer that drifts against the base one (it warms on the hand) moves the fused height by metres per
+hour with a confident covariance; the ranges see it long before it reaches the limit (docs/integrity.md).
 """
 from __future__ import annotations
 
@@ -115,4 +121,10 @@ class HeightFit:
         if self._held is not None and abs(offset) >= p.limit_m / 2.0:
             return self._held
         self._held = None
-        return CheckResult.passed(self.name, offset, p.limit_m, "m")
+        unexplained_m2 = 0.0 if p.widen_above_m is None else offset * offset - p.widen_above_m ** 2
+        if unexplained_m2 <= 0.0:
+            return CheckResult.passed(self.name, offset, p.limit_m, "m")
+        return CheckResult(self.name, Status.OK, offset, p.limit_m, "m",
+                           f"z variance widened by ({math.sqrt(unexplained_m2):.2f} m)^2: the ranges put the hand "
+                           f"{offset:+.2f} m from the barometric height (median over {len(self._window)} fixes in "
+                           f"{p.window_s:g} s)", z_var_add_m2=unexplained_m2)

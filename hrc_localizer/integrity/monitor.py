@@ -27,7 +27,8 @@ from hrc_localizer.integrity.volume import Box, CellVolume, VolumeCheck
 def worsened(estimate: Estimate, report: IntegrityReport, params: IntegrityParams) -> Estimate:
     """The estimate with the report's status, reason and covariance inflation applied: `lost` adds the
     "anywhere in the cell" variance; `degraded` scales the covariance by the largest request and adds the
-    largest requested variance, at least `degraded_sd_add_m`^2, on every axis."""
+    largest requested variance, at least `degraded_sd_add_m`^2, on every axis. The vertical widening any
+    check asks for is added to the z variance in every case."""
     failed = report.failed
     status = worst(estimate.status, report.status)
     cov = estimate.cov_m2 if np.all(np.isfinite(estimate.cov_m2)) else np.zeros((3, 3))
@@ -37,8 +38,17 @@ def worsened(estimate: Estimate, report: IntegrityReport, params: IntegrityParam
         scale = max(c.cov_scale for c in failed)
         add = max(max(c.var_add_m2 for c in failed), params.degraded_sd_add_m ** 2)
         cov = cov * scale + np.eye(3) * add
+    cov = _widened_z(cov, report.z_var_add_m2)
     reason = "; ".join(r for r in (estimate.reason, "integrity: " + report.reason) if r)
     return Estimate(estimate.t_ns, estimate.p_m, cov, status, estimate.method, reason)
+
+
+def _widened_z(cov_m2: np.ndarray, z_var_add_m2: float) -> np.ndarray:
+    if z_var_add_m2 <= 0.0:
+        return cov_m2
+    cov = np.array(cov_m2, dtype=float)
+    cov[2, 2] += z_var_add_m2
+    return cov
 
 
 class IntegrityMonitor:
@@ -74,7 +84,11 @@ class IntegrityMonitor:
         report = IntegrityReport(inputs.t_ns, tuple(c.step(inputs, estimate, self._previous) for c in self.checks))
         self._previous = estimate
         if report.status is Status.OK:
-            return estimate, report
+            if report.z_var_add_m2 <= 0.0:
+                return estimate, report
+            widened = _widened_z(estimate.cov_m2, report.z_var_add_m2)
+            return Estimate(estimate.t_ns, estimate.p_m, widened, estimate.status, estimate.method,
+                            estimate.reason), report
         return worsened(estimate, report, self.params), report
 
     def step(self, inputs: TickInputs, estimate: Estimate) -> Estimate:

@@ -132,6 +132,8 @@ class HeightFitParams:
     window_s: float = 5.0
     min_epochs: int = 40          # informative fixes in the window needed to judge (2 s at 20 Hz)
     limit_m: float = 0.75         # the median disagreement that fails (real recordings reach 0.59 m clean)
+    widen_above_m: float | None = 0.3  # below the limit, the disagreement beyond this widens the z variance
+                                       #   (about the clean simulated extremes; docs/integrity.md); None: never
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,9 @@ class CheckResult:
     `value` is the check's statistic in `unit` (NaN when there was nothing to judge) and `limit` the value at
     which it fails. A failing check asks for the covariance to be multiplied by `cov_scale` and/or to get
     `var_add_m2` added on every axis; the monitor applies the largest request of all failing checks.
+    `z_var_add_m2` is a request to widen the vertical variance alone that a check may make while it passes
+    (evidence that z is less certain than the estimator says, short of a fault); the largest one is applied
+    at every tick, whatever the status.
     """
 
     name: str
@@ -30,6 +33,7 @@ class CheckResult:
     reason: str = ""
     cov_scale: float = 1.0
     var_add_m2: float = 0.0
+    z_var_add_m2: float = 0.0
 
     @classmethod
     def passed(cls, name: str, value: float, limit: float, unit: str) -> "CheckResult":
@@ -63,6 +67,11 @@ class IntegrityReport:
     @property
     def reason(self) -> str:
         return "; ".join(c.reason for c in self.failed)
+
+    @property
+    def z_var_add_m2(self) -> float:
+        """The largest vertical widening any check asks for (m^2; 0 when none does)."""
+        return max((c.z_var_add_m2 for c in self.checks), default=0.0)
 
     def check(self, name: str) -> CheckResult:
         for c in self.checks:

@@ -22,7 +22,8 @@ Metadata records (MCAP metadata: name -> {key: string}): `cell` {toml}, `run_spe
 recording whose spec version this code does not know is refused with a clear error, never guessed at.
 Version 1 (before the uncertainty calibration) is read with the identity calibration, and versions 1-2
 (before `RuntimeParams.monitor_motion`) with the monitor given the bare nominal velocity, versions 1-3
-without the `baro_motion` integrity check, versions 1-4 without `height_fit`: that is what ran.
+without the `baro_motion` integrity check, versions 1-4 without `height_fit`, versions 1-5 without its z
+widening (`widen_above_m`): that is what ran.
 """
 from __future__ import annotations
 
@@ -43,10 +44,11 @@ from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
 from robot_bridge.monitor import MonitorParams
 from robot_bridge.ssm import SsmParams
 
-RUN_SPEC_VERSION = 5
+RUN_SPEC_VERSION = 6
 # 1: no `uncertainty` (the estimator's covariance as it was); 1-2: no `runtime.monitor_motion` (the monitor
-# was given the program's bare nominal velocity); 1-3: no `integrity.baro_motion` (the check did not run)
-READABLE_VERSIONS = (1, 2, 3, 4, 5)
+# was given the program's bare nominal velocity); 1-3: no `integrity.baro_motion` (the check did not run);
+# 1-4: no `integrity.height_fit`; 1-5: `height_fit` without its z widening
+READABLE_VERSIONS = (1, 2, 3, 4, 5, 6)
 SPEC_RECORD = "run_spec"
 CELL_RECORD = "cell"
 MODES = ("simulated", "realtime", "live")
@@ -94,12 +96,14 @@ def _with_old_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
 
 def _integrity_with_old_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
     """The `integrity` table of a spec; before version 4 the barometer-motion check did not run, before
-    version 5 the height-fit check."""
+    version 5 the height-fit check, before version 6 its z widening."""
     integrity = dict(d["integrity"])
     if int(d["version"]) < 4:
         integrity.setdefault("baro_motion", {"enabled": False})
     if int(d["version"]) < 5:
         integrity.setdefault("height_fit", {"enabled": False})
+    if int(d["version"]) < 6:
+        integrity["height_fit"] = {"widen_above_m": None, **integrity["height_fit"]}
     return integrity
 
 

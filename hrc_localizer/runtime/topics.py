@@ -257,10 +257,17 @@ def truth_msg(t) -> dict:
 
 
 def integrity_msg(report) -> dict:
-    """/localizer/integrity of an `integrity.IntegrityReport`: every check's status, statistic and limit."""
+    """/localizer/integrity of an `integrity.IntegrityReport`: every check's status, statistic and limit; a
+    check that widened the z variance while passing also gives `z_var_add_m2` and its `reason`."""
     return {"t_ns": report.t_ns, "status": str(report.status), "reason": report.reason,
-            "checks": {c.name: {"status": str(c.status), "value": num(c.value), "limit": num(c.limit), "unit": c.unit}
-                       for c in report.checks}}
+            "checks": {c.name: _check_msg(c) for c in report.checks}}
+
+
+def _check_msg(c) -> dict:
+    msg = {"status": str(c.status), "value": num(c.value), "limit": num(c.limit), "unit": c.unit}
+    if c.z_var_add_m2 > 0.0:
+        msg.update(z_var_add_m2=num(c.z_var_add_m2), reason=c.reason)
+    return msg
 
 
 def source_status_msg(st) -> dict:
@@ -381,7 +388,8 @@ SCHEMAS[SCENE] = ("foxglove.SceneUpdate", SCENE_SCHEMA)
 SCHEMAS[TF] = ("foxglove.FrameTransform", TF_SCHEMA)
 SCHEMAS[INTEGRITY] = ("hrc.Integrity", _obj("hrc.Integrity", {
     "t_ns": _I, "status": _S, "reason": _S, "checks": {"type": "object"}}, ("t_ns", "status", "checks"),
-    "the integrity monitor's checks at a localizer tick: per check status, statistic (value), limit, unit"))
+    "the integrity monitor's checks at a localizer tick: per check status, statistic (value), limit, unit "
+    "(and z_var_add_m2, reason when a passing check widened the z variance)"))
 SCHEMAS[SOURCE_STATUS] = ("hrc.SourceStatus", _obj("hrc.SourceStatus", {
     "t_ns": _I, "sensor": _S, "state": _S, "detail": _S}, ("t_ns", "sensor", "state"),
     "a serial source's word about a device (connected / disconnected), as the localizer consumed it"))

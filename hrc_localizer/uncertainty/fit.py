@@ -37,6 +37,9 @@ class Fit(NamedTuple):
     outside_fraction: dict[str, float]  # per group, with the fitted model
 
 
+BOUNDARY_MARGIN = 1e-9  # relative
+
+
 def needed_floor_m(terms: Terms, k: float, factor: float) -> np.ndarray:
     """Per tick: the smallest floor (m) that keeps the true hand inside Z_d at `factor`."""
     excess = np.maximum(terms.err_m - terms.age_term_m, 0.0) / k
@@ -44,10 +47,12 @@ def needed_floor_m(terms: Terms, k: float, factor: float) -> np.ndarray:
 
 
 def floor_for(terms: Terms, k: float, factor: float, target: float) -> float:
-    """The smallest floor (m) that leaves at most `target` of the group's ticks outside Z_d."""
+    """The smallest floor (m) that leaves at most `target` of the group's ticks outside Z_d. The tick at the
+    boundary gets a relative 1e-9 more: Z_d recomputed from exactly its needed floor can land a rounding
+    error short of its error and count it outside."""
     need = np.sort(needed_floor_m(terms, k, factor))[::-1]
     allowed = int(np.floor(target * len(need)))
-    return float(need[allowed]) if allowed < len(need) else 0.0
+    return float(need[allowed]) * (1.0 + BOUNDARY_MARGIN) if allowed < len(need) else 0.0
 
 
 def outside_fraction(terms: Terms, k: float, factor: float, floor_m: float) -> float:

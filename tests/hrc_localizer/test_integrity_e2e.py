@@ -266,6 +266,38 @@ def test_a_wrong_base_height_the_ranges_leave_long_is_degraded_and_covered(task)
     assert clean_run(task, 11, 20.0) and not any(k.report.check("height_fit").failed for k in clean_run(task, 11, 20.0))
 
 
+DRIFT_MPS = 0.02   # a tag barometer climbing against the base (~14 Pa/min): 0.7 m in the 35 s after it starts
+DRIFT_FROM_S = 5.0
+DRIFT_JUDGED_FROM_S = 10.0
+
+
+@pytest.mark.parametrize("task", ["task2", "handover"])
+def test_a_tag_barometer_drifting_toward_the_anchor_plane_widens_z_before_the_limit(task):
+    """The fused height climbs at 2 cm/s from 5 s: toward the paper cell's anchor plane, where the ranges it
+    leaves long look like NLOS to the estimator (the direction only `height_fit` sees). Its disagreement
+    reaches the 0.75 m limit only after ~25 s; before that the widening (d^2 - 0.3^2 on the z variance) must
+    keep the true error within 3 sd on most ticks, where the estimator alone holds it on few. On the same
+    world without the drift it widens nothing."""
+    cell, records = simulated(task, 11, 40.0)
+    run = monitored(cell, F.inject(records, F.BaroDrift(DRIFT_MPS), DRIFT_FROM_S))
+    truth = [r for r in records if isinstance(r, TruthSample)]
+    judged = [k for k in run if k.out.t_ns >= records[0].t_ns + DRIFT_JUDGED_FROM_S * 1e9]
+    true_p = np.array([np.interp([k.out.t_ns for k in judged], [r.t_ns for r in truth], [r.p_m[i] for r in truth])
+                       for i in range(3)]).T
+
+    def covered(estimates) -> float:
+        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.cov_m2)[-1], 0.0))
+                              for e, p in zip(estimates, true_p)]))
+
+    widened = np.mean([k.report.check("height_fit").z_var_add_m2 > 0.0 for k in judged])
+    raw_cov, out_cov = covered([k.raw for k in judged]), covered([k.out for k in judged])
+    print(f"\n{task} seed 11, tag barometer +{DRIFT_MPS} m/s: z widened on {widened:.0%} of the ticks after "
+          f"{DRIFT_JUDGED_FROM_S:g} s; true error within 3 sd: {raw_cov:.0%} without the monitor, {out_cov:.0%} with it")
+    assert raw_cov < 0.5          # measured 34-37 %: the estimator follows the drift, confident
+    assert widened >= 0.3 and out_cov >= 0.9  # measured 94 %
+    assert all(k.report.check("height_fit").z_var_add_m2 == 0.0 for k in clean_run(task, 11, 40.0))
+
+
 # --- false alarms on clean data --------------------------------------------------------------------------
 
 def false_alarms(run: list[Tick]) -> tuple[int, int, dict]:

@@ -23,7 +23,7 @@ def test_a_run_records_its_methods_shipped_calibration(spec):
 
 def test_round_trip(spec):
     back = RunSpec.from_metadata(spec.to_metadata())
-    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 5
+    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 6
     assert back.to_json() == spec.to_json()
 
 
@@ -81,10 +81,24 @@ def test_recordings_before_version_5_replay_without_the_height_fit_check(spec):
     assert "height_fit" not in names and "baro_motion" in names
 
 
+def test_recordings_before_version_6_replay_without_the_z_widening(spec):
+    """`height_fit` widened no z variance before version 6: a version-5 spec (no `widen_above_m`) replays
+    with it off, and a version-6 spec keeps what it says."""
+    assert spec.integrity.height_fit.widen_above_m == 0.3
+    meta = spec.to_metadata()
+    assert RunSpec.from_metadata(meta).integrity.height_fit.widen_above_m == 0.3
+    d = json.loads(meta[SPEC_RECORD]["json"])
+    del d["integrity"]["height_fit"]["widen_above_m"]
+    d["version"] = 5
+    meta[SPEC_RECORD] = {"version": "5", "json": json.dumps(d)}
+    old = RunSpec.from_metadata(meta)
+    assert old.integrity.height_fit.enabled and old.integrity.height_fit.widen_above_m is None
+
+
 def test_unknown_version_and_bad_calibration_are_refused(spec):
     meta = spec.to_metadata()
-    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="6")
-    with pytest.raises(InputError, match="version '6'"):
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="7")
+    with pytest.raises(InputError, match="version '7'"):
         RunSpec.from_metadata(meta, source="x.mcap")
     meta = spec.to_metadata()
     d = json.loads(meta[SPEC_RECORD]["json"])

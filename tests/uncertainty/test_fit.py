@@ -29,6 +29,23 @@ def test_floor_leaves_at_most_the_target_outside():
     assert outside_fraction(t, K, 1.0, floor * 0.95) > 0.001  # and it is the smallest such floor
 
 
+def test_the_floor_meets_the_target_whatever_the_rounding_at_its_boundary_tick():
+    """Z_d recomputed from the boundary tick's needed floor could fall a rounding error short (76 of these
+    2700 cases did before the margin)."""
+    over = []
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(1000, 5000))
+        sigma = rng.uniform(0.02, 0.3, n)
+        age = rng.uniform(0.0, 0.2, n) * (rng.random(n) < 0.5)
+        t = Terms(np.linalg.norm(rng.normal(0.0, 1.0, (n, 3)), axis=1) * sigma * rng.uniform(0.5, 3.0), sigma, age)
+        for factor in (1.0, 1.4, 2.2):
+            for target in (0.0005, 0.001, 0.01):
+                if outside_fraction(t, 4.03, factor, floor_for(t, 4.03, factor, target)) > target:
+                    over.append((seed, factor, target))
+    assert not over
+
+
 def test_an_honest_covariance_is_left_alone():
     rng = np.random.default_rng(2)
     sigma = 0.05
