@@ -125,6 +125,37 @@ def test_worsened_lost_adds_the_anywhere_variance_and_keeps_the_estimators_reaso
     np.testing.assert_allclose(out.cov_m2, COV + np.eye(3) * LOST_VARIANCE_M2)
 
 
+class _Widening:
+    """A check that always passes asking for `z_var_add_m2` (the way `height_fit` widens z)."""
+
+    name = "widening"
+
+    def __init__(self, z_var_add_m2: float) -> None:
+        self.z = z_var_add_m2
+
+    def observe(self, record) -> None:
+        pass
+
+    def step(self, inputs, estimate, previous) -> CheckResult:
+        return CheckResult(self.name, Status.OK, 0.4, 0.75, "m", "z widened", z_var_add_m2=self.z)
+
+
+def test_a_passing_check_widens_z_alone_and_the_status_stays_ok():
+    inputs, est, _ = next(iter(clean_stream(1)))
+    mon = IntegrityMonitor(CELL)
+    mon.checks = (_Widening(0.07),)
+    out, report = mon.check(inputs, est)
+    assert out.status is Status.OK and out.reason == "" and report.status is Status.OK
+    expected = np.array(est.cov_m2, dtype=float)
+    expected[2, 2] += 0.07
+    np.testing.assert_array_equal(out.cov_m2, expected)
+    np.testing.assert_array_equal(out.p_m, est.p_m)
+    # with a failing check too, the widening comes on top of the degraded inflation
+    failing = CheckResult("x", Status.DEGRADED, 2.0, 1.0, "-", "x failed", var_add_m2=0.5)
+    worse = worsened(est, IntegrityReport(0, (failing, report.checks[0])), IntegrityParams())
+    np.testing.assert_allclose(np.diag(worse.cov_m2), np.diag(est.cov_m2) + 0.5 + np.array([0.0, 0.0, 0.07]))
+
+
 def test_degraded_gets_at_least_the_degraded_sd():
     est = estimate(0)
     out = worsened(est, IntegrityReport(0, (CheckResult("x", Status.DEGRADED, 1.0, 0.0, "-", "bad"),)), IntegrityParams())

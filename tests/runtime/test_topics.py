@@ -47,3 +47,15 @@ def test_records_without_a_packed_form_are_encoded_by_the_loop():
     assert T.pack_record(T.JOINT_STATE, odd) is None
     assert json.loads(T.message_bytes(T.JOINT_STATE, odd))["q_rad"] == [0.0] * 6
     assert T.pack_record(T.ESTIMATE, {"t_ns": 0}) is None
+
+
+def test_the_integrity_message_carries_a_passing_checks_z_widening_and_only_then():
+    from hrc_localizer.estimate import Status
+    from hrc_localizer.integrity.report import CheckResult, IntegrityReport
+    plain = CheckResult.passed("volume", 0.1, 3.0, "sd")
+    widened = CheckResult("height_fit", Status.OK, -0.44, 0.75, "m", "z variance widened", z_var_add_m2=0.1036)
+    msg = T.integrity_msg(IntegrityReport(5, (plain, widened)))
+    assert msg["status"] == "ok" and msg["reason"] == ""
+    assert msg["checks"]["volume"] == {"status": "ok", "value": 0.1, "limit": 3.0, "unit": "sd"}
+    assert msg["checks"]["height_fit"]["z_var_add_m2"] == 0.1036
+    assert msg["checks"]["height_fit"]["reason"] == "z variance widened"
