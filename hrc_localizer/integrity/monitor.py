@@ -7,6 +7,8 @@ barometer pressures are only visible there. No clock, no randomness: a replay re
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from firmware_io.records import SensorRecord
@@ -86,9 +88,7 @@ class IntegrityMonitor:
         if report.status is Status.OK:
             if report.z_var_add_m2 <= 0.0:
                 return estimate, report
-            widened = _widened_z(estimate.cov_m2, report.z_var_add_m2)
-            return Estimate(estimate.t_ns, estimate.p_m, widened, estimate.status, estimate.method,
-                            estimate.reason), report
+            return dataclasses.replace(estimate, cov_m2=_widened_z(estimate.cov_m2, report.z_var_add_m2)), report
         return worsened(estimate, report, self.params), report
 
     def step(self, inputs: TickInputs, estimate: Estimate) -> Estimate:
