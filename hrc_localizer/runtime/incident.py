@@ -2,7 +2,7 @@
 
 Everything comes from the recording as it was logged (nothing is re-computed): the latest sensor samples
 consumed by T and their ages, the estimate and covariance, the watchdog states, the separation, S_p and
-the speed scale with its reason. The plot around T and the run's overview plot are `run_plot`'s panels
+the speed scale with its reason, and the integrity checks that failed or widened the covariance. The plot around T and the run's overview plot are `run_plot`'s panels
 (separation with the true distance, scale, estimate error, input age, hand status; slowed and stopped
 spans shaded), titled with the run's scenario, seed, method and verdict.
 
@@ -23,7 +23,7 @@ from hrc_localizer.runtime import topics as T
 from hrc_localizer.runtime.recording import cyclic_gc_paused, read_messages
 
 _SERIES = {T.ESTIMATE, T.SEPARATION, T.SCALE, T.TRUTH, T.STATUS, T.UWB, T.BARO_TAG, T.BARO_BASE, T.IMU, T.LOG_GAP,
-           T.JOINT_STATE}
+           T.JOINT_STATE, T.INTEGRITY}
 
 
 def load_series(path, topics=_SERIES):
@@ -93,6 +93,9 @@ def report_at(path, t_s: float) -> tuple[str, object, dict]:
                      f"p = [{', '.join(_fmt(v) for v in m['p_m'])}] m, sd = [{', '.join(_fmt(v) for v in sd)}] m, "
                      f"newest range age {_fmt(m.get('age_ms'), ' ms', 1)}")
         lines.append("  covariance (m^2): " + "; ".join(", ".join(f"{v:.2e}" for v in row) for row in cov))
+    ig = _latest(s[T.INTEGRITY], t)
+    if ig:
+        lines.append(_integrity_line(ig[1]))
     tr = _latest(s[T.TRUTH], t)
     if tr and e:
         err = np.linalg.norm(np.array(e[1]["p_m"], float) - np.array(tr[1]["p_m"], float))
@@ -108,6 +111,18 @@ def report_at(path, t_s: float) -> tuple[str, object, dict]:
     if sc:
         lines.append(f"speed scale: {sc[1]['scale']:.3f}, reason {sc[1]['reason']}")
     return "\n".join(lines), info, s
+
+
+def _integrity_line(m: dict) -> str:
+    """The integrity monitor's word at its tick: the checks that failed, with statistic and limit, and those
+    that passed but widened the z variance."""
+    failed = [f"{name} {_fmt(c['value'])} {c['unit']} (limit {_fmt(c['limit'])}, {c['status']})"
+              for name, c in m["checks"].items() if c["status"] != "ok"]
+    widened = [f"{name} z sd +{math.sqrt(c['z_var_add_m2']):.3f} m ({c['reason']})"
+               for name, c in m["checks"].items() if c.get("z_var_add_m2")]
+    words = ([f"failed: {'; '.join(failed)}"] if failed else ["every check passed"]) + (
+        [f"widened: {'; '.join(widened)}"] if widened else [])
+    return f"integrity at {m['t_ns'] / 1e9:.3f} s: {m['status']}; " + "; ".join(words)
 
 
 def _check_inside(info, t_s: float, t_ns: int) -> None:

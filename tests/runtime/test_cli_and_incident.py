@@ -12,10 +12,25 @@ def test_incident_view_prints_what_was_known_and_plots(task2_run, tmp_path, caps
     assert run_cli("replay", rec, "--at", 5.0, "--plot", png) == 0
     out = capsys.readouterr().out
     for needle in ("/sensors/uwb", "age", "estimate at", "covariance", "S_p", "speed scale", "reason",
-                   "sensor health", "truth"):
+                   "sensor health", "truth", "integrity at"):
         assert needle in out, needle
     pytest.importorskip("matplotlib")
     assert png.exists() and png.stat().st_size > 10_000
+
+
+def test_the_incident_view_names_failed_and_widening_checks():
+    from hrc_localizer.runtime.incident import _integrity_line
+    msg = {"t_ns": 5_000_000_000, "status": "degraded", "reason": "x", "checks": {
+        "volume": {"status": "ok", "value": 0.1, "limit": 3.0, "unit": "sd"},
+        "innovation": {"status": "degraded", "value": 40.0, "limit": 25.0, "unit": "chi2"},
+        "height_fit": {"status": "ok", "value": -0.44, "limit": 0.75, "unit": "m", "z_var_add_m2": 0.1036,
+                       "reason": "z variance widened"}}}
+    line = _integrity_line(msg)
+    assert line.startswith("integrity at 5.000 s: degraded")
+    assert "failed: innovation 40.000 chi2 (limit 25.000, degraded)" in line and "volume" not in line
+    assert "widened: height_fit z sd +0.322 m (z variance widened)" in line
+    msg["checks"] = {"volume": msg["checks"]["volume"]}
+    assert _integrity_line(dict(msg, status="ok")).endswith("ok; every check passed")
 
 
 def test_foxglove_without_the_sdk_is_a_clear_error(tmp_path, capsys):
