@@ -40,7 +40,8 @@ def study(log_path: str, cell_path: str) -> dict:
     return {"log": log_path, "cell": cell_path, "ticks": len(estimates), "informative_fixes": informative[0],
             "judged_ticks": len(judged), "window_median_min_m": min(judged, default=None),
             "window_median_max_m": max(judged, default=None),
-            "flagged_ticks": sum("barometric height contradicted" in (e.reason or "") for e in estimates)}
+            "flagged_ticks": sum("barometric height contradicted" in (e.reason or "") for e in estimates),
+            "z_widened_ticks": sum(abs(v) > check.p.widen_above_m for v in judged) if check.p.widen_above_m else 0}
 
 
 if __name__ == "__main__":
