@@ -150,6 +150,11 @@ class FrozenImu:
         return record
 
 
+def _raised(record: BaroSample, height_m: float) -> BaroSample:
+    """The sample with the pressure of a barometer `height_m` higher."""
+    return replace(record, pressure_pa=height_to_pressure_pa(pressure_to_height_m(record.pressure_pa) + height_m))
+
+
 class BaroStep:
     """The `location` barometer reads as if it were `height_m` higher (+83 m: a pressure 1 kPa low)."""
 
@@ -161,7 +166,7 @@ class BaroStep:
 
     def rewrite(self, record: SensorRecord) -> SensorRecord:
         if isinstance(record, BaroSample) and record.location == self.location:
-            return replace(record, pressure_pa=height_to_pressure_pa(pressure_to_height_m(record.pressure_pa) + self.height_m))
+            return _raised(record, self.height_m)
         return record
 
 
@@ -181,8 +186,7 @@ class BaroDrift:
             return record
         if self._t0_ns is None:
             self._t0_ns = record.t_ns
-        climb_m = self.rate_mps * (record.t_ns - self._t0_ns) * 1e-9
-        return replace(record, pressure_pa=height_to_pressure_pa(pressure_to_height_m(record.pressure_pa) + climb_m))
+        return _raised(record, self.rate_mps * (record.t_ns - self._t0_ns) * 1e-9)
 
 
 class SwappedBaros:

@@ -86,9 +86,10 @@ class IntegrityMonitor:
         report = IntegrityReport(inputs.t_ns, tuple(c.step(inputs, estimate, self._previous) for c in self.checks))
         self._previous = estimate
         if report.status is Status.OK:
-            if report.z_var_add_m2 <= 0.0:
+            z_add = report.z_var_add_m2
+            if z_add <= 0.0:
                 return estimate, report
-            return dataclasses.replace(estimate, cov_m2=_widened_z(estimate.cov_m2, report.z_var_add_m2)), report
+            return dataclasses.replace(estimate, cov_m2=_widened_z(estimate.cov_m2, z_add)), report
         return worsened(estimate, report, self.params), report
 
     def step(self, inputs: TickInputs, estimate: Estimate) -> Estimate:

@@ -2,9 +2,10 @@
 
 Everything comes from the recording as it was logged (nothing is re-computed): the latest sensor samples
 consumed by T and their ages, the estimate and covariance, the watchdog states, the separation, S_p and
-the speed scale with its reason, and the integrity checks that failed or widened the covariance. The plot around T and the run's overview plot are `run_plot`'s panels
-(separation with the true distance, scale, estimate error, input age, hand status; slowed and stopped
-spans shaded), titled with the run's scenario, seed, method and verdict.
+the speed scale with its reason, and the integrity checks that failed or widened the covariance. The plot
+around T and the run's overview plot are `run_plot`'s panels (separation with the true distance, scale,
+estimate error, input age, hand status; slowed and stopped spans shaded), titled with the run's scenario,
+seed, method and verdict.
 
 A T outside the recording (before its first or after its last log time, or after the point where a damaged
 recording became unreadable) is a `ValueError` naming the span that was read. A T inside a recording gap

@@ -232,6 +232,20 @@ def test_swapped_barometers_are_lost_once_the_hand_moves_vertically(seed):
     assert all(k.out.status is Status.LOST for k in after)
 
 
+def within_3_sd(judged: list[Tick], records) -> tuple[float, float]:
+    """Fractions of the `judged` ticks whose true error is within 3 sd on the covariance's largest axis (as Z_d):
+    of the estimator's own estimate and of the monitor's."""
+    truth = [r for r in records if isinstance(r, TruthSample)]
+    t = [k.out.t_ns for k in judged]
+    true_p = np.array([np.interp(t, [r.t_ns for r in truth], [r.p_m[i] for r in truth]) for i in range(3)]).T
+
+    def covered(estimates) -> float:
+        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.cov_m2)[-1], 0.0))
+                              for e, p in zip(estimates, true_p)]))
+
+    return covered([k.raw for k in judged]), covered([k.out for k in judged])
+
+
 HEIGHT_FIT_SETTLE_S = 4.0  # the check judges from 40 informative fixes in its 5 s window
 
 
@@ -247,18 +261,9 @@ def test_a_wrong_base_height_the_ranges_leave_long_is_degraded_and_covered(task)
     wrong = dataclasses.replace(cell, barometer=dataclasses.replace(
         cell.barometer, base_height_m=cell.barometer.base_height_m + 0.8))
     run = monitored(wrong, records)
-    truth = [r for r in records if isinstance(r, TruthSample)]
-    t0 = records[0].t_ns + HEIGHT_FIT_SETTLE_S * 1e9
-    judged = [k for k in run if k.out.t_ns >= t0]
-    t_true = [r.t_ns for r in truth]
-    true_p = np.array([np.interp([k.out.t_ns for k in judged], t_true, [r.p_m[i] for r in truth]) for i in range(3)]).T
-
-    def covered(estimates) -> float:
-        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.cov_m2)[-1], 0.0))
-                              for e, p in zip(estimates, true_p)]))
-
+    judged = [k for k in run if k.out.t_ns >= records[0].t_ns + HEIGHT_FIT_SETTLE_S * 1e9]
     flagged = np.mean([k.report.check("height_fit").failed for k in judged])
-    raw_cov, out_cov = covered([k.raw for k in judged]), covered([k.out for k in judged])
+    raw_cov, out_cov = within_3_sd(judged, records)
     print(f"\n{task} seed 11, base_height_m +0.8 m: height_fit failed on {flagged:.0%} of the ticks after "
           f"{HEIGHT_FIT_SETTLE_S:g} s; true error within 3 sd: {raw_cov:.0%} without the monitor, {out_cov:.0%} with it")
     assert raw_cov < 0.1  # the fault is real: the estimator alone is confidently wrong
@@ -280,17 +285,9 @@ def test_a_tag_barometer_drifting_toward_the_anchor_plane_widens_z_before_the_li
     world without the drift it widens nothing."""
     cell, records = simulated(task, 11, 40.0)
     run = monitored(cell, F.inject(records, F.BaroDrift(DRIFT_MPS), DRIFT_FROM_S))
-    truth = [r for r in records if isinstance(r, TruthSample)]
     judged = [k for k in run if k.out.t_ns >= records[0].t_ns + DRIFT_JUDGED_FROM_S * 1e9]
-    true_p = np.array([np.interp([k.out.t_ns for k in judged], [r.t_ns for r in truth], [r.p_m[i] for r in truth])
-                       for i in range(3)]).T
-
-    def covered(estimates) -> float:
-        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.cov_m2)[-1], 0.0))
-                              for e, p in zip(estimates, true_p)]))
-
     widened = np.mean([k.report.check("height_fit").z_var_add_m2 > 0.0 for k in judged])
-    raw_cov, out_cov = covered([k.raw for k in judged]), covered([k.out for k in judged])
+    raw_cov, out_cov = within_3_sd(judged, records)
     print(f"\n{task} seed 11, tag barometer +{DRIFT_MPS} m/s: z widened on {widened:.0%} of the ticks after "
           f"{DRIFT_JUDGED_FROM_S:g} s; true error within 3 sd: {raw_cov:.0%} without the monitor, {out_cov:.0%} with it")
     assert raw_cov < 0.5          # measured 34-37 %: the estimator follows the drift, confident
