@@ -61,6 +61,14 @@ class MonitorParams:
     the hand, the default so far) or "near" (also every capsule within ``parts_band_m`` of it: a part a
     little farther away can approach faster, being farther from the turning joint; the smallest scale
     wins). The truth (the run summary) judges every capsule.
+    z_d_along: how Z_d bounds the hand's position error. "normal" (the default since run spec version 7):
+    along the judged pair's unit normal n (robot -> estimated hand), z_d_k_along sqrt(n' P n) + the age term.
+    The distance to a convex capsule is a convex function of the hand position, so the true distance is at
+    least the estimated one minus n . (estimate - truth), and only that projection needs bounding: a
+    one-sided 3.09 sd at 99.9 %, on the covariance's extent along n. Each capsule has its own normal, so the
+    judged pair is the one whose distance minus its own Z_d is the smallest (not always the closest). The
+    old "largest_axis": z_d_k sqrt(lambda_max(P)) + the age term, a bound on the whole error vector (4.03 sd
+    on the largest axis at 99.9 %), whatever the direction.
     Hysteresis: the scale falls at once, but rises only by at least ``rise_band`` (or to 1); after a 0 it
     resumes only when the allowed scale stayed >= ``resume_min_scale`` for ``resume_hold_ns``.
     """
@@ -78,6 +86,7 @@ class MonitorParams:
     slow_down_horizon_ns: int = 75_000_000
     parts: str = "closest"
     parts_band_m: float = 0.5
+    z_d_along: str = "normal"
     rise_band: float = 0.05
     resume_min_scale: float = 0.1
     resume_hold_ns: int = 200_000_000
@@ -92,6 +101,13 @@ class MonitorParams:
             raise RobotBridgeError("MonitorParams: budgets must be > 0 ns")
         if self.parts not in ("closest", "near") or not self.parts_band_m >= 0.0:
             raise RobotBridgeError("MonitorParams: parts must be 'closest' or 'near', parts_band_m >= 0")
+        if self.z_d_along not in ("normal", "largest_axis"):
+            raise RobotBridgeError("MonitorParams: z_d_along must be 'normal' or 'largest_axis'")
+
+
+def _sigma_along(n: np.ndarray, cov_m2: np.ndarray) -> float:
+    """sqrt(n' P n) (m): the sd of a position with covariance P along unit direction n."""
+    return math.sqrt(max(float(n.dot(cov_m2).dot(n)), 0.0))
 
 
 def _nan_separation(t_ns: int, age_ms: float = math.nan) -> SeparationResult:
@@ -155,6 +171,8 @@ class SafetyMonitor:
         self._previous = 0.0  # the last decision's scale (starting at 0 is not a stop)
         self._nominal_stop: tuple[bytes, BrakingModel | None] = (b"", None)  # (row, its stop fitted in joint space)
         self._path_cache: tuple = (None, None)  # (an outlook's read-only path rows, their `_path_facts`)
+        self._along = params.z_d_along == "normal"
+        self._judged_cache: tuple = (None, None, None)  # (closest pair, hand observation, their `_judged`)
         self.stops: list[StopEvent] = []
         # the stop this tick simulated from the joint state (None when it simulated none): a summary judging
         # the same states against the truth reuses it instead of planning the same stop again
@@ -218,10 +236,11 @@ class SafetyMonitor:
         return 1.0, "clear"
 
     def _hand_factor(self, t_ns: int, hand: HandObservation | None):
-        """(scale, reason, age_ns or None, z_d_m or nan)."""
+        """(scale, reason, age_ns or None, z_d_m or nan, age term of Z_d in m or nan); z_d_m is the largest
+        axis' (the hand position's bound in every direction)."""
         p = self.params
         if hand is None:
-            return 0.0, "hand_missing", None, math.nan
+            return 0.0, "hand_missing", None, math.nan, math.nan
         since = t_ns - int(hand.t_ns)
         # the transport latency is not in the host's receive time: the measurement is that much older
         age = int(hand.age_ns) + max(since, 0) + self._latency_ns
@@ -231,22 +250,23 @@ class SafetyMonitor:
             self._checked, self._check = hand, self._check_observation(hand)
         invalid, sigma_max = self._check
         if invalid:
-            return 0.0, invalid, age, math.nan
+            return 0.0, invalid, age, math.nan, math.nan
         if since < -1_000_000 or hand.age_ns < 0:
-            return 0.0, "hand_time_invalid", age, math.nan
+            return 0.0, "hand_time_invalid", age, math.nan, math.nan
         # Fail-safe staleness: the hand may have moved v_h * age since it was measured.
-        z_d = self.ssm.z_d_k * sigma_max + self.ssm.v_h_mps * age * 1e-9
+        age_term = self.ssm.v_h_mps * age * 1e-9
+        z_d = self.ssm.z_d_k * sigma_max + age_term
         if hand.status == "lost":
-            return 0.0, "hand_lost", age, z_d
+            return 0.0, "hand_lost", age, z_d, age_term
         if hand.status not in HAND_STATUSES:
-            return 0.0, "hand_status_unknown", age, z_d
+            return 0.0, "hand_status_unknown", age, z_d, age_term
         if age > self.hand_age_limit_ns:
-            return 0.0, "hand_timeout", age, z_d
+            return 0.0, "hand_timeout", age, z_d, age_term
         if age > p.hand_age_budget_ns:
-            return p.stale_scale_cap, "hand_stale", age, z_d
+            return p.stale_scale_cap, "hand_stale", age, z_d, age_term
         if hand.status == "degraded":
-            return p.degraded_scale_cap, "hand_degraded", age, z_d
-        return 1.0, "clear", age, z_d
+            return p.degraded_scale_cap, "hand_degraded", age, z_d, age_term
+        return 1.0, "clear", age, z_d, age_term
 
     def _check_observation(self, hand: HandObservation) -> tuple[str, float]:
         """(reason the position/covariance is unusable or "", sqrt of the largest covariance eigenvalue)."""
@@ -262,14 +282,14 @@ class SafetyMonitor:
 
     def _evaluate(self, t_ns, hand, js, motion):
         s_robot, r_robot = self._robot_factor(t_ns, js)
-        s_hand, r_hand, age_ns, z_d = self._hand_factor(t_ns, hand)
+        s_hand, r_hand, age_ns, z_d, age_term = self._hand_factor(t_ns, hand)
         age_ms = math.nan if age_ns is None else age_ns * 1e-6
         scale, reason = s_robot, r_robot  # the min of the factors; a tie keeps the earlier reason
         if s_hand < scale:
             scale, reason = s_hand, r_hand
         ssm = None
         if s_robot > 0.0 and math.isfinite(z_d):
-            s_ssm, r_ssm, ssm = self._ssm_factor(t_ns, hand.p_m, z_d, js, motion, age_ms)
+            s_ssm, r_ssm, ssm = self._ssm_factor(t_ns, hand, z_d, age_term, js, motion, age_ms)
             if s_ssm < scale:
                 scale, reason = s_ssm, r_ssm
         if scale >= 1.0:
@@ -291,35 +311,74 @@ class SafetyMonitor:
         return MotionOutlook(t_ns, "nominal", (None, dq, None), s, self._default_ramp.sd_max, self._default_ramp,
                              nominal, rows, rows, math.inf)
 
-    def _ssm_factor(self, t_ns, hand_p, z_d, js: JointState, motion, age_ms):
-        """(scale, reason, context or None): context None only when no stop could be simulated. With
+    def _ssm_factor(self, t_ns, hand: HandObservation, z_d, age_term, js: JointState, motion, age_ms):
+        """(scale, reason, context or None): context None only when no stop could be simulated. z_d: the
+        largest axis' Z_d, used as it is with `z_d_along` "largest_axis"; with "normal" each pair gets its own
+        (`_z_d_of`) and the judged pair is the one with the smallest distance minus Z_d (`_judged`). With
         `parts` "near", every capsule within `parts_band_m` of the closest is held to its own S_p too, and
-        the smallest scale wins (ties keep the closest pair); the context is the binding pair's, with the
+        the smallest scale wins (ties keep the judged pair); the context is the binding pair's, with the
         smallest scale S_p allows over those pairs."""
         q, dq = js.q_rad, js.dq_radps
         ddq = js.ddq_radps2 if js.ddq_radps2 is not None else np.zeros(7)
-        c = self._query.compute(q, hand_p)
+        closest = self._query.compute(q, hand.p_m)
         stop = self.stop_sim = self._stops.simulate(q, dq, ddq)
         if not stop.ok:
             return 0.0, "stop_model_failed", None
         outlook = self._outlook(t_ns, motion, dq)
-        best = self._pair_scale(t_ns, c, z_d, stop, outlook, q, dq, age_ms)
+        if self._along:
+            c, sigma = self._judged(closest, hand)
+            z_c = self.ssm.z_d_k_along * sigma + age_term
+        else:
+            c, z_c = closest, z_d
+        best = self._pair_scale(t_ns, c, z_c, stop, outlook, q, dq, age_ms)
         if self.params.parts == "closest":
             return best
         s_max = best[2].s_max
-        for other in self._undominated(c, self._query.near(self.params.parts_band_m), stop, outlook, dq):
-            result = self._pair_scale(t_ns, other, z_d, stop, outlook, q, dq, age_ms)
+        others = self._query.near(self.params.parts_band_m)
+        if c is not closest:  # (the judged pair is one of the others: it is evaluated already)
+            others = [closest] + [o for o in others if o.link != c.link or o.distance_m != c.distance_m]
+        z_of = {id(o): (self._z_d_of(o, hand, age_term) if self._along else z_d) for o in others}
+        for other in self._undominated(c, z_c, others, z_of, stop, outlook, dq):
+            result = self._pair_scale(t_ns, other, z_of[id(other)], stop, outlook, q, dq, age_ms)
             s_max = min(s_max, result[2].s_max)
             if result[0] < best[0]:
                 best = result
         return best[0], best[1], best[2]._replace(s_max=s_max)
 
-    def _undominated(self, c, others: list, stop, outlook, dq) -> list:
-        """The pairs of `others` not dominated by the closest pair `c`, the only ones evaluated: a pair at
-        least as far away whose approach now, stop travel, stop-in-progress approach and path-ahead approach
-        per unit of scale are all at most the closest pair's has no larger S_p term than it. (Its braking fit
-        could still differ, so this is a prune, not a proof: on 20 campaign runs it changed no decision,
-        and the truth judges every capsule.)"""
+    def _z_d_of(self, c, hand: HandObservation, age_term: float) -> float:
+        """Z_d (m) along pair `c`'s normal."""
+        return self.ssm.z_d_k_along * _sigma_along(c.normal, hand.cov_m2) + age_term
+
+    def _judged(self, closest, hand: HandObservation):
+        """(pair, sd of the hand's position along its normal in m): of the robot objects, the one whose
+        distance minus its Z_d along its own normal is the smallest, the closest pair first (ties keep it).
+        Only objects within z_d_k_along (sigma_max - sigma_closest) of the closest can undercut it (no
+        object's Z_d exceeds z_d_k_along sigma_max); the age term is common to all and cancels. Worked out
+        once per (closest pair, observation): the pair is the same object while the query's inputs repeat."""
+        cached = self._judged_cache
+        if cached[0] is closest and cached[1] is hand:
+            return cached[2]
+        k, cov = self.ssm.z_d_k_along, hand.cov_m2
+        sigma = _sigma_along(closest.normal, cov)
+        judged = (closest, sigma)
+        band = k * (self._check[1] - sigma)  # (the observation's sigma_max, checked this tick)
+        if band > 0.0:
+            objects, d, normals = self._query.candidates(band)
+            if objects:
+                s = np.sqrt(np.maximum(((normals @ cov) * normals).sum(axis=1), 0.0))
+                j = int(np.argmin(d - k * s))
+                if d[j] - k * s[j] < closest.distance_m - k * sigma:
+                    judged = (self._query.pair_of(objects[j]), float(s[j]))
+        self._judged_cache = (closest, hand, judged)
+        return judged
+
+    def _undominated(self, c, z_c: float, others: list, z_of: dict, stop, outlook, dq) -> list:
+        """The pairs of `others` not dominated by the judged pair `c` (Z_d z_c), the only ones evaluated: a
+        pair at least as far away once its Z_d is taken off (`z_of`: id -> Z_d), whose approach now, stop
+        travel, stop-in-progress approach and path-ahead approach per unit of scale are all at most the
+        judged pair's, has no larger S_p term than it. (Its braking fit could still differ, so this is a
+        prune, not a proof: on 20 campaign runs it changed no decision, and the truth judges every
+        capsule.)"""
         if not others:
             return []
         rows = np.array([c.approach_row] + [o.approach_row for o in others])
@@ -332,7 +391,7 @@ class SafetyMonitor:
             v_stop = np.maximum(rows * lo, rows * hi).sum(axis=1)
         else:
             v_stop = np.zeros(len(rows))
-        d = np.array([c.distance_m] + [o.distance_m for o in others])
+        d = np.array([c.distance_m - z_c] + [o.distance_m - z_of[id(o)] for o in others])
         held = (d[1:] >= d[0]) & (v[1:] <= max(v[0], 0.0)) & (s[1:] <= max(s[0], 0.0)) \
             & (w[1:] <= max(w[0], 0.0)) & (v_stop[1:] <= max(v_stop[0], 0.0))
         return [o for o, h in zip(others, held) if not h]
@@ -495,7 +554,8 @@ class SafetyMonitor:
         c = ssm.closest
         return SeparationResult(
             t_ns=t_ns, distance_m=c.distance_m, protective_distance_m=s_p, closest_link=c.link,
-            witness_robot_m=c.witness_robot_m, witness_hand_m=c.witness_hand_m, approach_speed_mps=ssm.v_r,
+            witness_robot_m=c.witness_robot_m, witness_hand_m=c.witness_hand_m, normal=c.normal,
+            approach_speed_mps=ssm.v_r,
             stop_time_s=ssm.stop_time_s, stop_distance_m=ssm.stop_distance_m, z_d_m=ssm.z_d,
             input_age_ms=ssm.age_ms, assumed_approach_speed_mps=v_a)
 

@@ -100,9 +100,11 @@ _NAN3 = np.full(3, np.nan)
 class SeparationResult:
     """Hand-to-robot separation at ``t_ns`` (world frame).
 
-    distance_m: minimum distance between the hand sphere and the robot capsules (negative = penetration).
-    protective_distance_m: ISO/TS 15066 S_p for the robot's current state. closest_link: name of the link
-    carrying the closest capsule. witness_robot_m / witness_hand_m: (3,) closest points. approach_speed_mps:
+    distance_m: distance between the hand sphere and the judged robot capsule (negative = penetration): the
+    closest one, or with Z_d sized along the normal (``MonitorParams.z_d_along``) the one whose distance
+    minus its own Z_d is the smallest. protective_distance_m: ISO/TS 15066 S_p for the robot's current
+    state. closest_link: name of the link carrying the judged capsule. witness_robot_m / witness_hand_m: (3,) closest points; normal: (3,) unit normal
+    from the robot's to the hand's (the direction Z_d is sized along, ``MonitorParams.z_d_along``). approach_speed_mps:
     speed of the robot's witness point toward the hand (positive = approaching). stop_time_s / stop_distance_m:
     simulated jerk-limited stop from the current state (distance along the approach direction). z_d_m: hand
     position uncertainty term used (covariance + staleness growth). input_age_ms: hand input age at t_ns
@@ -117,6 +119,7 @@ class SeparationResult:
     closest_link: str
     witness_robot_m: np.ndarray = field(default_factory=lambda: _NAN3)
     witness_hand_m: np.ndarray = field(default_factory=lambda: _NAN3)
+    normal: np.ndarray = field(default_factory=lambda: _NAN3)
     approach_speed_mps: float = float("nan")
     stop_time_s: float = float("nan")
     stop_distance_m: float = float("nan")
@@ -127,6 +130,7 @@ class SeparationResult:
     def __post_init__(self) -> None:
         object.__setattr__(self, "witness_robot_m", read_only(self.witness_robot_m))
         object.__setattr__(self, "witness_hand_m", read_only(self.witness_hand_m))
+        object.__setattr__(self, "normal", read_only(self.normal))
 
     def to_message(self) -> dict:
         """Fields of the MCAP topic ``/safety/separation`` (docs/formats.md section 5.2) plus extras."""

@@ -154,6 +154,22 @@ class SeparationQuery:
                if i != self._closest_object and res.min_distance <= c.distance_m + band_m]
         return sorted(out, key=lambda x: x.distance_m)
 
+    def candidates(self, band_m: float) -> tuple[list[int], np.ndarray, np.ndarray]:
+        """(object indices, their distances (m,) m, their unit normals robot -> hand (m, 3)) of the robot
+        objects other than the closest within `band_m` of its distance, at the inputs of the last `compute`
+        (no witnesses or approach rows: `pair_of` builds one's pair)."""
+        if self._closest is None:
+            return [], np.zeros(0), np.zeros((0, 3))
+        limit = self._closest.distance_m + band_m
+        near = [(i, res) for i, res in enumerate(self._results)
+                if i != self._closest_object and res.min_distance <= limit]
+        return ([i for i, _ in near], np.array([res.min_distance for _, res in near]),
+                np.array([res.normal for _, res in near]).reshape(-1, 3))
+
+    def pair_of(self, i: int) -> Closest:
+        """Robot object i's pair at the inputs of the last `compute`."""
+        return self._closest_of(i)
+
     def robot_objects(self) -> list:
         """The robot's geometry objects (Pinocchio `GeometryObject`, placement relative to the parent joint),
         in object order."""

@@ -37,7 +37,8 @@ class SsmParams:
     """Named ISO/TS 15066 terms. v_h_mps: human (hand) approach speed (ISO 13855 K = 2.0 m/s). t_r_s: robot
     system reaction time (sensing + processing + command). c_m: intrusion distance (fingers beyond the tracked
     point). z_r_m: robot position uncertainty (>= 0.01 m: capsules under-estimate the mesh distance by <= 10 mm).
-    confidence: probability mass of the hand covariance ellipsoid used for Z_d (3D chi distribution).
+    confidence: the probability with which Z_d bounds the hand's position error: over the whole error vector
+    (3-D chi distribution, ``z_d_k``) or along the separation normal (one-sided normal, ``z_d_k_along``).
     sensing_latency_s: time from a measurement to its arrival at the host (transport: radio, serial, USB),
     which the host receive time does not show; it adds to the hand's age (Z_d grows by v_h times it) and to
     T_r (``t_react_s``). 0 by default: the caller knows its devices (the runtime passes the cell's value)."""
@@ -62,6 +63,13 @@ class SsmParams:
         """k such that k * sqrt(lambda_max) bounds the hand position at ``confidence`` (4.03 at 99.9 %)."""
         return _chi3_quantile(self.confidence)
 
+    @property
+    def z_d_k_along(self) -> float:
+        """k such that k * sqrt(n' P n) bounds the error along one unit direction n from above at
+        ``confidence``: the one-sided normal quantile (3.09 at 99.9 %), for Z_d sized along the separation
+        normal (``MonitorParams.z_d_along``)."""
+        return _normal_quantile(self.confidence)
+
     @functools.cached_property  # (frozen: worked out once; S_p asks for it several times a millisecond)
     def t_react_s(self) -> float:
         """The reaction time S_p assumes (s): T_r plus the sensing latency."""
@@ -75,6 +83,14 @@ def _chi3_quantile(confidence: float) -> float:
     from scipy import special
 
     return float(math.sqrt(2.0 * special.gammaincinv(1.5, confidence)))
+
+
+@functools.lru_cache(maxsize=16)
+def _normal_quantile(confidence: float) -> float:
+    """The standard normal quantile (scipy.stats.norm.ppf, which is this function)."""
+    from scipy import special
+
+    return float(special.ndtri(confidence))
 
 
 class BrakingModel(NamedTuple):

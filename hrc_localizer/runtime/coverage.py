@@ -1,6 +1,10 @@
-"""Is the uncertainty handed to the monitor honest? Z_d = k sigma_max + v_h age is meant to contain the hand
-with the SSM confidence (99.9 %): measured against the simulator's truth, the fraction of monitor ticks at
-which the TRUE hand lies farther than Z_d from the position the monitor judged must not exceed 1 - 0.999.
+"""Is the uncertainty handed to the monitor honest? Z_d is meant to bound the hand's position error with the
+SSM confidence (99.9 %): measured against the simulator's truth, the fraction of monitor ticks at which the
+TRUE hand lies beyond Z_d from the position the monitor judged must not exceed 1 - 0.999. "Beyond" in the
+sense the monitor relied on (`MonitorParams.z_d_along`): with Z_d along the normal (k_along sqrt(n' P n) +
+v_h age), the true hand closer to the robot along the judged pair's normal n than Z_d allows, i.e.
+n . (judged - true) > Z_d (the part of the error that shrinks the distance); with the largest axis
+(k sigma_max + v_h age), |judged - true| > Z_d.
 
 Counted over monitor ticks with a finite Z_d and truth (a stopped or lost hand has none: the monitor then
 holds the robot at 0 regardless of Z_d)."""
@@ -12,9 +16,9 @@ import numpy as np
 
 
 class ZdTicks(NamedTuple):
-    """The monitor ticks coverage counts: time (ns), true error of the judged position (m), the Z_d the
-    monitor used (m), sqrt of the largest eigenvalue of the judged estimate's covariance (m) and the hand
-    status it carried."""
+    """The monitor ticks coverage counts: time (ns), true error of the judged position (m; along the normal,
+    signed, or its norm: module doc), the Z_d the monitor used (m), the judged estimate's sd in the same
+    sense (m: sqrt(n' P n), or sqrt of P's largest eigenvalue) and the hand status it carried."""
 
     t_ns: np.ndarray
     err_m: np.ndarray
@@ -37,9 +41,15 @@ def zd_ticks(trace) -> ZdTicks | None:
         return None
     t, idx = t[inside], idx[inside]
     true_p = np.stack([np.interp(t, truth_t, truth_p[:, i]) for i in range(3)], axis=1)
-    err = np.linalg.norm(true_p - np.asarray(trace.est_p, dtype=float).reshape(-1, 3)[idx], axis=1)
+    e = np.asarray(trace.est_p, dtype=float).reshape(-1, 3)[idx] - true_p
     cov = np.asarray(trace.est_cov, dtype=float).reshape(-1, 3, 3)
-    sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, -1], 0.0))[idx]
+    if trace.zd_along == "normal":
+        n = np.asarray(trace.sep_normal, dtype=float).reshape(-1, 3)[inside]
+        err = np.einsum("ij,ij->i", n, e)
+        sigma = np.sqrt(np.maximum(np.einsum("ij,ijk,ik->i", n, cov[idx], n), 0.0))
+    else:
+        err = np.linalg.norm(e, axis=1)
+        sigma = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, -1], 0.0))[idx]
     status = np.asarray(trace.est_status)[idx]
     finite = np.isfinite(err)
     return ZdTicks(t[finite], err[finite], zd[inside][finite], sigma[finite], status[finite])

@@ -55,6 +55,8 @@ class LoopTrace:
     sep_d: list[float] = field(default_factory=list)
     sep_sp: list[float] = field(default_factory=list)
     sep_zd: list[float] = field(default_factory=list)      # per monitor tick: Z_d the monitor used (m)
+    sep_normal: list[np.ndarray] = field(default_factory=list)  # per monitor tick: the judged pair's normal
+    zd_along: str = "largest_axis"  # what the Z_d of `sep_zd` bounds (`MonitorParams.z_d_along`)
     hand_index: list[int] = field(default_factory=list)    # per monitor tick: the estimate it judged (-1: none)
     stop: list = field(default_factory=list)  # per monitor tick: the monitor's StopSim from the state (None: none)
     localizer_tick_ns: list[int] = field(default_factory=list)
@@ -104,6 +106,7 @@ class CellLoop:
         from robot_bridge.records import JointCommand
 
         p, tr, rec = self.p, self.trace, self.recorder
+        tr.zd_along = self.monitor.monitor.params.z_d_along
         P, L = p.monitor_period_ns, p.localizer_period_ns
         loc_every = L // P
         phase = p.localizer_phase_ns
@@ -174,6 +177,7 @@ class CellLoop:
             tr.sep_d.append(sep.distance_m)
             tr.sep_sp.append(sep.protective_distance_m)
             tr.sep_zd.append(sep.z_d_m)
+            tr.sep_normal.append(sep.normal)
             tr.hand_index.append(len(tr.est_t_ns) - 1)
             tr.stop.append(mon.stop_sim)
 

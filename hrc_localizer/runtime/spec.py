@@ -23,7 +23,8 @@ recording whose spec version this code does not know is refused with a clear err
 Version 1 (before the uncertainty calibration) is read with the identity calibration, and versions 1-2
 (before `RuntimeParams.monitor_motion`) with the monitor given the bare nominal velocity, versions 1-3
 without the `baro_motion` integrity check, versions 1-4 without `height_fit`, versions 1-5 without its z
-widening (`widen_above_m`): that is what ran.
+widening (`widen_above_m`), versions 1-6 with Z_d on the covariance's largest axis (`MonitorParams.z_d_along`
+"largest_axis"): that is what ran.
 """
 from __future__ import annotations
 
@@ -44,11 +45,11 @@ from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
 from robot_bridge.monitor import MonitorParams
 from robot_bridge.ssm import SsmParams
 
-RUN_SPEC_VERSION = 6
+RUN_SPEC_VERSION = 7
 # 1: no `uncertainty` (the estimator's covariance as it was); 1-2: no `runtime.monitor_motion` (the monitor
 # was given the program's bare nominal velocity); 1-3: no `integrity.baro_motion` (the check did not run);
-# 1-4: no `integrity.height_fit`; 1-5: `height_fit` without its z widening
-READABLE_VERSIONS = (1, 2, 3, 4, 5, 6)
+# 1-4: no `integrity.height_fit`; 1-5: `height_fit` without its z widening; 1-6: Z_d on the largest axis
+READABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7)
 SPEC_RECORD = "run_spec"
 CELL_RECORD = "cell"
 MODES = ("simulated", "realtime", "live")
@@ -105,6 +106,14 @@ def _integrity_with_old_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
     if int(d["version"]) < 6:
         integrity["height_fit"] = {"widen_above_m": None, **integrity["height_fit"]}
     return integrity
+
+
+def _monitor_with_old_defaults(d: Mapping[str, Any]) -> dict[str, Any]:
+    """The `monitor` table of a spec; before version 7 Z_d was sized on the covariance's largest axis."""
+    monitor = dict(d["monitor"])
+    if int(d["version"]) < 7:
+        monitor.setdefault("z_d_along", "largest_axis")
+    return monitor
 
 
 def _program_dict(p: Program) -> dict[str, Any]:
@@ -196,7 +205,7 @@ class RunSpec:
                 integrity=_nested(IntegrityParams, _integrity_with_old_defaults(d), "integrity"),
                 uncertainty=(UncertaintyCalibration(**_fields(UncertaintyCalibration, d["uncertainty"], "uncertainty"))
                              if int(d["version"]) >= 2 else IDENTITY),
-                monitor=MonitorParams(**_fields(MonitorParams, d["monitor"], "monitor")),
+                monitor=MonitorParams(**_fields(MonitorParams, _monitor_with_old_defaults(d), "monitor")),
                 ssm=SsmParams(**_fields(SsmParams, d["ssm"], "ssm")),
                 runtime=RuntimeParams(**_fields(RuntimeParams, _with_old_defaults(d), "runtime")),
                 scenario=d["scenario"], seed=d["seed"], mode=d["mode"], duration_s=float(d["duration_s"]),

@@ -1,5 +1,7 @@
 """`calibrate-uncertainty`: run the safety runs (`benchmark.safety_runs`) uncalibrated on calibration seeds,
-gather every monitor tick's true error, the estimator's sigma, Z_d's age term and the hand's status, fit
+gather every monitor tick's true error, the estimator's sigma, Z_d's age term and the hand's status (error
+and sigma in the sense the monitor sizes Z_d: along the judged pair's normal with the one-sided quantile,
+or on the largest axis with the 3-D one, `runtime.coverage`), fit
 the calibration per method and status (`fit.fit_calibration`: every scenario class meeting the target; a
 `lost` hand is left out, the monitor stops the robot there whatever Z_d says) and write it, with its
 provenance, into the calibration file (other methods' tables are kept).
@@ -28,9 +30,15 @@ STATUSES = ("ok", "degraded")  # fitted separately (model doc); "lost" keeps its
 Gathered = dict[str, dict[str, dict[str, Terms]]]  # estimator name -> status -> scenario class -> Terms
 
 
-def _z_d_k() -> float:
+def _z_d_k(z_d_along: str) -> float:
+    """The quantile Z_d is sized with: along the normal, or on the largest axis (`MonitorParams.z_d_along`)."""
     from robot_bridge.ssm import SsmParams
-    return SsmParams().z_d_k
+    return SsmParams().z_d_k_along if z_d_along == "normal" else SsmParams().z_d_k
+
+
+def _default_z_d_along() -> str:
+    from robot_bridge.monitor import MonitorParams
+    return MonitorParams().z_d_along
 
 
 def run_terms(run) -> tuple[dict[str, Terms], str]:
@@ -43,7 +51,7 @@ def run_terms(run) -> tuple[dict[str, Terms], str]:
     if ticks is None:
         return {}, summary["method"]
     # Z_d = k sigma + v_h age: the age term is what the monitor added to the estimator's k sigma
-    age_term = np.maximum(ticks.z_d_m - _z_d_k() * ticks.sigma_m, 0.0)
+    age_term = np.maximum(ticks.z_d_m - _z_d_k(traces[0].zd_along) * ticks.sigma_m, 0.0)
     return {st: Terms(ticks.err_m[ticks.status == st], ticks.sigma_m[ticks.status == st],
                       age_term[ticks.status == st]) for st in STATUSES}, summary["method"]
 
@@ -80,7 +88,7 @@ class MethodFit(NamedTuple):
 
 def fit_method(by_status: dict[str, dict[str, Terms]], target: float) -> MethodFit:
     """Both statuses' fits of one estimator's gathered terms."""
-    k = _z_d_k()
+    k = _z_d_k(_default_z_d_along())
     deg = {g: t for g, t in by_status.get("degraded", {}).items() if len(t.err_m)}
     return MethodFit(fit_calibration(by_status["ok"], k, target), fit_calibration(deg, k, target) if deg else None)
 
@@ -146,7 +154,7 @@ def calibrate(methods: Sequence[str], seeds: Sequence[int] = CALIBRATION_SEEDS, 
         tables[name] = method_table(name, fit.numbers(), {
             "mean_zd_core_m": round(fit.ok.mean_zd_core_m, 6), "requested": requested[name], "seeds": list(seeds),
             "scenarios": list(scenarios), "variants": list(VARIANTS), "duration_s": DURATION_S,
-            "target_outside_fraction": target, "ticks": sum(ticks.values()), "degraded_ticks": ticks.get("degraded", 0),
+            "target_outside_fraction": target, "z_d_along": _default_z_d_along(), "ticks": sum(ticks.values()), "degraded_ticks": ticks.get("degraded", 0),
             "command": command, "date": datetime.date.today().isoformat()}, outside)
     write_calibration(out, tables)
     return fits

@@ -4,8 +4,11 @@ At a monitor tick the true hand lies outside Z_d when
 
     err > k sqrt(factor^2 sigma^2 + floor^2) + v_h age
 
-(err: true hand to the judged position, m; sigma: sqrt of the largest eigenvalue of the estimator's
-covariance, m; k: the SSM confidence's chi(3) quantile; v_h age: the age term of Z_d, m). For a factor,
+(err: the judged position's error along the judged pair's normal n, m, positive where the true hand is
+closer to the robot; sigma: sqrt(n' P n) of the estimator's covariance P, m; k: the SSM confidence's
+one-sided normal quantile, 3.09; v_h age: the age term of Z_d, m. With Z_d on the largest axis: err the
+error's norm, sigma sqrt of P's largest eigenvalue, k the chi(3) quantile 4.03; the calibrated covariance
+factor^2 P + floor^2 I has factor^2 sigma^2 + floor^2 in either sense). For a factor,
 the smallest floor that keeps tick i inside is sqrt(max(0, ((err_i - v_h age_i) / k)^2 - factor^2 sigma_i^2)),
 so the floor that keeps all but a fraction `target` of a group's ticks inside is a quantile of those. The
 fit takes, for each factor on a grid, the largest such floor over the groups (every scenario class must

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -251,12 +253,15 @@ def test_a_players_path_rows_written_in_place_are_read_again():
     assert (d.scale, d.reason) == (0.0, "nominal_velocity_invalid")
 
 
+@pytest.mark.parametrize("along", ["normal", "largest_axis"])
 @pytest.mark.parametrize("age_ms, scale, reason", [(149, 1.0, "clear"), (151, 0.5, "hand_stale"),
                                                   (300, 0.5, "hand_stale"), (301, 0.0, "hand_timeout")])
-def test_the_hand_age_budget_caps_and_the_budget_plus_t_r_stops(age_ms, scale, reason):
-    d, sep = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, hand(0, [2.5, 0.0, 0.5], age=age_ms * MS), still(0))
+def test_the_hand_age_budget_caps_and_the_budget_plus_t_r_stops(age_ms, scale, reason, along):
+    params = dataclasses.replace(NO_HOLD, z_d_along=along)
+    d, sep = SafetyMonitor(PANDA, params=params).tick(0, hand(0, [2.5, 0.0, 0.5], age=age_ms * MS), still(0))
     assert (d.scale, d.reason) == (scale, reason)
-    assert sep.z_d_m == pytest.approx(SsmParams().z_d_k * 0.05 + 2.0 * age_ms * 1e-3)
+    k = SsmParams().z_d_k_along if along == "normal" else SsmParams().z_d_k  # (a round covariance, sd 0.05 m)
+    assert sep.z_d_m == pytest.approx(k * 0.05 + 2.0 * age_ms * 1e-3)
 
 
 @pytest.mark.parametrize("rows", [

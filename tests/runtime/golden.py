@@ -5,12 +5,10 @@
 
 The run: `lunge`, seed 1, the recommended estimator (robust EKF + the shipped Geo-LSTM), 7 s of loop time,
 no display topics (`scene_period_ns = 0`), the lunge in the first robot cycle (`approach__cycle = 0`, as
-in the scenario baselines). In those 7 s, with the calibrated Z_d (hrc_localizer/models/uncertainty.toml:
-the recommended estimator's 161 mm floor, regenerated for it), the arm is held stopped most of the time:
-it resumes briefly, is slowed (`ssm_speed_limit`) and stopped again (`ssm_stop` while S_p still holds,
-`separation_violated` where the grown Z_d already reaches the arm). Made with run-spec version 4 (the
-`baro_motion` integrity check added; every other message identical to the version-3 golden before it, which
-still replays with `--check` PASS under this code, as does the version-2 one before that).
+in the scenario baselines). Made with run-spec version 7: Z_d sized along the hand-robot normal, with the
+calibration fitted for it (hrc_localizer/models/uncertainty.toml: the recommended estimator's 68 mm floor);
+the version-6 golden before it replays under this code with `--check` PASS, bit-identically (7000 monitor
+ticks: it is rebuilt with the largest-axis Z_d it ran with).
 1.7 MB, under the 2 MB the repository allows for it.
 
 tests/runtime/test_golden.py replays the stored file and requires every output to match (deterministic

@@ -36,8 +36,9 @@ class Stubs:
 
         class Mon:
             decision = SimpleNamespace(scale=1.0, reason="clear")
-            separation = SimpleNamespace(distance_m=1.0, protective_distance_m=0.5, z_d_m=0.1)
+            separation = SimpleNamespace(distance_m=1.0, protective_distance_m=0.5, z_d_m=0.1, normal=np.zeros(3))
             stop_sim = None
+            monitor = SimpleNamespace(params=SimpleNamespace(z_d_along="normal"))
 
             def tick(self, t, js, hand):
                 stub.monitor_t.append(t)

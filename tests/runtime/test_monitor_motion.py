@@ -3,8 +3,9 @@ assumes bounds the arm's approach for the reaction time after every tick (docs/r
 the player agree", there proven for the monitor and player alone; here checked in the cell loop).
 
 Measured from the monitor's own inputs and outputs at every 1 kHz tick t: g(t), the approach row of the
-closest pair at t (recomputed with a separate `SeparationQuery` from the joint state and hand position the
-monitor saw), and the speed S_p assumed at t. The arm's approach along that direction at every later tick
+pair it judged at t (recomputed with a separate `SeparationQuery` from the joint state and hand position the
+monitor saw: the closest pair, or the capsule at the distance the monitor reported when Z_d along the
+normal judged another), and the speed S_p assumed at t. The arm's approach along that direction at every later tick
 t' within T_r + latency, g(t) . dq(t'), must not exceed it. With the bare nominal velocity (what runs before
 run-spec version 3 passed) it does, on about a fifth of the ticks: the check can fail.
 """
@@ -32,7 +33,8 @@ def _excess_over_assumed(motion: str, monkeypatch) -> tuple[np.ndarray, int]:
     def recording_tick(self, t_ns, hand, js, motion_arg=None):
         decision, sep = tick(self, t_ns, hand, js, motion_arg)
         if hand is not None and js is not None:  # (no hand yet at the start: scale 0, nothing assumed)
-            seen.append((self, hand.p_m.copy(), js.q_rad.copy(), js.dq_radps.copy(), sep.assumed_approach_speed_mps))
+            seen.append((self, hand.p_m.copy(), js.q_rad.copy(), js.dq_radps.copy(), sep.assumed_approach_speed_mps,
+                         sep.distance_m))
         return decision, sep
 
     monkeypatch.setattr(monitor_module.SafetyMonitor, "tick", recording_tick)
@@ -44,9 +46,13 @@ def _excess_over_assumed(motion: str, monkeypatch) -> tuple[np.ndarray, int]:
     window = int(round((monitor.ssm.t_react_s + monitor.ssm.sensing_latency_s) / 1e-3))
     dq = np.array([s[3] for s in seen])
     excess = []
-    for i, (_, hand_p, q, _, assumed) in enumerate(seen):
+    for i, (_, hand_p, q, _, assumed, distance) in enumerate(seen):
         if np.isfinite(assumed):
-            row = query.compute(q, hand_p).approach_row
+            pair = query.compute(q, hand_p)
+            if pair.distance_m != distance:  # another capsule judged: the one at the reported distance
+                objects, d, _ = query.candidates(np.inf)
+                pair = query.pair_of(objects[int(np.flatnonzero(d == distance)[0])])
+            row = pair.approach_row
             excess.append(float((dq[i:i + window + 1] @ row).max()) - assumed)
     return np.array(excess), int((np.abs(dq).max(axis=1) > 0.0).sum())
 

@@ -83,8 +83,9 @@ def test_a_refused_command_stops_the_run_before_the_frozen_arm_is_monitored(tmp_
 
     class JumpingMonitor:  # commands a 0.2 rad jump of joint 1 at jump_at
         decision = SimpleNamespace(scale=1.0, reason="clear")
-        separation = SimpleNamespace(distance_m=1.0, protective_distance_m=0.5, z_d_m=0.1)
+        separation = SimpleNamespace(distance_m=1.0, protective_distance_m=0.5, z_d_m=0.1, normal=np.zeros(3))
         stop_sim = None
+        monitor = SimpleNamespace(params=SimpleNamespace(z_d_along="normal"))
 
         def tick(self, t, js, hand):
             ticked.append((t, js))

@@ -23,7 +23,7 @@ def test_a_run_records_its_methods_shipped_calibration(spec):
 
 def test_round_trip(spec):
     back = RunSpec.from_metadata(spec.to_metadata())
-    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 6
+    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 7
     assert back.to_json() == spec.to_json()
 
 
@@ -95,10 +95,23 @@ def test_recordings_before_version_6_replay_without_the_z_widening(spec):
     assert old.integrity.height_fit.enabled and old.integrity.height_fit.widen_above_m is None
 
 
+def test_recordings_before_version_7_replay_with_z_d_on_the_largest_axis(spec):
+    """Z_d was sized on the covariance's largest axis before version 7: a version-6 spec (no `z_d_along`)
+    replays that way, and a version-7 spec keeps what it says."""
+    assert spec.monitor.z_d_along == "normal"
+    meta = spec.to_metadata()
+    assert RunSpec.from_metadata(meta).monitor.z_d_along == "normal"
+    d = json.loads(meta[SPEC_RECORD]["json"])
+    del d["monitor"]["z_d_along"]
+    d["version"] = 6
+    meta[SPEC_RECORD] = {"version": "6", "json": json.dumps(d)}
+    assert RunSpec.from_metadata(meta).monitor.z_d_along == "largest_axis"
+
+
 def test_unknown_version_and_bad_calibration_are_refused(spec):
     meta = spec.to_metadata()
-    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="7")
-    with pytest.raises(InputError, match="version '7'"):
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="8")
+    with pytest.raises(InputError, match="version '8'"):
         RunSpec.from_metadata(meta, source="x.mcap")
     meta = spec.to_metadata()
     d = json.loads(meta[SPEC_RECORD]["json"])
