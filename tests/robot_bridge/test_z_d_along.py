@@ -86,3 +86,24 @@ def test_an_elongated_covariance_across_the_normal_shrinks_z_d_and_lets_the_arm_
     assert abs(n[2]) < 0.5  # mostly horizontal
     assert seps["normal"].z_d_m < 0.15 < 0.8 < seps["largest_axis"].z_d_m
     assert seps["normal"].protective_distance_m < seps["largest_axis"].protective_distance_m
+
+
+def test_with_the_near_parts_every_pair_gets_its_own_z_d_and_the_scale_is_never_higher():
+    # parts="near" holds more pairs to their own S_p than the judged one: never a higher scale, never an error
+    rng = np.random.default_rng(8)
+    dq = np.array([0.8, 0.4, -0.4, 0.4, 0.6, 0.3, 0.8]) * 0.3
+    near_params = MonitorParams(resume_hold_ns=0, rise_band=0.0, parts="near")
+    limited = 0
+    for _ in range(150):
+        q = PANDA.q_ready + rng.normal(0.0, 0.15, 7)
+        d = rng.normal(size=3)
+        d[2] *= 0.3
+        p = np.array([0.0, 0.0, 0.5]) + rng.uniform(1.0, 1.8) * d / np.linalg.norm(d)  # 1.0-1.8 m from the base
+        obs = HandObservation(0, p, random_covariance(rng) * 0.1, 0, "ok")
+        js = JointState(0, q, dq, np.zeros(7))
+        closest, _ = SafetyMonitor(PANDA, params=NO_HOLD).tick(0, obs, js, dq)
+        near, _ = SafetyMonitor(PANDA, params=near_params).tick(0, obs, js, dq)
+        assert not near.reason.startswith("monitor_error") and not closest.reason.startswith("monitor_error")
+        assert near.scale <= closest.scale
+        limited += 0.0 < closest.scale < 1.0
+    assert limited >= 10  # the comparison is made where the scale is between stop and go (14 when written)
