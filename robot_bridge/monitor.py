@@ -61,14 +61,16 @@ class MonitorParams:
     the hand, the default so far) or "near" (also every capsule within ``parts_band_m`` of it: a part a
     little farther away can approach faster, being farther from the turning joint; the smallest scale
     wins). The truth (the run summary) judges every capsule.
-    z_d_along: how Z_d bounds the hand's position error. "normal" (the default since run spec version 7):
-    along the judged pair's unit normal n (robot -> estimated hand), z_d_k_along sqrt(n' P n) + the age term.
-    The distance to a convex capsule is a convex function of the hand position, so the true distance is at
-    least the estimated one minus n . (estimate - truth), and only that projection needs bounding: a
-    one-sided 3.09 sd at 99.9 %, on the covariance's extent along n. Each capsule has its own normal, so the
-    judged pair is the one whose distance minus its own Z_d is the smallest (not always the closest). The
-    old "largest_axis": z_d_k sqrt(lambda_max(P)) + the age term, a bound on the whole error vector (4.03 sd
-    on the largest axis at 99.9 %), whatever the direction.
+    z_d_along: how Z_d bounds the hand's position error. "largest_axis" (the default): z_d_k
+    sqrt(lambda_max(P)) + the age term, a bound on the whole error vector (4.03 sd on the largest axis at
+    99.9 %), whatever the direction. "normal" (an option since run spec version 7): along the judged pair's
+    unit normal n (robot -> estimated hand), z_d_k_along sqrt(n' P n) + the age term. The distance to a
+    convex capsule is a convex function of the hand position, so the true distance is at least the estimated
+    one minus n . (estimate - truth), and only that projection needs bounding: a one-sided 3.09 sd at
+    99.9 %, on the covariance's extent along n. Each capsule has its own normal, so the judged pair is the
+    one whose distance minus its own Z_d is the smallest (not always the closest). It halves the time the
+    arm stands, but the shipped calibration's tail does not hold along the normal on every held-out run
+    (docs/robot_bridge.md, "Z_d along the normal"), so it is not the default.
     Hysteresis: the scale falls at once, but rises only by at least ``rise_band`` (or to 1); after a 0 it
     resumes only when the allowed scale stayed >= ``resume_min_scale`` for ``resume_hold_ns``.
     """
@@ -86,7 +88,7 @@ class MonitorParams:
     slow_down_horizon_ns: int = 75_000_000
     parts: str = "closest"
     parts_band_m: float = 0.5
-    z_d_along: str = "normal"
+    z_d_along: str = "largest_axis"
     rise_band: float = 0.05
     resume_min_scale: float = 0.1
     resume_hold_ns: int = 200_000_000

@@ -52,6 +52,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="robot parts the safety monitor holds to their own S_p: the capsule closest to the hand "
                         "(default) or also every capsule within 0.5 m of it (safer, ~2.4x the CPU of a headless run; "
                         "docs/robot_bridge.md)")
+    p.add_argument("--z-d-along", choices=("largest_axis", "normal"), default="largest_axis",
+                   help="Z_d on the covariance's largest axis (default) or along the hand-robot normal (the arm "
+                        "stands about half as often; the shipped calibration's tail does not hold along the normal "
+                        "on every held-out run: docs/robot_bridge.md)")
     p.add_argument("--robot", choices=("sim", "franka"), default="sim",
                    help="sim: the simulated Panda (default); franka: a real Panda through pylibfranka, whose 1 kHz "
                         "control cycle paces the loop (needs --robot-ip and the franka extra)")
@@ -127,7 +131,7 @@ def run(args) -> int:
                       cell=args.cell, model=args.model, faults=tuple(args.fault), plot=not args.no_plot, params=params,
                       live=args.live, log=args.log, robot=args.robot, robot_ip=args.robot_ip,
                       robot_interface=args.robot_interface, uncertainty=args.uncertainty,
-                      monitor_parts=args.monitor_parts)
+                      monitor_parts=args.monitor_parts, z_d_along=args.z_d_along)
     if args.live:
         until = f"for {args.duration:g} s" if args.duration else "until Ctrl-C"
         note(f"run live on the devices of {args.cell} {until}")

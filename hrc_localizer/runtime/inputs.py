@@ -42,6 +42,7 @@ class RunOptions:
     robot_interface: str = "position"  # the Franka control interface: "position" or "velocity"
     uncertainty: str | None = None  # calibration file (None: the shipped one; "none": uncalibrated)
     monitor_parts: str = "closest"  # MonitorParams.parts: the robot parts the monitor holds to their own S_p
+    z_d_along: str = "largest_axis"  # MonitorParams.z_d_along: what Z_d bounds (the whole error, or along the normal)
 
     @property
     def mode(self) -> str:
@@ -81,7 +82,7 @@ def _spec(opts: RunOptions, cell, devices, program, duration_ns: int) -> RunSpec
                    uncertainty=methods.uncertainty(estimator, opts.uncertainty),
                    devices=tuple(devices), program=program, runtime=opts.params,
                    ssm=SsmParams(sensing_latency_s=sensing_latency_s(devices or cell.devices)),
-                   monitor=MonitorParams(parts=opts.monitor_parts),
+                   monitor=MonitorParams(parts=opts.monitor_parts, z_d_along=opts.z_d_along),
                    scenario="live" if opts.live else opts.scenario, seed=None if opts.live else opts.seed,
                    mode=opts.mode, duration_s=duration_ns / 1e9, faults=tuple(opts.faults),
                    overrides_json=json.dumps(opts.overrides, sort_keys=True), command=tuple(sys.argv[1:]),

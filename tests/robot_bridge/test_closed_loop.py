@@ -108,13 +108,13 @@ def test_two_lost_uwb_frames_slow_the_arm_and_do_not_stop_it(x_m):
         assert "hand_stale" in {d.reason for d, _ in gap}
 
 
-@pytest.mark.parametrize("x_m, horizon_ms, stops", [(1.65, 0, ["ssm_stop"]), (1.65, 75, []),
+@pytest.mark.parametrize("x_m, horizon_ms, stops", [(1.7, 0, ["ssm_stop"]), (1.7, 75, []),
                                                    (1.6, 75, ["ssm_stop"]), (1.6, 150, [])])
 def test_the_slow_down_horizon_is_what_lets_the_arm_ride_through_them(x_m, horizon_ms, stops):
     # the grown Z_d asks for a lower scale than the arm has: without reserve (horizon 0) the ramp cannot get
-    # there in time and the arm stops (planned, while S_p holds); the default 75 ms rides it out at 1.65 m
-    # but not at 1.6 m, where the arm already runs slower and the growth lasts 100 ms; 150 ms rides it out
-    # there too (Z_d along the normal; on the largest axis the same holds 0.05-0.1 m farther out)
+    # there in time and the arm stops (planned, while S_p holds); the default 75 ms rides it out at 1.7 m
+    # but not at 1.6 m, where the arm already runs at 0.59 of its speed and the growth lasts 100 ms; 150 ms
+    # rides it out there too
     robot, log, monitor = loop(twenty_hz(x_m, LOST), 3000, MonitorParams(slow_down_horizon_ns=horizon_ms * MS))
     assert robot.faults == []
     assert [e.reason for e in monitor.stops if e.t_ns < 1700 * MS] == stops

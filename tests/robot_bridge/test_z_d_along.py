@@ -13,7 +13,7 @@ from robot_bridge.ssm import SsmParams
 
 PANDA = load_panda()
 K_ALONG, K_AXIS = SsmParams().z_d_k_along, SsmParams().z_d_k
-NO_HOLD = MonitorParams(resume_hold_ns=0, rise_band=0.0)
+NO_HOLD = MonitorParams(resume_hold_ns=0, rise_band=0.0, z_d_along="normal")
 
 
 def random_covariance(rng) -> np.ndarray:
@@ -92,7 +92,7 @@ def test_with_the_near_parts_every_pair_gets_its_own_z_d_and_the_scale_is_never_
     # parts="near" holds more pairs to their own S_p than the judged one: never a higher scale, never an error
     rng = np.random.default_rng(8)
     dq = np.array([0.8, 0.4, -0.4, 0.4, 0.6, 0.3, 0.8]) * 0.3
-    near_params = MonitorParams(resume_hold_ns=0, rise_band=0.0, parts="near")
+    near_params = MonitorParams(resume_hold_ns=0, rise_band=0.0, parts="near", z_d_along="normal")
     limited = 0
     for _ in range(150):
         q = PANDA.q_ready + rng.normal(0.0, 0.15, 7)

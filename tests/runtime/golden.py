@@ -5,10 +5,10 @@
 
 The run: `lunge`, seed 1, the recommended estimator (robust EKF + the shipped Geo-LSTM), 7 s of loop time,
 no display topics (`scene_period_ns = 0`), the lunge in the first robot cycle (`approach__cycle = 0`, as
-in the scenario baselines). Made with run-spec version 7: Z_d sized along the hand-robot normal, with the
-calibration fitted for it (hrc_localizer/models/uncertainty.toml: the recommended estimator's 68 mm floor);
-the version-6 golden before it replays under this code with `--check` PASS, bit-identically (7000 monitor
-ticks: it is rebuilt with the largest-axis Z_d it ran with).
+in the scenario baselines). Made with run-spec version 7 (the `z_d_along` option recorded; the run itself
+is the version-6 golden's, which replays under this code with `--check` PASS, bit-identically, 7000 monitor
+ticks), Z_d on the largest axis with the shipped calibration (the recommended estimator's factor 1.4 and
+15.7 mm floor).
 1.7 MB, under the 2 MB the repository allows for it.
 
 tests/runtime/test_golden.py replays the stored file and requires every output to match (deterministic

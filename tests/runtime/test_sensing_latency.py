@@ -48,15 +48,6 @@ def _run(cell, records):
     return inputs.spec, traces[0]
 
 
-def _age_term(trace, spec) -> np.ndarray:
-    """Per monitor tick: Z_d minus its covariance term k sqrt(n' P n) (m), NaN where no Z_d was used."""
-    z, n = np.asarray(trace.sep_zd, float), np.asarray(trace.sep_normal, float)
-    idx = np.asarray(trace.hand_index)
-    cov = np.asarray(trace.est_cov, float)[np.maximum(idx, 0)]
-    sd = np.sqrt(np.einsum("ij,ijk,ik->i", n, cov, n))
-    return np.where(idx >= 0, z - spec.ssm.z_d_k_along * sd, np.nan)
-
-
 def test_a_slow_device_grows_z_d_and_the_reaction_time():
     from tests.safety.conftest import lunge_world
     cell, records = lunge_world()
@@ -65,10 +56,8 @@ def test_a_slow_device_grows_z_d_and_the_reaction_time():
     spec1, slow = _run(dataclasses.replace(cell, devices=(_device(latency_s=0.1),)), records)
     assert spec0.ssm.sensing_latency_s == 0.0 and spec1.ssm.sensing_latency_s == 0.1
     assert spec1.ssm.t_react_s == pytest.approx(spec0.ssm.t_react_s + 0.1)
-    # Z_d = k sqrt(n' P n) + v_h (age + latency) along the judged pair's normal, which moves with the arm (and
-    # the arm moves differently under the longer reaction time): compare the age terms
-    a0, a1 = _age_term(fast, spec0), _age_term(slow, spec1)
-    both = np.isfinite(a0) & np.isfinite(a1)
+    z0, z1 = np.asarray(fast.sep_zd, float), np.asarray(slow.sep_zd, float)
+    both = np.isfinite(z0) & np.isfinite(z1)
     assert both.sum() > 1000
     # same estimates (latency does not touch the localizer), Z_d larger by v_h * 0.1 s at every judged tick
-    np.testing.assert_allclose(a1[both] - a0[both], spec1.ssm.v_h_mps * 0.1, atol=1e-9)
+    np.testing.assert_allclose(z1[both] - z0[both], spec1.ssm.v_h_mps * 0.1, atol=1e-9)

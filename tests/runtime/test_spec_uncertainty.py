@@ -1,4 +1,5 @@
 """The uncertainty calibration in the run spec: recorded, read back, and older recordings still replayable."""
+import dataclasses
 import json
 
 import pytest
@@ -98,7 +99,7 @@ def test_recordings_before_version_6_replay_without_the_z_widening(spec):
 def test_recordings_before_version_7_replay_with_z_d_on_the_largest_axis(spec):
     """Z_d was sized on the covariance's largest axis before version 7: a version-6 spec (no `z_d_along`)
     replays that way, and a version-7 spec keeps what it says."""
-    assert spec.monitor.z_d_along == "normal"
+    spec = dataclasses.replace(spec, monitor=dataclasses.replace(spec.monitor, z_d_along="normal"))
     meta = spec.to_metadata()
     assert RunSpec.from_metadata(meta).monitor.z_d_along == "normal"
     d = json.loads(meta[SPEC_RECORD]["json"])

@@ -1,5 +1,6 @@
 """The shipped calibration keeps the true hand inside Z_d on held-out runs where the estimator's own
-covariance does not: remove or loosen the calibration and this fails.
+covariance does not (wls) or leaves ticks outside (the recommended estimator): remove or loosen the
+calibration and this fails.
 
 The bound: a 20 s run has ~400 estimates (20 Hz), each judged for 50 monitor ticks (1 kHz). If each
 estimate is outside Z_d with probability p <= 0.001 (what the monitor's 99.9 % promises), the number of
@@ -14,15 +15,10 @@ from hrc_localizer.benchmark.safety_runs import SafetyRun, execute
 MAX_OUTSIDE_TICKS = 100  # two 20 Hz estimates of 50 monitor ticks (see module doc)
 HELD_OUT_SEED = 101  # the benchmark's held-out seeds (101..); the calibration used 1001..1003
 
-# the worst held-out runs of the near-field suite uncalibrated, with Z_d along the normal (docs/benchmark.md):
-# task1 with the recommended estimator (219 ticks outside uncalibrated, 116 calibrated: its start-up slide,
-# docs/NOTES.md), task1 with wls
-# The recommended case is a known gap since Z_d is sized along the normal: calibrated, 116 of its 19 945 ticks
-# stay outside (3 estimates of the slide). A strict xfail: it fails once the gap is closed (then remove it).
-START_UP_SLIDE = pytest.mark.xfail(strict=True, reason="task1 seed 101's start-up slide: 116 ticks outside Z_d "
-                                   "along the normal, calibrated (docs/NOTES.md, robot_bridge)")
-CASES = [pytest.param(SafetyRun("task1", HELD_OUT_SEED, "plain", "recommended"), marks=START_UP_SLIDE),
-         SafetyRun("task1", HELD_OUT_SEED, "plain", "wls")]
+# the worst held-out runs of the near-field suite uncalibrated (docs/benchmark.md): the lunge with the
+# recommended estimator (92 ticks outside uncalibrated since the Geo-LSTM knows the near field; 195 with the
+# model before), task1 with wls (805)
+CASES = [SafetyRun("lunge", HELD_OUT_SEED, "plain", "recommended"), SafetyRun("task1", HELD_OUT_SEED, "plain", "wls")]
 
 
 @pytest.mark.parametrize("run", CASES, ids=lambda r: f"{r.group}-{r.method}")
@@ -31,7 +27,9 @@ def test_held_out_run_stays_inside_z_d_only_with_the_calibration(run):
     calibrated = execute(run)
     outside = lambda s: round(s["zd_outside_fraction"] * s["zd_ticks"])  # noqa: E731
     assert raw["zd_ticks"] > 19_000 and calibrated["zd_ticks"] == raw["zd_ticks"]
-    # uncalibrated, the estimator's own covariance breaks the bound on this run; calibrated, it keeps it
-    assert outside(raw) > MAX_OUTSIDE_TICKS, f"uncalibrated: {outside(raw)} ticks outside Z_d"
+    # uncalibrated, wls is far beyond the bound; the recommended estimator's own covariance is now within it
+    # on this run, but still leaves ticks outside that the calibration covers
+    assert outside(raw) > (MAX_OUTSIDE_TICKS if run.method == "wls" else 50), f"uncalibrated: {outside(raw)} ticks outside Z_d"
+    assert outside(calibrated) < outside(raw) / 10
     assert outside(calibrated) <= MAX_OUTSIDE_TICKS, f"calibrated: {outside(calibrated)} ticks outside Z_d"
     assert calibrated["violations"] == 0
