@@ -24,6 +24,7 @@ class RunTask:
     overrides: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
     duration_s: float | None = None
     monitor_parts: str = "closest"  # MonitorParams.parts of the run's safety monitor
+    z_d_along: str = "largest_axis"  # MonitorParams.z_d_along of the run's safety monitor
 
     @property
     def run_id(self) -> str:
@@ -44,7 +45,8 @@ def draw_overrides(scenario: str, seed: int, duration_s: float | None = None) ->
 
 
 def plan(scenarios: Sequence[str], runs: int, campaign_seed: int, methods: Sequence[str],
-         duration_s: float | None = None, monitor_parts: str = "closest") -> list[RunTask]:
+         duration_s: float | None = None, monitor_parts: str = "closest",
+         z_d_along: str = "largest_axis") -> list[RunTask]:
     """runs x scenarios x methods tasks, interleaved so that a partial campaign covers every scenario and
     method evenly."""
     tasks = []
@@ -52,5 +54,5 @@ def plan(scenarios: Sequence[str], runs: int, campaign_seed: int, methods: Seque
         for name in scenarios:
             seed = run_seed(campaign_seed, name, i)
             overrides = draw_overrides(name, seed, duration_s)
-            tasks += [RunTask(name, i, m, seed, overrides, duration_s, monitor_parts) for m in methods]
+            tasks += [RunTask(name, i, m, seed, overrides, duration_s, monitor_parts, z_d_along) for m in methods]
     return tasks

@@ -22,12 +22,14 @@ def execute(task: RunTask) -> dict:
     method = None if task.method == "recommended" else task.method
     inputs = inputs_for(RunOptions(scenario=task.scenario, seed=task.run_seed, method=method,
                                    duration_s=task.duration_s, overrides=dict(task.overrides), plot=False,
-                                   monitor_parts=task.monitor_parts))
+                                   monitor_parts=task.monitor_parts, z_d_along=task.z_d_along))
     summary = run_headless(inputs)
     row = {"run_id": task.run_id, "scenario": task.scenario, "index": task.index, "requested": task.method,
            "run_seed": task.run_seed, "overrides": task.overrides, "duration_s": inputs.duration_ns / 1e9}
     row.update({k: summary.get(k) for k in RESULT_KEYS})
     if task.monitor_parts != "closest":  # (rows of the default keep the keys they always had)
         row["monitor_parts"] = task.monitor_parts
+    if task.z_d_along != "largest_axis":
+        row["z_d_along"] = task.z_d_along
     row["wall_s"], row["cpu_s"] = watch.wall_s, watch.cpu_s
     return row

@@ -40,6 +40,8 @@ def add_arguments(p) -> None:
     p.add_argument("--monitor-parts", choices=("closest", "near"), default="closest",
                    help="robot parts the safety monitor holds to their own S_p (as `run --monitor-parts`; "
                         "use its own --out)")
+    p.add_argument("--z-d-along", choices=("largest_axis", "normal"), default="largest_axis",
+                   help="what Z_d bounds (as `run --z-d-along`; use its own --out)")
     p.add_argument("--worst", type=int, default=3, help="re-run this many worst runs with a recording (default 3)")
     p.add_argument("--out", required=True, help="campaign directory (runs.jsonl, report.md, worst/)")
     only = p.add_mutually_exclusive_group()
@@ -95,6 +97,7 @@ def record_worst(rows: list[dict], k: int, directory: Path) -> list[Path]:
         method = None if r["requested"] == "recommended" else r["requested"]
         run_session(RunOptions(scenario=r["scenario"], seed=r["run_seed"], method=method, overrides=r["overrides"],
                                monitor_parts=r.get("monitor_parts", "closest"),
+                               z_d_along=r.get("z_d_along", "largest_axis"),
                                duration_s=r.get("duration_s"), out=str(path), summary=str(path.with_suffix(".json")),
                                plot=False), note=lambda *_: None)
         out.append(path)
@@ -161,7 +164,7 @@ def run(args) -> int:
 
     names, methods = _validate(args)
     out = Path(args.out)
-    tasks = plan(names, args.runs, args.seed, methods, args.duration, args.monitor_parts)
+    tasks = plan(names, args.runs, args.seed, methods, args.duration, args.monitor_parts, args.z_d_along)
     if args.report_only:
         return _report_only(out, tasks, names, methods, args.seed)
     if args.verify is not None:
@@ -181,7 +184,8 @@ def run(args) -> int:
     worst = record_worst(rows, args.worst, out / "worst") if args.worst else []
     sim_s = sum(r.get("duration_s") or 0.0 for r in rows)
     info = {"description": _description(names, methods, args.seed)
-            + ("" if args.monitor_parts == "closest" else f"; monitor parts {args.monitor_parts}"),
+            + ("" if args.monitor_parts == "closest" else f"; monitor parts {args.monitor_parts}")
+            + ("" if args.z_d_along == "largest_axis" else f"; Z_d along the {args.z_d_along}"),
             "runs finished": len(rows), "runs failed": len(store.failures()),
             "wall time of this invocation (s)": round(stats["wall_s"], 1),
             "simulated time (s)": round(sim_s, 1), "executor": where,

@@ -161,3 +161,19 @@ def test_a_campaign_can_hold_every_near_part_to_its_s_p_and_its_rows_say_so():
     near = plan(["lunge"], 1, 3, ["recommended"], 1.0, "near")[0]
     default = plan(["lunge"], 1, 3, ["recommended"], 1.0)[0]
     assert execute(near)["monitor_parts"] == "near" and "monitor_parts" not in execute(default)
+
+
+def test_a_campaign_can_size_z_d_along_the_normal_and_its_rows_say_so(monkeypatch):
+    """`--z-d-along normal` reaches every run's monitor (its run spec) and each row names it; rows of the
+    default keep the keys they always had."""
+    from hrc_localizer.campaign.worker import execute
+    from hrc_localizer.runtime import headless
+    seen = []
+    run_headless = headless.run_headless
+    monkeypatch.setattr(headless, "run_headless", lambda inputs, **kw: seen.append(inputs.spec.monitor.z_d_along)
+                        or run_headless(inputs, **kw))
+    along = plan(["lunge"], 1, 3, ["recommended"], 1.0, z_d_along="normal")[0]
+    default = plan(["lunge"], 1, 3, ["recommended"], 1.0)[0]
+    row, plain = execute(along), execute(default)
+    assert seen == ["normal", "largest_axis"]
+    assert row["z_d_along"] == "normal" and "z_d_along" not in plain
