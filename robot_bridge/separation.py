@@ -147,12 +147,7 @@ class SeparationQuery:
     def near(self, band_m: float) -> list[Closest]:
         """The robot objects other than the closest within `band_m` of its distance, at the inputs of the
         last `compute`, each as a `Closest` (nearest first)."""
-        c = self._closest
-        if c is None:
-            return []
-        out = [self._closest_of(i) for i, res in enumerate(self._results)
-               if i != self._closest_object and res.min_distance <= c.distance_m + band_m]
-        return sorted(out, key=lambda x: x.distance_m)
+        return sorted((self._closest_of(i) for i in self.candidates(band_m)[0]), key=lambda x: x.distance_m)
 
     def candidates(self, band_m: float) -> tuple[list[int], np.ndarray, np.ndarray]:
         """(object indices, their distances (m,) m, their unit normals robot -> hand (m, 3)) of the robot
