@@ -195,15 +195,18 @@ def build(spec: EstimatorSpec, cell: Cell) -> Estimator:
 UNCALIBRATED_CHOICE = "none"  # `uncertainty(spec, "none")`: the estimator's covariance as it is
 
 
-def uncertainty(spec: EstimatorSpec, calibration: str | Path | None = None):
-    """The `UncertaintyCalibration` of the estimator `spec` names: from the shipped calibration file
-    (`calibration` None), the file `calibration`, or the identity model (`UNCALIBRATED_CHOICE`). A method
-    the file does not calibrate gets the identity model, recorded as uncalibrated (say so in its
-    description: its Z_d rests on its own covariance). `InputError` for a malformed file."""
+def uncertainty(spec: EstimatorSpec, calibration: str | Path | None = None, z_d_along: str = "largest_axis"):
+    """The `UncertaintyCalibration` of the estimator `spec` names, for Z_d sized in the sense `z_d_along`
+    (`MonitorParams.z_d_along`): from the shipped calibration file (`calibration` None), the file
+    `calibration`, or the identity model (`UNCALIBRATED_CHOICE`). A method the file does not calibrate gets
+    the identity model, recorded as uncalibrated (say so in its description: its Z_d rests on its own
+    covariance). `InputError` for a malformed file, or one that calibrates the method only in the other
+    sense (`CalibrationFile.for_method`)."""
     from hrc_localizer.uncertainty import UncertaintyCalibration, load_calibration
     if calibration == UNCALIBRATED_CHOICE:
         return UncertaintyCalibration(spec.method)
-    return (load_calibration() if calibration is None else load_calibration(calibration)).for_method(spec.method)
+    file = load_calibration() if calibration is None else load_calibration(calibration)
+    return file.for_method(spec.method, z_d_along)
 
 
 def make_estimator(method: str | None, cell: Cell, model: str | Path | None = None) -> Estimator:

@@ -7,7 +7,7 @@ monitor and simulated Panda as `run`).
   timing, NLOS bursts, tag dropouts, an anchor failure, tag barometer drift, docs/simulator.md).
 
 Every run lasts `DURATION_S` (the campaign's run length: three robot cycles; the drill tasks' first
-20 s of 60).
+20 s of 60) unless planned with another length (None: each scenario's own, the drill tasks whole).
 """
 from __future__ import annotations
 
@@ -23,13 +23,15 @@ VARIANTS = ("plain", "faults")
 
 @dataclass(frozen=True)
 class SafetyRun:
-    """One run: `method` as `--method` names it (`recommended` or an estimator)."""
+    """One run: `method` as `--method` names it (`recommended` or an estimator); `duration_s` None: the
+    scenario's own length; `z_d_along`: the monitor's `MonitorParams.z_d_along`."""
 
     scenario: str
     seed: int
     variant: str
     method: str
-    duration_s: float = DURATION_S
+    duration_s: float | None = DURATION_S
+    z_d_along: str = "largest_axis"
 
     @property
     def group(self) -> str:
@@ -44,10 +46,12 @@ class SafetyRun:
 
 
 def plan_runs(scenarios: Sequence[str], seeds: Sequence[int], methods: Sequence[str],
-              variants: Sequence[str] = VARIANTS, duration_s: float = DURATION_S) -> list[SafetyRun]:
+              variants: Sequence[str] = VARIANTS, duration_s: float | None = DURATION_S,
+              z_d_along: str = "largest_axis") -> list[SafetyRun]:
     """Every (scenario, seed, variant, method), seeds innermost-but-one so that a partial run covers
     every scenario."""
-    return [SafetyRun(sc, s, v, m, duration_s) for sc in scenarios for v in variants for s in seeds for m in methods]
+    return [SafetyRun(sc, s, v, m, duration_s, z_d_along)
+            for sc in scenarios for v in variants for s in seeds for m in methods]
 
 
 def execute(run: SafetyRun, uncertainty: str | None = None, trace_out: list | None = None) -> dict:
@@ -57,5 +61,6 @@ def execute(run: SafetyRun, uncertainty: str | None = None, trace_out: list | No
     from hrc_localizer.runtime.inputs import RunOptions, inputs_for
     method = None if run.method == "recommended" else run.method
     inputs = inputs_for(RunOptions(scenario=run.scenario, seed=run.seed, method=method, duration_s=run.duration_s,
-                                   overrides=run.overrides(), plot=False, uncertainty=uncertainty))
+                                   overrides=run.overrides(), plot=False, uncertainty=uncertainty,
+                                   z_d_along=run.z_d_along))
     return run_headless(inputs, trace_out)

@@ -11,7 +11,7 @@ from hrc_localizer.campaign.plan import RunTask
 from hrc_localizer.campaign.results import ResultStore
 
 
-def _client(workers: int | None, scheduler: str | None):
+def dask_client(workers: int | None, scheduler: str | None = None):
     """(client, cluster or None). Worker processes run one task at a time with one thread each (numerics
     and ONNX Runtime single-threaded: K workers use K cores)."""
     from distributed import Client, LocalCluster
@@ -39,7 +39,7 @@ def run_tasks(tasks: Sequence[RunTask], store: ResultStore, *, workers: int | No
     watch = Stopwatch()
     failed = 0
     if todo:
-        client, cluster = _client(workers, scheduler)
+        client, cluster = dask_client(workers, scheduler)
         try:
             futures = client.map(execute, todo, key=[f"run-{t.run_id}" for t in todo], pure=False)
             task_of = {f.key: t for f, t in zip(futures, todo)}

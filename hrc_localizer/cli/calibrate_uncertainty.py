@@ -15,11 +15,13 @@ cov' = factor^2 cov + floor^2 I with the smallest mean Z_d that leaves at most -
 ticks of every scenario class with the true hand outside Z_d. Writes (or updates: other methods' entries
 are kept) the calibration file, by default the one the package ships (hrc_localizer/models/uncertainty.toml).
 The seeds must be apart from those the results are reported on (the benchmark's safety suite: 101..).
+--z-d-along normal fits the calibration `run --z-d-along normal` uses (its own [along_normal.NAME] tables:
+the runs' monitor sizes Z_d along the hand-robot normal, and the fit judges the error along it).
 """
 
 
 def add_arguments(p) -> None:
-    from hrc_localizer.benchmark.safety_runs import SCENARIOS
+    from hrc_localizer.benchmark.safety_runs import DURATION_S, SCENARIOS
     from hrc_localizer.uncertainty.collect import CALIBRATION_SEEDS, FIT_TARGET
     from hrc_localizer.uncertainty.model import SHIPPED_PATH
     p.add_argument("--methods", default="recommended,wls", help="comma list of --method names (default recommended,wls)")
@@ -28,6 +30,14 @@ def add_arguments(p) -> None:
     p.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma list (default: task1-3 and the near-field five)")
     p.add_argument("--target", type=float, default=FIT_TARGET,
                    help=f"largest fraction of a class's ticks left outside Z_d (default {FIT_TARGET})")
+    p.add_argument("--z-d-along", choices=("largest_axis", "normal"), default="largest_axis",
+                   help="the sense of Z_d to calibrate for (as `run --z-d-along`; default largest_axis)")
+    p.add_argument("--duration", default=str(DURATION_S), metavar="S|own",
+                   help=f"seconds per run (default {DURATION_S:g}); 'own': each scenario's own length (the drill "
+                        "tasks whole, 60 s)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="run on a Dask LocalCluster of this many worker processes (needs the campaign extra; "
+                        "default: one by one in this process; the fit is the same)")
     p.add_argument("--out", default=str(SHIPPED_PATH), help="calibration file to write or update (default: the shipped one)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -40,17 +50,39 @@ def _names(text: str, known, what: str) -> list[str]:
     return names
 
 
+def _duration(text: str):
+    """--duration: seconds (> 0) or 'own'."""
+    from hrc_localizer.uncertainty.collect import OWN_DURATION
+    if text == OWN_DURATION:
+        return OWN_DURATION
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = float("nan")
+    if not (seconds > 0.0 and seconds < float("inf")):
+        raise InputError(f"--duration must be a positive number of seconds or '{OWN_DURATION}', got {text!r}")
+    return seconds
+
+
 def run(args) -> int:
     import scenarios as scn
     from hrc_localizer.benchmark import parse_seeds
     from hrc_localizer.methods import METHODS
     from hrc_localizer.uncertainty.collect import calibrate
+    if args.workers is not None:
+        if args.workers < 1:
+            raise InputError(f"--workers must be at least 1, got {args.workers}")
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise InputError("--workers runs on Dask: pip install 'hrc-localizer[campaign]'") from None
     if not 0.0 <= args.target < 0.5:
         raise InputError(f"--target must be in [0, 0.5), got {args.target}")
     command = f"hrc-localizer {COMMAND} {' '.join(shlex.quote(a) for a in sys.argv[2:])}".strip()
     fits = calibrate(_names(args.methods, list(METHODS), "methods"), parse_seeds(args.seeds),
                      _names(args.scenarios, scn.list_scenarios(), "scenarios"), args.target, args.out, command,
-                     progress=not args.quiet)
+                     progress=not args.quiet, z_d_along=args.z_d_along, duration_s=_duration(args.duration),
+                     workers=args.workers)
     for name, fit in fits.items():
         for status, f in (("ok", fit.ok), ("degraded", fit.degraded)):
             if f is None:

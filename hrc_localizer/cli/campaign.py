@@ -83,7 +83,19 @@ def _validate(args) -> tuple[list[str], list[str]]:
         import distributed  # noqa: F401
     except ImportError:
         raise InputError("campaigns run on Dask: pip install 'hrc-localizer[campaign]'") from None
+    _check_calibrated(methods, args.z_d_along)
     return names, list(dict.fromkeys(methods))
+
+
+def _check_calibrated(methods, z_d_along: str) -> None:
+    """Before any run: every method has a calibration for Z_d in this sense (or none at all), as each run
+    will ask (`methods.uncertainty`); `InputError` naming the command that fits a missing one."""
+    import scenarios
+    from hrc_localizer import methods as m
+    from hrc_localizer.cell import load_cell
+    cell = load_cell(scenarios.default_cell_path())
+    for method in methods:
+        m.uncertainty(m.resolve(method, cell), z_d_along=z_d_along)
 
 
 def record_worst(rows: list[dict], k: int, directory: Path) -> list[Path]:

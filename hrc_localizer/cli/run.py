@@ -53,9 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default) or also every capsule within 0.5 m of it (safer, ~2.4x the CPU of a headless run; "
                         "docs/robot_bridge.md)")
     p.add_argument("--z-d-along", choices=("largest_axis", "normal"), default="largest_axis",
-                   help="Z_d on the covariance's largest axis (default) or along the hand-robot normal (the arm "
-                        "stands about half as often; the shipped calibration's tail does not hold along the normal "
-                        "on every held-out run: docs/robot_bridge.md)")
+                   help="Z_d on the covariance's largest axis (default) or along the hand-robot normal, with the "
+                        "calibration fitted for it ([along_normal] tables; on held-out runs the arm stood about a "
+                        "quarter less with no tick outside Z_d: docs/robot_bridge.md)")
     p.add_argument("--robot", choices=("sim", "franka"), default="sim",
                    help="sim: the simulated Panda (default); franka: a real Panda through pylibfranka, whose 1 kHz "
                         "control cycle paces the loop (needs --robot-ip and the franka extra)")

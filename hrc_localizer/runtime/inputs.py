@@ -79,7 +79,7 @@ def _spec(opts: RunOptions, cell, devices, program, duration_ns: int) -> RunSpec
     from hrc_localizer import methods
     estimator = methods.resolve(opts.method, cell, opts.model)
     return RunSpec(cell_toml=cell.to_toml(), estimator=estimator,
-                   uncertainty=methods.uncertainty(estimator, opts.uncertainty),
+                   uncertainty=methods.uncertainty(estimator, opts.uncertainty, opts.z_d_along),
                    devices=tuple(devices), program=program, runtime=opts.params,
                    ssm=SsmParams(sensing_latency_s=sensing_latency_s(devices or cell.devices)),
                    monitor=MonitorParams(parts=opts.monitor_parts, z_d_along=opts.z_d_along),

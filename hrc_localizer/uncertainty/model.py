@@ -12,6 +12,11 @@ confidence. `factor` (>= 1 in every shipped fit) says by how much the estimator 
 network's error out of its training). Fitted per method (the estimator's name, e.g.
 `robust-ekf+snapshot+geo-lstm`) on calibration seeds by `fit.fit_calibration` and shipped, with their
 provenance, in `hrc_localizer/models/uncertainty.toml` (docs/localizer.md, docs/formats.md section 6).
+
+A calibration holds for the sense the monitor sizes Z_d in (`MonitorParams.z_d_along`): `[method.NAME]`
+tables for Z_d on the largest axis (the default), `[along_normal.NAME]` tables for Z_d along the
+hand-robot normal (3.09 sqrt(n' P n)), which needs a fit of its own: a covariance's tail along one
+direction is not its tail in 3-D.
 """
 from __future__ import annotations
 
@@ -79,16 +84,35 @@ class UncertaintyCalibration:
 IDENTITY = UncertaintyCalibration()
 
 
+SECTIONS = {"largest_axis": "method", "normal": "along_normal"}  # z_d_along -> the file's tables
+
+
 @dataclass(frozen=True)
 class CalibrationFile:
     """A calibration file: the per-method models and, per method, the provenance the fit wrote beside
-    them (seeds, scenarios, command, date, target, the coverage it measured), kept as it was read."""
+    them (seeds, scenarios, command, date, target, the coverage it measured), kept as it was read;
+    `models`/`provenance` for Z_d on the largest axis, `along_normal`/`along_normal_provenance` for Z_d
+    along the normal (empty when the file has no such tables). `source`: the file, for messages."""
 
     models: dict[str, UncertaintyCalibration]
     provenance: dict[str, dict]
+    along_normal: dict[str, UncertaintyCalibration] = dataclasses.field(default_factory=dict)
+    along_normal_provenance: dict[str, dict] = dataclasses.field(default_factory=dict)
+    source: str = ""
 
-    def for_method(self, method: str) -> UncertaintyCalibration:
-        """The calibration of estimator `method`; the identity model (uncalibrated) when the file has none."""
+    def for_method(self, method: str, z_d_along: str = "largest_axis") -> UncertaintyCalibration:
+        """The calibration of estimator `method` for Z_d sized in the sense `z_d_along`; the identity model
+        (uncalibrated) when the file calibrates the method in neither sense. `InputError` when it calibrates
+        it only on the largest axis and `z_d_along` is "normal": those numbers do not hold along a normal."""
+        if z_d_along not in SECTIONS:
+            raise ValueError(f"z_d_along must be one of {', '.join(SECTIONS)}, got {z_d_along!r}")
+        if z_d_along == "normal":
+            if method in self.along_normal:
+                return self.along_normal[method]
+            if method in self.models:
+                raise InputError(f"no calibration along the normal for '{method}' (only for Z_d on the largest "
+                                 "axis): run `hrc-localizer calibrate-uncertainty --z-d-along normal`",
+                                 file=self.source or None, key=f"along_normal.{method}")
         return self.models.get(method, UncertaintyCalibration(method))
 
 
@@ -105,21 +129,30 @@ def parse_calibration(text: str, source: str) -> CalibrationFile:
     methods = doc.get("method")
     if not isinstance(methods, dict) or not methods:
         raise InputError("no [method.NAME] tables", file=source, key="method")
-    sha = hashlib.sha256(text.encode()).hexdigest()[:12]
+    along_normal = doc.get("along_normal", {})
+    if not isinstance(along_normal, dict):
+        raise InputError("not a table of [along_normal.NAME] tables", file=source, key="along_normal")
+    label = f"{Path(source).name} sha256 {hashlib.sha256(text.encode()).hexdigest()[:12]}"
+    return CalibrationFile(*_tables(methods, "method", source, label),
+                           *_tables(along_normal, "along_normal", source, label), source=source)
+
+
+def _tables(tables: dict, section: str, source: str, label: str) -> tuple[dict, dict]:
+    """({name: model}, {name: provenance}) of one section's `[SECTION.NAME]` tables."""
     models, provenance = {}, {}
-    for name, table in methods.items():
+    for name, table in tables.items():
         if not isinstance(table, dict):
-            raise InputError("not a table", file=source, key=f"method.{name}")
+            raise InputError("not a table", file=source, key=f"{section}.{name}")
         for key in NUMBERS:
             if key not in table:
-                raise InputError("missing", file=source, key=f"method.{name}.{key}")
+                raise InputError("missing", file=source, key=f"{section}.{name}.{key}")
         try:
             models[name] = UncertaintyCalibration(name, **{k: table[k] for k in NUMBERS},
-                                                  source=f"{Path(source).name} sha256 {sha}")
+                                                  source=f"{label} {section}" if section != "method" else label)
         except InputError as exc:
-            raise InputError(exc.problem, file=source, key=f"method.{name}") from None
+            raise InputError(exc.problem, file=source, key=f"{section}.{name}") from None
         provenance[name] = {k: v for k, v in table.items() if k not in NUMBERS}
-    return CalibrationFile(models, provenance)
+    return models, provenance
 
 
 def load_calibration(path: str | Path = SHIPPED_PATH) -> CalibrationFile:

@@ -11,6 +11,8 @@ from hrc_localizer.campaign.results import ResultStore
 from hrc_localizer.campaign.stats import clopper_pearson_upper
 from hrc_localizer.campaign.worker import TIMING_KEYS
 
+ESTIMATOR = "robust-ekf+snapshot+geo-lstm"  # the recommended estimator's name in the calibration file
+
 pytest.importorskip("distributed")
 
 
@@ -168,12 +170,31 @@ def test_a_campaign_can_size_z_d_along_the_normal_and_its_rows_say_so(monkeypatc
     default keep the keys they always had."""
     from hrc_localizer.campaign.worker import execute
     from hrc_localizer.runtime import headless
+    from hrc_localizer.uncertainty import load_calibration
     seen = []
     run_headless = headless.run_headless
-    monkeypatch.setattr(headless, "run_headless", lambda inputs, **kw: seen.append(inputs.spec.monitor.z_d_along)
-                        or run_headless(inputs, **kw))
     along = plan(["lunge"], 1, 3, ["recommended"], 1.0, z_d_along="normal")[0]
     default = plan(["lunge"], 1, 3, ["recommended"], 1.0)[0]
+    monkeypatch.setattr(headless, "run_headless", lambda inputs, **kw: seen.append(
+        (inputs.spec.monitor.z_d_along, inputs.spec.uncertainty.factor)) or run_headless(inputs, **kw))
     row, plain = execute(along), execute(default)
-    assert seen == ["normal", "largest_axis"]
+    shipped = load_calibration()
+    assert seen == [("normal", shipped.for_method(ESTIMATOR, "normal").factor),
+                    ("largest_axis", shipped.for_method(ESTIMATOR).factor)]  # each with its own calibration
+    assert seen[0][1] != seen[1][1]
     assert row["z_d_along"] == "normal" and "z_d_along" not in plain
+
+
+def test_a_campaign_along_the_normal_without_its_calibration_stops_before_any_run(monkeypatch, tmp_path, capsys):
+    """A method calibrated only on the largest axis cannot run along the normal: one error, naming the command
+    that fits it, before the cluster starts (not a failed row per run)."""
+    import hrc_localizer.uncertainty as unc
+    from hrc_localizer.cli import main
+    axis_only = unc.parse_calibration('format_version = 1\n[method."wls"]\nfactor = 1.0\nfloor_m = 0.7\n'
+                                      'degraded_factor = 1.0\ndegraded_floor_m = 0.4\n', "axis-only.toml")
+    monkeypatch.setattr(unc, "load_calibration", lambda *a: axis_only)
+    rc = main(["campaign", "--scenarios", "lunge", "--runs", "1", "--method", "wls", "--z-d-along", "normal",
+               "--out", str(tmp_path / "c")])
+    assert rc == 2
+    assert "no calibration along the normal for 'wls'" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()

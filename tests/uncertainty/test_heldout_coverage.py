@@ -33,3 +33,17 @@ def test_held_out_run_stays_inside_z_d_only_with_the_calibration(run):
     assert outside(calibrated) < outside(raw) / 10
     assert outside(calibrated) <= MAX_OUTSIDE_TICKS, f"calibrated: {outside(calibrated)} ticks outside Z_d"
     assert calibrated["violations"] == 0
+
+
+def test_along_the_normal_the_calibration_fitted_on_whole_tasks_holds_a_held_out_minute():
+    """Z_d along the normal (`run --z-d-along normal`) with its own calibration (`[along_normal]`, fitted on
+    whole 60 s drill tasks): task1's minute on seed 1, where a horizontal slide of the estimate (0.45 m at
+    sd 0.12 m, ~21 s) left 0.43 % of the ticks outside with the first fit along the normal (20 s runs, seeds
+    1001-1003). The bound is the module doc's for 1200 estimates: P(>= 5 outside) <= 0.8 %."""
+    run = SafetyRun("task1", 1, "plain", "recommended", 60.0, "normal")
+    raw, calibrated = execute(run, uncertainty="none"), execute(run)
+    outside = lambda s: round(s["zd_outside_fraction"] * s["zd_ticks"])  # noqa: E731
+    assert calibrated["zd_ticks"] > 55_000
+    assert outside(raw) > 4 * 50, f"uncalibrated: {outside(raw)} ticks outside Z_d"
+    assert outside(calibrated) <= 4 * 50, f"calibrated: {outside(calibrated)} ticks outside Z_d"
+    assert calibrated["violations"] == 0 and calibrated["contacts"] == 0

@@ -58,3 +58,28 @@ def test_the_shipped_file_calibrates_the_recommended_estimator_and_wls():
         assert prov["command"].startswith("hrc-localizer calibrate-uncertainty") and prov["date"]
         assert prov["seeds"] and min(prov["seeds"]) > 1000 and prov["ticks"] > 100_000
         assert prov["target_outside_fraction"] <= 0.001
+
+
+def test_z_d_along_the_normal_has_its_own_tables_and_never_borrows_the_largest_axis_ones():
+    text = GOOD + '[along_normal."wls"]\nfactor = 1.2\nfloor_m = 0.05\ndegraded_factor = 1.3\ndegraded_floor_m = 0.2\n' \
+        + '[method."lskf"]\n' + NUMS
+    f = parse_calibration(text, "cal.toml")
+    assert f.for_method("wls").factor == 1.5 and f.for_method("wls", "largest_axis").factor == 1.5
+    along = f.for_method("wls", "normal")
+    assert (along.factor, along.floor_m, along.degraded_factor, along.degraded_floor_m) == (1.2, 0.05, 1.3, 0.2)
+    assert along.source.endswith("along_normal") and along.source != f.for_method("wls").source
+    # calibrated on the largest axis only: those numbers do not hold along a normal, so no silent fallback
+    with pytest.raises(InputError, match=r"no calibration along the normal for 'lskf'.*--z-d-along normal"):
+        f.for_method("lskf", "normal")
+    assert f.for_method("sgl", "normal").is_identity  # calibrated in neither sense: uncalibrated, as before
+    with pytest.raises(InputError, match=r"along_normal\.wls\.floor_m"):
+        parse_calibration(GOOD + '[along_normal."wls"]\nfactor = 1.2\n', "cal.toml")
+
+
+def test_the_shipped_file_calibrates_the_recommended_estimator_along_the_normal_on_whole_tasks():
+    shipped = load_calibration(SHIPPED_PATH)
+    name = "robust-ekf+snapshot+geo-lstm"
+    cal, prov = shipped.for_method(name, "normal"), shipped.along_normal_provenance[name]
+    assert cal.factor >= 1.0 and prov["z_d_along"] == "normal" and prov["duration_s"] == "own"
+    assert min(prov["seeds"]) > 1000 and len(prov["seeds"]) >= 10
+    assert prov["command"].startswith("hrc-localizer calibrate-uncertainty") and "--z-d-along normal" in prov["command"]
