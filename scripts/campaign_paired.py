@@ -1,0 +1,84 @@
+"""Two campaigns of the same plan side by side, run by run: the worlds both have finished, per scenario.
+
+    python scripts/campaign_paired.py BASE.jsonl[.gz] OTHER.jsonl[.gz] [--labels A,B] [--out paired.md]
+
+Rows pair on (scenario, method, index): the same drawn world. Per scenario and campaign: runs, violations,
+contacts, the smallest margin to S_p (m), Z_d outside (pooled over the monitor ticks), mean stopped
+fraction, runs that completed a cycle, and how many paired runs had the smaller true margin in OTHER.
+"""
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+from collections import defaultdict
+from pathlib import Path
+
+
+def read_rows(path: Path) -> dict[tuple, dict]:
+    """(scenario, requested method, index) -> the finished row (failed rows are left out)."""
+    opener = gzip.open if path.suffix == ".gz" else open
+    rows = {}
+    with opener(path, "rt", encoding="utf-8") as f:
+        for line in f:
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a campaign may be writing the last line
+            if "error" not in row:
+                rows[(row["scenario"], row["requested"], row["index"])] = row
+    return rows
+
+
+def _stats(rows: list[dict]) -> dict:
+    ticks = sum(r.get("zd_ticks") or 0 for r in rows)
+    outside = sum((r.get("zd_outside_fraction") or 0.0) * (r.get("zd_ticks") or 0) for r in rows)
+    margins = [r["min_margin_m"] for r in rows if r.get("min_margin_m") is not None]
+    return {"runs": len(rows), "violations": sum(r["violations"] > 0 for r in rows),
+            "contacts": sum(r["contacts"] for r in rows), "min_margin": min(margins) if margins else None,
+            "zd_outside": outside / ticks if ticks else 0.0,
+            "stopped": sum(r["stopped_fraction"] for r in rows) / len(rows),
+            "with_cycle": sum((r.get("cycles_completed") or 0) > 0 for r in rows)}
+
+
+def paired_table(base: dict, other: dict, labels: tuple[str, str]) -> list[str]:
+    keys = sorted(base.keys() & other.keys())
+    by_scenario = defaultdict(list)
+    for k in keys:
+        by_scenario[k[0]].append(k)
+    lines = [f"{len(keys)} worlds finished in both ({labels[0]}: {len(base)}, {labels[1]}: {len(other)}).", "",
+             "| scenario | campaign | runs | runs with violation | contacts | smallest margin (m) | Z_d outside | "
+             "stopped | runs with a cycle | smaller margin than the other |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for scenario in [*sorted(by_scenario), "all"]:
+        ks = keys if scenario == "all" else by_scenario[scenario]
+        pairs = [(base[k], other[k]) for k in ks]
+        for i, label in enumerate(labels):
+            s = _stats([p[i] for p in pairs])
+            smaller = sum((p[i]["min_margin_m"] or 0.0) < (p[1 - i]["min_margin_m"] or 0.0) for p in pairs)
+            margin = "-" if s["min_margin"] is None else f"{s['min_margin']:.3f}"
+            lines.append(f"| {'**all**' if scenario == 'all' else scenario} | {label} | {s['runs']} | "
+                         f"{s['violations']} | {s['contacts']} | {margin} | {s['zd_outside']:.4%} | "
+                         f"{s['stopped']:.1%} | {s['with_cycle']} | {smaller} |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("base", type=Path)
+    ap.add_argument("other", type=Path)
+    ap.add_argument("--labels", default="base,other", help="two names, comma-separated")
+    ap.add_argument("--out", type=Path, help="write the table here too (markdown)")
+    args = ap.parse_args(argv)
+    labels = tuple(args.labels.split(","))
+    if len(labels) != 2:
+        ap.error("--labels takes two names")
+    text = "\n".join(paired_table(read_rows(args.base), read_rows(args.other), labels)) + "\n"
+    print(text, end="")
+    if args.out:
+        args.out.write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
