@@ -68,9 +68,10 @@ class MonitorParams:
     convex capsule is a convex function of the hand position, so the true distance is at least the estimated
     one minus n . (estimate - truth), and only that projection needs bounding: a one-sided 3.09 sd at
     99.9 %, on the covariance's extent along n. Each capsule has its own normal, so the judged pair is the
-    one whose distance minus its own Z_d is the smallest (not always the closest). It halves the time the
-    arm stands, but the shipped calibration's tail does not hold along the normal on every held-out run
-    (docs/robot_bridge.md, "Z_d along the normal"), so it is not the default.
+    one whose distance minus its own Z_d is the smallest (not always the closest). It needs a calibration
+    fitted in this sense (the calibration file's `[along_normal]` tables); with the shipped one the arm
+    stands a quarter to a third less on held-out runs, with no tick outside Z_d. Not the default until
+    its 10^4-run campaign has finished (docs/robot_bridge.md, "Z_d along the normal").
     Hysteresis: the scale falls at once, but rises only by at least ``rise_band`` (or to 1); after a 0 it
     resumes only when the allowed scale stayed >= ``resume_min_scale`` for ``resume_hold_ns``.
     """
