@@ -2,9 +2,10 @@
 
     python scripts/campaign_paired.py BASE.jsonl[.gz] OTHER.jsonl[.gz] [--labels A,B] [--out paired.md]
 
-Rows pair on (scenario, method, index): the same drawn world. Per scenario and campaign: runs, violations,
-contacts, the smallest margin to S_p (m), Z_d outside (pooled over the monitor ticks), mean stopped
-fraction, runs that completed a cycle, and how many paired runs had the smaller true margin in OTHER.
+Rows pair on (scenario, method, index): the same drawn world. Per scenario and campaign, the campaign
+report's numbers (`campaign.report.group_stats`: runs, runs with a violation or a contact, the smallest
+margin to S_p in m, Z_d outside pooled over the monitor ticks, mean stopped fraction), the runs that
+completed a cycle, and how many paired runs had the smaller true margin of the two.
 """
 from __future__ import annotations
 
@@ -31,13 +32,12 @@ def read_rows(path: Path) -> dict[tuple, dict]:
 
 
 def _stats(rows: list[dict]) -> dict:
-    ticks = sum(r.get("zd_ticks") or 0 for r in rows)
-    outside = sum((r.get("zd_outside_fraction") or 0.0) * (r.get("zd_ticks") or 0) for r in rows)
-    margins = [r["min_margin_m"] for r in rows if r.get("min_margin_m") is not None]
-    return {"runs": len(rows), "violations": sum(r["violations"] > 0 for r in rows),
-            "contacts": sum(r["contacts"] for r in rows), "min_margin": min(margins) if margins else None,
-            "zd_outside": outside / ticks if ticks else 0.0,
-            "stopped": sum(r["stopped_fraction"] for r in rows) / len(rows),
+    """The campaign report's numbers of one group (`campaign.report.group_stats`)."""
+    from hrc_localizer.campaign.report import group_stats
+    g = group_stats(rows)
+    return {"runs": g["runs"], "violations": g["runs_with_violation"], "contacts": g["runs_with_contact"],
+            "min_margin": g["min_margin_m"]["min"], "zd_outside": g["zd_outside_fraction"] or 0.0,
+            "stopped": g["stopped_fraction"],
             "with_cycle": sum((r.get("cycles_completed") or 0) > 0 for r in rows)}
 
 
@@ -47,7 +47,7 @@ def paired_table(base: dict, other: dict, labels: tuple[str, str]) -> list[str]:
     for k in keys:
         by_scenario[k[0]].append(k)
     lines = [f"{len(keys)} worlds finished in both ({labels[0]}: {len(base)}, {labels[1]}: {len(other)}).", "",
-             "| scenario | campaign | runs | runs with violation | contacts | smallest margin (m) | Z_d outside | "
+             "| scenario | campaign | runs | runs with violation | runs with contact | smallest margin (m) | Z_d outside | "
              "stopped | runs with a cycle | smaller margin than the other |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for scenario in [*sorted(by_scenario), "all"]:

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import logging
 import os
+from contextlib import contextmanager
 from typing import Callable, Sequence
 
 from hrc_localizer.campaign.plan import RunTask
 from hrc_localizer.campaign.results import ResultStore
 
 
-def dask_client(workers: int | None, scheduler: str | None = None):
+def _client(workers: int | None, scheduler: str | None):
     """(client, cluster or None). Worker processes run one task at a time with one thread each (numerics
     and ONNX Runtime single-threaded: K workers use K cores)."""
     from distributed import Client, LocalCluster
@@ -27,6 +28,18 @@ def dask_client(workers: int | None, scheduler: str | None = None):
     return Client(cluster), cluster
 
 
+@contextmanager
+def dask_session(workers: int | None, scheduler: str | None = None):
+    """A Dask client for the duration of a `with` block (`_client`), closed with its cluster after it."""
+    client, cluster = _client(workers, scheduler)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def run_tasks(tasks: Sequence[RunTask], store: ResultStore, *, workers: int | None = None,
               scheduler: str | None = None, progress: Callable[[int, int, float], None] | None = None) -> dict:
     """Run the tasks not yet in `store` on Dask; returns {"ran", "skipped", "failed", "wall_s"}. A run that
@@ -39,8 +52,7 @@ def run_tasks(tasks: Sequence[RunTask], store: ResultStore, *, workers: int | No
     watch = Stopwatch()
     failed = 0
     if todo:
-        client, cluster = dask_client(workers, scheduler)
-        try:
+        with dask_session(workers, scheduler) as client:
             futures = client.map(execute, todo, key=[f"run-{t.run_id}" for t in todo], pure=False)
             task_of = {f.key: t for f, t in zip(futures, todo)}
             for k, fut in enumerate(as_completed(futures), 1):
@@ -54,9 +66,5 @@ def run_tasks(tasks: Sequence[RunTask], store: ResultStore, *, workers: int | No
                 store.append(row)
                 if progress is not None:
                     progress(k, len(todo), watch.wall_s)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
     return {"ran": len(todo), "skipped": len(tasks) - len(todo), "failed": failed,
             "wall_s": watch.wall_s}

@@ -68,17 +68,13 @@ def _run_all(runs, progress: Callable[[str], None], workers: int | None) -> list
             progress(label(run))
         return out
     from distributed import as_completed
-    from hrc_localizer.campaign.execute import dask_client
-    client, cluster = dask_client(workers)
-    try:
+    from hrc_localizer.campaign.execute import dask_session
+    with dask_session(workers) as client:
         futures = client.map(run_terms, runs, pure=False)
         run_of = {f.key: run for f, run in zip(futures, runs)}
         for fut in as_completed(futures):
             progress(label(run_of[fut.key]))
         return client.gather(futures)
-    finally:
-        client.close()
-        cluster.close()
 
 
 def gather(runs, progress: Callable[[str], None] = lambda label: None,
@@ -181,12 +177,11 @@ def calibrate(methods: Sequence[str], seeds: Sequence[int] = CALIBRATION_SEEDS, 
     with Progress(len(runs), "calibrate-uncertainty", enabled=progress) as bar:
         data, names = gather(runs, bar.update, workers)
     requested = {name: method for method, name in names.items()}
-    fits, tables = {}, {}
+    fits, tables, section = {}, {}, SECTIONS[z_d_along]
     for name, by_status in data.items():
         fits[name] = fit = fit_method(by_status, target, z_d_along)
         ticks = {st: int(sum(len(t.err_m) for t in g.values())) for st, g in by_status.items()}
         outside = {"ok": fit.ok.outside_fraction, **({"degraded": fit.degraded.outside_fraction} if fit.degraded else {})}
-        section = SECTIONS[z_d_along]
         tables[(section, name)] = method_table(name, fit.numbers(), {
             "mean_zd_core_m": round(fit.ok.mean_zd_core_m, 6), "requested": requested[name], "seeds": list(seeds),
             "scenarios": list(scenarios), "variants": list(VARIANTS), "duration_s": duration_s,
