@@ -60,10 +60,14 @@ class BarometerConfig:
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Panda base (panda_link0) pose in the world frame: position (m) and roll, pitch, yaw (deg)."""
+    """Panda base (panda_link0) pose in the world frame: position (m) and roll, pitch, yaw (deg).
+    `limit_fraction`: the fraction in (0, 1] of the Panda's joint velocity, acceleration and jerk limits the
+    robot is planned within (its stops included); None: 1 for the simulated Panda and
+    `REAL_ROBOT_LIMIT_FRACTION` (0.9) on a real one (docs/robot_bridge.md, "Limits on a real robot")."""
 
     base_position_m: tuple[float, float, float] = DEFAULT_BASE_POSITION_M
     base_rpy_deg: tuple[float, float, float] = DEFAULT_BASE_RPY_DEG
+    limit_fraction: float | None = None
 
 
 @dataclass(frozen=True)
@@ -170,7 +174,10 @@ class Cell:
             lines += ["[room]", f"min_m = {_toml_list(self.room.min_m)}", f"max_m = {_toml_list(self.room.max_m)}", ""]
         if self.robot is not None:
             lines += ["[robot]", f"base_position_m = {_toml_list(self.robot.base_position_m)}",
-                      f"base_rpy_deg = {_toml_list(self.robot.base_rpy_deg)}", ""]
+                      f"base_rpy_deg = {_toml_list(self.robot.base_rpy_deg)}"]
+            if self.robot.limit_fraction is not None:
+                lines.append(f"limit_fraction = {self.robot.limit_fraction!r}")
+            lines.append("")
         if self.covariance is not None:
             lines += ["[covariance]", f"factor = {self.covariance.factor:.4f}",
                       f"fitted_on = {_toml_str(self.covariance.fitted_on)}", ""]
@@ -372,11 +379,16 @@ class _Parser:
 
     def robot(self, value: Any) -> RobotConfig:
         table = self.table(value, "robot")
-        self.check_keys(table, {"base_position_m", "base_rpy_deg"}, "robot")
+        self.check_keys(table, {"base_position_m", "base_rpy_deg", "limit_fraction"}, "robot")
         default = RobotConfig()
+        fraction = self.number(table, "limit_fraction", "robot")
+        if fraction is not None and not 0.0 < fraction <= 1.0:
+            raise self.fail("robot.limit_fraction", f"must be in (0, 1] (a fraction of the Panda's joint limits), "
+                            f"got {fraction!r}")
         return RobotConfig(
             base_position_m=self.vector3(table, "base_position_m", "robot", required=False) or default.base_position_m,
-            base_rpy_deg=self.vector3(table, "base_rpy_deg", "robot", required=False) or default.base_rpy_deg)
+            base_rpy_deg=self.vector3(table, "base_rpy_deg", "robot", required=False) or default.base_rpy_deg,
+            limit_fraction=fraction)
 
     def room(self, value: Any) -> RoomBox:
         table = self.table(value, "room")

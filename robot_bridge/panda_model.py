@@ -5,7 +5,9 @@ end spheres). Each cylinder becomes ONE ``coal.Capsule(radius, 2 * halfLength)``
 and a known upstream loader passes the half length, silently shortening every capsule (tested against the
 URDF). The two fingers are locked (default fully open, the conservative width), so the model has 7 joints.
 The robot base pose (cell file ``[robot] base_position_m`` / ``base_rpy_deg``) is baked into the model, so
-every placement this module returns is in the world frame.
+every placement this module returns is in the world frame. ``derated`` gives the same Panda with lower joint
+velocity, acceleration and jerk limits (cell file ``[robot] limit_fraction``): what a real robot is planned
+within, so that its commands keep a margin below the limits the robot enforces.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import functools
 import os
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -35,6 +37,12 @@ Q_READY_RAD = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np
 # definition: the cell parser, the simulator and the runtime all take it from here.
 DEFAULT_BASE_POSITION_M = (0.0, 0.6, 0.75)
 DEFAULT_BASE_RPY_DEG = (0.0, 0.0, -90.0)
+# The fraction of those limits a real Panda is planned within when the cell file does not say
+# (`hrc_localizer.runtime.inputs`; docs/robot_bridge.md, "Limits on a real robot"). libfranka's own rate
+# limiter keeps commands below each limit minus 1e-3, and the velocity limit also 3 lost packets of full
+# acceleration below (2.1 % for joint 1); a stop planned at exactly the limit sits on them. 0.9 leaves
+# headroom for both and for a measured state that lags the command.
+REAL_ROBOT_LIMIT_FRACTION = 0.9
 
 
 def share_dir() -> str:
@@ -82,6 +90,7 @@ class PandaModel:
     ee_frame_id: int
     _data: object
     finger_opening_m: float = 0.04
+    limit_fraction: float = 1.0  # v_max, a_max and j_max are this fraction of the Panda's limits (`derated`)
     _lazy: dict = field(default_factory=dict, repr=False)  # the visual meshes, once loaded
 
     @property
@@ -143,6 +152,20 @@ def load_panda(base_position_m=(0.0, 0.0, 0.0), base_rpy_deg=(0.0, 0.0, 0.0),
     if len(key[0]) != 3 or len(key[1]) != 3 or not all(np.isfinite(key[0] + key[1])):
         raise RobotBridgeError(f"robot base pose needs 3 finite numbers each, got {base_position_m}, {base_rpy_deg}")
     return _load(*key)
+
+
+def derated(panda: PandaModel, limit_fraction: float) -> PandaModel:
+    """``panda`` with its joint velocity, acceleration and jerk limits scaled by ``limit_fraction`` in (0, 1]
+    (1 returns it unchanged). Everything planned from the model (the nominal cycle, the speed scale's ramp,
+    the stop the monitor assumes and the player plays) then stays within the lower limits, and the
+    simulated Panda refuses what exceeds them."""
+    f = float(limit_fraction)
+    if not 0.0 < f <= 1.0:
+        raise RobotBridgeError(f"limit_fraction must be in (0, 1], got {limit_fraction!r}")
+    if f == 1.0:
+        return panda
+    return replace(panda, v_max=_ro(panda.v_max * f), a_max=_ro(panda.a_max * f), j_max=_ro(panda.j_max * f),
+                   limit_fraction=panda.limit_fraction * f, _data=panda.model.createData(), _lazy={})
 
 
 def _reduced(geometry_type, finger_opening_m: float):

@@ -28,11 +28,12 @@ def build_localizer(spec: RunSpec, emit: Emit) -> LocalizerStage:
 
 
 def build_panda(spec: RunSpec):
-    """The Panda model at the cell's robot base pose (robot_bridge's default where the cell has no [robot])."""
+    """The Panda model at the cell's robot base pose (robot_bridge's default where the cell has no [robot]),
+    within the spec's fraction of its joint limits."""
     from hrc_localizer.cell import RobotConfig
-    from robot_bridge.panda_model import load_panda
+    from robot_bridge.panda_model import derated, load_panda
     robot = spec.cell().robot or RobotConfig()
-    return load_panda(robot.base_position_m, robot.base_rpy_deg)
+    return derated(load_panda(robot.base_position_m, robot.base_rpy_deg), spec.robot_limit_fraction)
 
 
 class MonitorParts(NamedTuple):

@@ -86,7 +86,18 @@ def _spec(opts: RunOptions, cell, devices, program, duration_ns: int) -> RunSpec
                    scenario="live" if opts.live else opts.scenario, seed=None if opts.live else opts.seed,
                    mode=opts.mode, duration_s=duration_ns / 1e9, faults=tuple(opts.faults),
                    overrides_json=json.dumps(opts.overrides, sort_keys=True), command=tuple(sys.argv[1:]),
-                   robot="simulated" if opts.robot == "sim" else f"{opts.robot} {opts.robot_ip} {opts.robot_interface}")
+                   robot="simulated" if opts.robot == "sim" else f"{opts.robot} {opts.robot_ip} {opts.robot_interface}",
+                   robot_limit_fraction=robot_limit_fraction(cell, opts.robot))
+
+
+def robot_limit_fraction(cell, robot: str) -> float:
+    """The fraction of the Panda's joint limits the run plans within: the cell's `[robot] limit_fraction`,
+    else the full limits for the simulated Panda and `REAL_ROBOT_LIMIT_FRACTION` for a real one (whose
+    commands need a margin below the limits it enforces)."""
+    from robot_bridge.panda_model import REAL_ROBOT_LIMIT_FRACTION
+    if cell.robot is not None and cell.robot.limit_fraction is not None:
+        return cell.robot.limit_fraction
+    return 1.0 if robot == "sim" else REAL_ROBOT_LIMIT_FRACTION
 
 
 def scenario_inputs(opts: RunOptions) -> RunInputs:

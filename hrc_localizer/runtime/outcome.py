@@ -15,7 +15,8 @@ def run_summary(spec: RunSpec, trace, parts, robot, extra: dict | None = None) -
     from hrc_localizer.runtime.summary import summarize
     nominal = nominal_cycle_s(parts.panda, spec.program.cycle_rad) if spec.apply_scale else None
     meta = {"scenario": spec.scenario, "seed": spec.seed, "method": spec.estimator.method,
-            "estimator": spec.estimator.description, "mode": spec.mode, **(extra or {})}
+            "estimator": spec.estimator.description, "mode": spec.mode,
+            "robot_limit_fraction": spec.robot_limit_fraction, **(extra or {})}
     summary = summarize(trace, panda=parts.panda, monitor=parts.stage.monitor, program=parts.program,
                         nominal_cycle_s=nominal, scripted=not spec.apply_scale, meta=meta,
                         robot_faults=len(robot.faults))

@@ -14,7 +14,8 @@ metadata the recording holds).
       program          the robot program (`programs.Program`: a waypoint cycle or the scenario's script)
       runtime          `RuntimeParams` (rates, phases, staleness limits, recording)
       robot            which robot ran it ("simulated", or "franka IP INTERFACE") and, for a real robot,
-                       where it stood at the start (`robot_start_q_rad`: the program leads in from there)
+                       where it stood at the start (`robot_start_q_rad`: the program leads in from there);
+                       `robot_limit_fraction`: the fraction of the Panda's joint limits it was planned within
       scenario, seed, overrides_json, mode, duration_s, faults, command: what was asked for (provenance,
                        enough to make the run again; replay does not need them to rebuild the pipeline)
 
@@ -24,7 +25,7 @@ Version 1 (before the uncertainty calibration) is read with the identity calibra
 (before `RuntimeParams.monitor_motion`) with the monitor given the bare nominal velocity, versions 1-3
 without the `baro_motion` integrity check, versions 1-4 without `height_fit`, versions 1-5 without its z
 widening (`widen_above_m`), versions 1-6 with Z_d on the covariance's largest axis (`MonitorParams.z_d_along`
-"largest_axis"): that is what ran.
+"largest_axis"), versions 1-7 within the Panda's full limits (`robot_limit_fraction` 1): that is what ran.
 """
 from __future__ import annotations
 
@@ -45,11 +46,12 @@ from hrc_localizer.uncertainty import IDENTITY, UncertaintyCalibration
 from robot_bridge.monitor import MonitorParams
 from robot_bridge.ssm import SsmParams
 
-RUN_SPEC_VERSION = 7
+RUN_SPEC_VERSION = 8
 # 1: no `uncertainty` (the estimator's covariance as it was); 1-2: no `runtime.monitor_motion` (the monitor
 # was given the program's bare nominal velocity); 1-3: no `integrity.baro_motion` (the check did not run);
-# 1-4: no `integrity.height_fit`; 1-5: `height_fit` without its z widening; 1-6: Z_d on the largest axis
-READABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7)
+# 1-4: no `integrity.height_fit`; 1-5: `height_fit` without its z widening; 1-6: Z_d on the largest axis;
+# 1-7: no `robot_limit_fraction` (the full limits)
+READABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7, 8)
 SPEC_RECORD = "run_spec"
 CELL_RECORD = "cell"
 MODES = ("simulated", "realtime", "live")
@@ -150,6 +152,7 @@ class RunSpec:
     record_streams: tuple[str, ...] = ()
     robot: str = "simulated"
     robot_start_q_rad: tuple[float, ...] | None = None
+    robot_limit_fraction: float = 1.0
     version: int = RUN_SPEC_VERSION
 
     def __post_init__(self) -> None:
@@ -176,7 +179,8 @@ class RunSpec:
             "runtime": self.runtime.to_dict(), "scenario": self.scenario, "seed": self.seed, "mode": self.mode,
             "duration_s": self.duration_s, "faults": list(self.faults), "overrides_json": self.overrides_json, "command": list(self.command),
             "record_streams": list(self.record_streams), "robot": self.robot,
-            "robot_start_q_rad": None if self.robot_start_q_rad is None else list(self.robot_start_q_rad)})
+            "robot_start_q_rad": None if self.robot_start_q_rad is None else list(self.robot_start_q_rad),
+            "robot_limit_fraction": self.robot_limit_fraction})
 
     def to_metadata(self) -> dict[str, dict[str, str]]:
         """The spec's MCAP metadata records: `cell` and `run_spec`."""
@@ -211,6 +215,7 @@ class RunSpec:
                 scenario=d["scenario"], seed=d["seed"], mode=d["mode"], duration_s=float(d["duration_s"]),
                 faults=tuple(d["faults"]), overrides_json=d["overrides_json"], command=tuple(d["command"]), record_streams=tuple(d["record_streams"]),
                 robot=d["robot"], robot_start_q_rad=None if d["robot_start_q_rad"] is None else tuple(d["robot_start_q_rad"]),
+                robot_limit_fraction=float(d["robot_limit_fraction"]) if int(d["version"]) >= 8 else 1.0,
                 version=int(d["version"]))
         except InputError as exc:
             raise InputError(exc.problem, file=source) from None

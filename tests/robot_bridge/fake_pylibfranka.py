@@ -16,6 +16,9 @@ What the fake models, as libfranka documents it:
 * the arm tracks commands perfectly one cycle later (q = q_d, dq = dq_d) and, like the robot, refuses a
   command beyond the Panda's joint velocity or acceleration limits: the next ``readOnce`` raises
   ``ControlException`` naming the error flag and the robot is in ``RobotMode.Reflex``;
+* the headroom libfranka's rate limiter keeps (``include/franka/rate_limiting.h``: each limit minus 1e-3,
+  the velocity limit also 3 lost packets of full acceleration below): a command beyond it is one that
+  limiter would change, recorded in ``FakePanda.beyond_rate_limits`` (cycle, what) and executed as sent;
 * error injection at a given cycle: a reflex (``ControlException``), a communication error
   (``NetworkException``, the robot stops listening), an error flag in the state without an exception,
   late packets (``Duration`` above 1 ms).
@@ -154,6 +157,12 @@ CYCLE_MS = 1
 # the robot's limit test allows for the rounding of a finite difference at the limit (as the simulated
 # Panda's 1e-6 does); a stop planned at exactly the limits sits on them
 LIMIT_TOLERANCE = 1.0 + 1e-6
+PANDA_J_MAX = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])  # rad/s^3
+# libfranka's rate limits (kLimitEps = 1e-3, kTolNumberPacketsLost = 3, kDeltaT = 1e-3)
+RATE_LIMIT_EPS = 1e-3
+RATE_V_MAX = PANDA_V_MAX - RATE_LIMIT_EPS - 3.0 * 1e-3 * (PANDA_A_MAX - RATE_LIMIT_EPS)
+RATE_A_MAX = PANDA_A_MAX - RATE_LIMIT_EPS
+RATE_J_MAX = PANDA_J_MAX - RATE_LIMIT_EPS
 READY = (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)
 
 
@@ -186,6 +195,7 @@ class FakePanda:
         self.late: dict[int, int] = {}  # cycle -> packets the loop missed before it
         self.unreachable = False
         self.stop_calls = 0
+        self.beyond_rate_limits: list[tuple[int, str]] = []  # (cycle, "velocity"|"acceleration"|"jerk")
 
     def inject(self, cycle: int, fault: str) -> None:
         """fault: "reflex" (a collision reflex), "network" (the connection drops), "state_error" (an error
@@ -256,6 +266,11 @@ class ActiveControlBase:
         if np.any(np.abs(ddq) > PANDA_A_MAX * LIMIT_TOLERANCE):
             self._finished = True
             raise arm.reflex("joint_motion_generator_acceleration_discontinuity")
+        dddq = (ddq - arm.ddq_d) / dt_s
+        for what, x, limit in (("velocity", dq, RATE_V_MAX), ("acceleration", ddq, RATE_A_MAX),
+                               ("jerk", dddq, RATE_J_MAX)):
+            if np.any(np.abs(x) > limit):
+                arm.beyond_rate_limits.append((arm.cycle, what))
         arm.q_d = arm.q_d + dq * dt_s
         arm.dq_d, arm.ddq_d = dq, ddq
 

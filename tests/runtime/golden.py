@@ -5,9 +5,9 @@
 
 The run: `lunge`, seed 1, the recommended estimator (robust EKF + the shipped Geo-LSTM), 7 s of loop time,
 no display topics (`scene_period_ns = 0`), the lunge in the first robot cycle (`approach__cycle = 0`, as
-in the scenario baselines). Made with run-spec version 7 (the `z_d_along` option recorded; the run itself
-is the version-6 golden's, which replays under this code with `--check` PASS, bit-identically, 7000 monitor
-ticks), Z_d on the largest axis with the shipped calibration (the recommended estimator's factor 1.4 and
+in the scenario baselines). Made with run-spec version 8 (`robot_limit_fraction` recorded, 1 for the
+simulated Panda; its 22400 messages are identical to the version-7 golden's, which was the version-6
+golden's run with the `z_d_along` option recorded), Z_d on the largest axis with the shipped calibration (the recommended estimator's factor 1.4 and
 15.7 mm floor).
 1.7 MB, under the 2 MB the repository allows for it.
 

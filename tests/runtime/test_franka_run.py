@@ -86,3 +86,31 @@ def test_a_communication_error_mid_run_stops_it_with_the_reason_and_keeps_the_re
     assert not summ.exists()
     res = replay(rec)   # complete up to the fault: every recorded tick replays
     assert res.ok and res.ticks["monitor"] >= 1400, res.report()
+
+
+def _cell_with_limit_fraction(tmp_path, fraction: float):
+    import dataclasses
+    import scenarios
+    from hrc_localizer.cell import load_cell
+    cell = load_cell(scenarios.default_cell_path())
+    path = tmp_path / f"cell-{fraction}.toml"
+    path.write_text(dataclasses.replace(cell, robot=dataclasses.replace(cell.robot, limit_fraction=fraction)).to_toml())
+    return path
+
+
+def test_the_robot_is_planned_within_a_margin_below_the_limits_libfranka_enforces(panda, tmp_path):
+    """Stops from motion (the tag silent twice) stay within libfranka's rate limits by default (90 % of the
+    Panda's limits, docs/robot_bridge.md); planned at the full limits, the same stops ride on them and
+    libfranka's limiter would change the stop the monitor assumed."""
+    outages = ["--fault", "tag:1.5-2.0", "--fault", "tag:3.0-3.5"]
+    code, _rec, summ = _run(tmp_path, *outages)
+    s = json.loads(summ.read_text())
+    assert code == 0 and s["stops"] >= 1 and s["moving_fraction"] > 0.1, s["stops_by_reason"]
+    assert panda.beyond_rate_limits == []
+    assert s["robot_limit_fraction"] == pytest.approx(0.9)
+
+    full = fake.FakePanda()
+    fake.NETWORK[IP] = full
+    code, _rec, summ = _run(tmp_path, "--cell", str(_cell_with_limit_fraction(tmp_path, 1.0)), *outages)
+    assert code == 0 and json.loads(summ.read_text())["stops"] >= 1
+    assert {what for _cycle, what in full.beyond_rate_limits} & {"acceleration", "jerk"}

@@ -58,7 +58,7 @@ def test_metadata_cell_build_run_spec(task2_run):
     assert meta["build"]["version"]
     models = json.loads(meta["build"]["models"])
     spec = json.loads(meta["run_spec"]["json"])
-    assert meta["run_spec"]["version"] == "7" and spec["scenario"] == "task2" and spec["seed"] == 1
+    assert meta["run_spec"]["version"] == "8" and spec["scenario"] == "task2" and spec["seed"] == 1
     if spec["estimator"]["model_path"]:  # a learned model in use: its sha256 and ONNX Runtime's version
         assert models and all(len(v) == 64 for v in models.values())
         from importlib import metadata

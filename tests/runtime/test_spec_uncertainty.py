@@ -24,7 +24,7 @@ def test_a_run_records_its_methods_shipped_calibration(spec):
 
 def test_round_trip(spec):
     back = RunSpec.from_metadata(spec.to_metadata())
-    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 7
+    assert back.uncertainty == spec.uncertainty and back.version == RUN_SPEC_VERSION == 8
     assert back.to_json() == spec.to_json()
 
 
@@ -111,8 +111,8 @@ def test_recordings_before_version_7_replay_with_z_d_on_the_largest_axis(spec):
 
 def test_unknown_version_and_bad_calibration_are_refused(spec):
     meta = spec.to_metadata()
-    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version="8")
-    with pytest.raises(InputError, match="version '8'"):
+    meta[SPEC_RECORD] = dict(meta[SPEC_RECORD], version=str(RUN_SPEC_VERSION + 1))
+    with pytest.raises(InputError, match=f"version '{RUN_SPEC_VERSION + 1}'"):
         RunSpec.from_metadata(meta, source="x.mcap")
     meta = spec.to_metadata()
     d = json.loads(meta[SPEC_RECORD]["json"])
