@@ -4,8 +4,9 @@
 
 Rows pair on (scenario, method, index): the same drawn world. Per scenario and campaign, the campaign
 report's numbers (`campaign.report.group_stats`: runs, runs with a violation or a contact, the smallest
-margin to S_p in m, Z_d outside pooled over the monitor ticks, mean stopped fraction), the runs that
-completed a cycle, and how many paired runs had the smaller true margin of the two.
+margin to S_p in m, Z_d outside pooled over the monitor ticks, mean stopped fraction, mean speed scale:
+the productivity of every run, `campaign.report`), the runs that completed a cycle, and how many paired
+runs had the smaller true margin of the two.
 """
 from __future__ import annotations
 
@@ -37,7 +38,7 @@ def _stats(rows: list[dict]) -> dict:
     g = group_stats(rows)
     return {"runs": g["runs"], "violations": g["runs_with_violation"], "contacts": g["runs_with_contact"],
             "min_margin": g["min_margin_m"]["min"], "zd_outside": g["zd_outside_fraction"] or 0.0,
-            "stopped": g["stopped_fraction"],
+            "stopped": g["stopped_fraction"], "mean_scale": g["mean_scale"],
             "with_cycle": sum((r.get("cycles_completed") or 0) > 0 for r in rows)}
 
 
@@ -48,8 +49,8 @@ def paired_table(base: dict, other: dict, labels: tuple[str, str]) -> list[str]:
         by_scenario[k[0]].append(k)
     lines = [f"{len(keys)} worlds finished in both ({labels[0]}: {len(base)}, {labels[1]}: {len(other)}).", "",
              "| scenario | campaign | runs | runs with violation | runs with contact | smallest margin (m) | Z_d outside | "
-             "stopped | runs with a cycle | smaller margin than the other |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "stopped | mean scale | runs with a cycle | smaller margin than the other |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for scenario in [*sorted(by_scenario), "all"]:
         ks = keys if scenario == "all" else by_scenario[scenario]
         pairs = [(base[k], other[k]) for k in ks]
@@ -59,7 +60,7 @@ def paired_table(base: dict, other: dict, labels: tuple[str, str]) -> list[str]:
             margin = "-" if s["min_margin"] is None else f"{s['min_margin']:.3f}"
             lines.append(f"| {'**all**' if scenario == 'all' else scenario} | {label} | {s['runs']} | "
                          f"{s['violations']} | {s['contacts']} | {margin} | {s['zd_outside']:.4%} | "
-                         f"{s['stopped']:.1%} | {s['with_cycle']} | {smaller} |")
+                         f"{s['stopped']:.1%} | {s['mean_scale']:.3f} | {s['with_cycle']} | {smaller} |")
     return lines
 
 

@@ -1,7 +1,12 @@
 """DIR/report.md and its plots: per scenario and method (and per method over all its scenarios), violations
 with the 95 % Clopper-Pearson upper bound on the per-run violation probability, contacts, the minimum true
 separation and the margin to S_p, Z_d coverage, stop and slow fractions, stops, task time; the recommended
-estimator beside wls."""
+estimator beside wls.
+
+Productivity is reported two ways. The task time ratio exists only for runs that completed a robot cycle
+(few 20 s runs do). The mean speed scale exists for every run: the player advances the robot's path at the
+scale, so a run at mean scale s does the work of s of its time at full speed (1/s is its time per nominal
+second of work, up to the re-planning after a stop)."""
 from __future__ import annotations
 
 from collections import defaultdict
@@ -43,6 +48,7 @@ def group_stats(rows: list[dict]) -> dict:
                          "p5": float(np.percentile(margin, 5)) if len(margin) else None},
         "zd_outside_fraction": _pooled_zd(rows),
         "scaled_fraction": _mean(rows, "scaled_fraction"), "stopped_fraction": _mean(rows, "stopped_fraction"),
+        "mean_scale": _mean(rows, "mean_scale"),
         "stops": _mean(rows, "stops"), "nuisance_stops": _mean(rows, "nuisance_stops"),
         "task_time_ratio": _mean(rows, "task_time_ratio"),
         "runs_with_ratio": sum(1 for r in rows if r.get("task_time_ratio") is not None),
@@ -80,9 +86,9 @@ def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:
              "stop travel) for the robot's actual state with no position uncertainty; a **contact** is a moving tick with the true hand sphere touching a capsule. "
              f"Bounds: one-sided {CONFIDENCE:.0%} Clopper-Pearson upper bound on the per-run probability.", "",
              "| scenario | method | runs | runs with violation | P(violation) <= | contacts | min sep. min / p5 (m) "
-             "| margin to S_p min / p5 (m) | Z_d outside | slowed | stopped | stops | nuisance stops "
+             "| margin to S_p min / p5 (m) | Z_d outside | slowed | stopped | mean scale | stops | nuisance stops "
              "| task time ratio (runs that completed a cycle) | RMSE (m) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     lines += [_row(scn, method, g) for (scn, method), g in groups.items()]
     lines += [_row(label, method, g) for (label, method), g in pooled_groups(rows).items()]
     lines += ["", _side_by_side(groups), "", "## How it ran", ""]
@@ -115,20 +121,22 @@ def _row(label: str, method: str, g: dict) -> str:
             f"| {g['runs_with_contact']} | {_f(g['min_separation_m']['min'])} / {_f(g['min_separation_m']['p5'])} "
             f"| {_f(g['min_margin_m']['min'])} / {_f(g['min_margin_m']['p5'])} "
             f"| {_f(g['zd_outside_fraction'], '{:.3%}')} | {_f(g['scaled_fraction'], '{:.1%}')} "
-            f"| {_f(g['stopped_fraction'], '{:.1%}')} | {_f(g['stops'], '{:.1f}')} "
+            f"| {_f(g['stopped_fraction'], '{:.1%}')} | {_f(g['mean_scale'], '{:.3f}')} | {_f(g['stops'], '{:.1f}')} "
             f"| {_f(g['nuisance_stops'], '{:.1f}')} | {_ratio(g)} | {_f(g['estimate_rmse_m'])} |")
 
 
 def _side_by_side(groups: dict) -> str:
     """Recommended vs wls on the same worlds: better localisation should buy productivity."""
     out = ["## Recommended vs wls (same worlds)", "",
-           "| scenario | task time ratio recommended / wls | stopped recommended / wls | P(violation) <= recommended / wls |",
-           "|---|---|---|---|"]
+           "| scenario | task time ratio recommended / wls | mean scale recommended / wls | stopped recommended / wls "
+           "| P(violation) <= recommended / wls |",
+           "|---|---|---|---|---|"]
     for scn in sorted({s for s, _m in groups}):
         r, w = groups.get((scn, "recommended")), groups.get((scn, "wls"))
         if r is None or w is None:
             continue
         out.append(f"| {scn} | {_ratio(r)} / {_ratio(w)} "
+                   f"| {_f(r['mean_scale'], '{:.3f}')} / {_f(w['mean_scale'], '{:.3f}')} "
                    f"| {_f(r['stopped_fraction'], '{:.1%}')} / {_f(w['stopped_fraction'], '{:.1%}')} "
                    f"| {r['violation_upper_95']:.1e} / {w['violation_upper_95']:.1e} |")
     return "\n".join(out) if len(out) > 4 else ""

@@ -198,3 +198,14 @@ def test_a_campaign_along_the_normal_without_its_calibration_stops_before_any_ru
     assert rc == 2
     assert "no calibration along the normal for 'wls'" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
+
+
+def test_recommended_and_wls_are_compared_on_the_productivity_of_every_run():
+    """Few 20 s runs complete a cycle; the mean speed scale says how much work every run did."""
+    from hrc_localizer.campaign.report import _side_by_side, group_stats
+    rec = [{"mean_scale": 0.5, "task_time_ratio": None, "stopped_fraction": 0.4, "violations": 0},
+           {"mean_scale": 0.3, "task_time_ratio": 2.0, "stopped_fraction": 0.5, "violations": 0}]
+    wls = [{"mean_scale": 0.001, "task_time_ratio": None, "stopped_fraction": 1.0, "violations": 0}] * 2
+    table = _side_by_side({("lunge", "recommended"): group_stats(rec), ("lunge", "wls"): group_stats(wls)})
+    row = next(line for line in table.splitlines() if line.startswith("| lunge |"))
+    assert row.split(" | ")[1:3] == ["2.00 (1 of 2 runs) / no cycle in 2 runs", "0.400 / 0.001"]

@@ -12,8 +12,8 @@ spec.loader.exec_module(paired)
 
 def _row(scenario, index, margin, stopped, violations=0, cycles=0, outside=0.0):
     return {"scenario": scenario, "requested": "recommended", "index": index, "min_margin_m": margin,
-            "stopped_fraction": stopped, "violations": violations, "contacts": 0, "cycles_completed": cycles,
-            "zd_outside_fraction": outside, "zd_ticks": 1000}
+            "stopped_fraction": stopped, "mean_scale": 0.5 * (1.0 - stopped), "violations": violations,
+            "contacts": 0, "cycles_completed": cycles, "zd_outside_fraction": outside, "zd_ticks": 1000}
 
 
 def test_only_worlds_both_finished_are_paired_and_each_side_is_counted(tmp_path):
@@ -27,5 +27,5 @@ def test_only_worlds_both_finished_are_paired_and_each_side_is_counted(tmp_path)
     assert lines[0].startswith("2 worlds finished in both (A: 3, B: 2)")
     row_a = next(x for x in lines if x.startswith("| lunge | A |"))
     row_b = next(x for x in lines if x.startswith("| lunge | B |"))
-    assert row_a == "| lunge | A | 2 | 0 | 0 | 0.400 | 0.0000% | 70.0% | 0 | 0 |"
-    assert row_b == "| lunge | B | 2 | 1 | 0 | 0.100 | 0.1000% | 30.0% | 1 | 2 |"
+    assert row_a == "| lunge | A | 2 | 0 | 0 | 0.400 | 0.0000% | 70.0% | 0.150 | 0 | 0 |"
+    assert row_b == "| lunge | B | 2 | 1 | 0 | 0.100 | 0.1000% | 30.0% | 0.350 | 1 | 2 |"
