@@ -52,6 +52,7 @@ def group_stats(rows: list[dict]) -> dict:
         "stops": _mean(rows, "stops"), "nuisance_stops": _mean(rows, "nuisance_stops"),
         "task_time_ratio": _mean(rows, "task_time_ratio"),
         "runs_with_ratio": sum(1 for r in rows if r.get("task_time_ratio") is not None),
+        "ratio_lower_bound": _mean(rows, "task_time_ratio_lower_bound"),
         "estimate_rmse_m": _mean(rows, "estimate_rmse_m"),
         "robot_faults": sum(r.get("robot_faults") or 0 for r in rows),
     }
@@ -69,10 +70,14 @@ def _f(v, fmt="{:.3f}"):
 
 
 def _ratio(g: dict) -> str:
-    """The mean task time ratio and how many runs it is over: only a run that completed a cycle has one."""
-    if not g["runs_with_ratio"]:
-        return f"no cycle in {g['runs']} runs"
-    return f"{g['task_time_ratio']:.2f} ({g['runs_with_ratio']} of {g['runs']} runs)"
+    """The mean task time ratio and how many runs it is over: only a run that completed a cycle has one. A
+    run that completed none has a lower bound on its ratio (the summary's `task_time_ratio_lower_bound`,
+    in rows since 24 Dec 2026): their mean bounds the mean ratio of those runs from below."""
+    text = (f"no cycle in {g['runs']} runs" if not g["runs_with_ratio"]
+            else f"{g['task_time_ratio']:.2f} ({g['runs_with_ratio']} of {g['runs']} runs)")
+    if g.get("ratio_lower_bound") is not None:
+        text += f"; {'those' if not g['runs_with_ratio'] else 'the others'} >= {g['ratio_lower_bound']:.2f}"
+    return text
 
 
 def write_report(directory: str | Path, rows: list[dict], info: dict) -> Path:

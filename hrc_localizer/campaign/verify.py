@@ -42,15 +42,18 @@ def _comparable(row: dict) -> dict:
 def verify(rows: Sequence[dict], tasks: Sequence[RunTask], k: int,
            progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """Re-make `k` of the stored `rows` (`pick`) from their planned `tasks`; per run {"run_id", "margin_m",
-    "faults", "identical", "differences": {key: [stored, now]}}."""
+    "faults", "identical", "differences": {key: [stored, now]}, "new_fields"}. Every field the stored row has
+    must come out the same (one the re-made run lacks is a difference); a field of this build that the
+    stored row predates (a key added to `worker.RESULT_KEYS` since) is listed in "new_fields", not judged:
+    the stored run says nothing about it."""
     task_of = {t.run_id: t for t in tasks}
     chosen = [r for r in pick(rows, k) if r["run_id"] in task_of]
     out = []
     for i, stored in enumerate(chosen, 1):
         old, new = _comparable(stored), _comparable(execute(task_of[stored["run_id"]]))
-        diff = {key: [old.get(key), new.get(key)] for key in sorted(old.keys() | new.keys()) if old.get(key) != new.get(key)}
+        diff = {key: [old[key], new.get(key)] for key in sorted(old) if key not in new or old[key] != new[key]}
         out.append({"run_id": stored["run_id"], "margin_m": stored.get("min_margin_m"), "faults": _faults(stored),
-                    "identical": not diff, "differences": diff})
+                    "identical": not diff, "differences": diff, "new_fields": sorted(new.keys() - old.keys())})
         if progress is not None:
             progress(i, len(chosen))
     return out

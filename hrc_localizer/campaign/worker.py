@@ -7,7 +7,8 @@ from hrc_localizer.campaign.plan import RunTask
 RESULT_KEYS = ("violations", "contacts", "min_separation_m", "min_margin_m", "first_violation_t_s",
                "scaled_fraction", "stopped_fraction", "clear_fraction", "mean_scale", "task_time_ratio",
                "cycles_completed", "estimate_rmse_m", "estimate_p95_m", "zd_ticks", "zd_outside_fraction",
-               "robot_faults", "stops", "nuisance_stops", "moving_fraction", "method")
+               "robot_faults", "stops", "nuisance_stops", "moving_fraction", "method",
+               "task_time_ratio_lower_bound")  # (since 24 Dec 2026: older stored rows lack it, `verify`)
 # the row's keys that measure the worker rather than the run (they differ from run to run of the same task)
 TIMING_KEYS = ("wall_s", "cpu_s")
 

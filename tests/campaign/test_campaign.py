@@ -209,3 +209,25 @@ def test_recommended_and_wls_are_compared_on_the_productivity_of_every_run():
     table = _side_by_side({("lunge", "recommended"): group_stats(rec), ("lunge", "wls"): group_stats(wls)})
     row = next(line for line in table.splitlines() if line.startswith("| lunge |"))
     assert row.split(" | ")[1:3] == ["2.00 (1 of 2 runs) / no cycle in 2 runs", "0.400 / 0.001"]
+
+
+def test_runs_without_a_cycle_bound_the_ratio_from_below():
+    from hrc_localizer.campaign.report import _ratio, group_stats
+    rows = [{"task_time_ratio": 2.0}, {"task_time_ratio": None, "task_time_ratio_lower_bound": 4.0},
+            {"task_time_ratio": None, "task_time_ratio_lower_bound": 5.0}]
+    assert _ratio(group_stats(rows)) == "2.00 (1 of 3 runs); the others >= 4.50"
+    assert _ratio(group_stats(rows[1:])) == "no cycle in 2 runs; those >= 4.50"
+
+
+def test_a_stored_row_is_judged_on_the_fields_it_has(monkeypatch):
+    """A field added to the rows after a run was stored is listed, not a difference; a stored field the
+    re-made run lacks, or that changed, is one."""
+    from hrc_localizer.campaign import verify as V
+    task = plan(["lunge"], 1, 3, ["wls"], 1.0)[0]
+    made = {"run_id": task.run_id, "violations": 0, "min_margin_m": 0.4, "new_key": 1.0, "wall_s": 9.0}
+    monkeypatch.setattr(V, "execute", lambda t: dict(made))
+    stored = {"run_id": task.run_id, "violations": 0, "min_margin_m": 0.4, "wall_s": 1.0}
+    (res,) = V.verify([stored], [task], 1)
+    assert res["identical"] and res["new_fields"] == ["new_key"] and res["differences"] == {}
+    (res,) = V.verify([dict(stored, contacts=0)], [task], 1)
+    assert not res["identical"] and res["differences"] == {"contacts": [0, None]}
