@@ -70,8 +70,10 @@ class MonitorParams:
     99.9 %, on the covariance's extent along n. Each capsule has its own normal, so the judged pair is the
     one whose distance minus its own Z_d is the smallest (not always the closest). It needs a calibration
     fitted in this sense (the calibration file's `[along_normal]` tables); with the shipped one the arm
-    stands a quarter to a third less on held-out runs, with no tick outside Z_d. Not the default until
-    its 10^4-run campaign has finished (docs/robot_bridge.md, "Z_d along the normal").
+    stands a quarter to a third less on held-out runs. **Not safe**: its campaign found a violation at run
+    3685 (an estimate 0.7 m off, status ok, with its covariance's long axis elsewhere: a direction-
+    dependent Z_d is only as safe as the covariance's orientation, and the fused estimator's is not;
+    docs/robot_bridge.md, "Z_d along the normal"). Kept for study; runs print a warning.
     Hysteresis: the scale falls at once, but rises only by at least ``rise_band`` (or to 1); after a 0 it
     resumes only when the allowed scale stayed >= ``resume_min_scale`` for ``resume_hold_ns``.
     """

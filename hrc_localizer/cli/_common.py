@@ -99,3 +99,10 @@ def output_path(value: str, what: str = "output file") -> Path:
     if not path.parent.is_dir():
         raise InputError(f"cannot write the {what}: directory {path.parent} does not exist", file=path)
     return path
+
+
+# said by `run` and `campaign` when asked for Z_d along the normal (docs/robot_bridge.md, "Z_d along the normal")
+Z_D_ALONG_NORMAL_WARNING = ("WARNING: --z-d-along normal is not safe for use: its 10^4-run campaign found a "
+                            "violation (the estimate 0.7 m off while its covariance pointed elsewhere); "
+                            "kept for study (docs/robot_bridge.md)")
+

@@ -5,7 +5,7 @@ import json
 import sys
 from pathlib import Path
 
-from hrc_localizer.cli._common import note, positive
+from hrc_localizer.cli._common import Z_D_ALONG_NORMAL_WARNING, note, positive
 from hrc_localizer.errors import InputError
 
 COMMAND = "campaign"
@@ -84,6 +84,8 @@ def _validate(args) -> tuple[list[str], list[str]]:
     except ImportError:
         raise InputError("campaigns run on Dask: pip install 'hrc-localizer[campaign]'") from None
     _check_calibrated(methods, args.z_d_along)
+    if args.z_d_along == "normal":
+        note(Z_D_ALONG_NORMAL_WARNING)
     return names, list(dict.fromkeys(methods))
 
 

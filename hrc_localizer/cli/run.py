@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hrc_localizer.cli._common import note, positive
+from hrc_localizer.cli._common import Z_D_ALONG_NORMAL_WARNING, note, positive
 from hrc_localizer.errors import InputError
 
 COMMAND = "run"
@@ -54,8 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "docs/robot_bridge.md)")
     p.add_argument("--z-d-along", choices=("largest_axis", "normal"), default="largest_axis",
                    help="Z_d on the covariance's largest axis (default) or along the hand-robot normal, with the "
-                        "calibration fitted for it ([along_normal] tables; on held-out runs the arm stood about a "
-                        "quarter less with no tick outside Z_d: docs/robot_bridge.md)")
+                        "calibration fitted for it ([along_normal] tables). NOT SAFE for use: its campaign found a "
+                        "violation (the estimate 0.7 m off while its covariance pointed elsewhere; "
+                        "docs/robot_bridge.md, 'Z_d along the normal'); kept for study")
     p.add_argument("--robot", choices=("sim", "franka"), default="sim",
                    help="sim: the simulated Panda (default); franka: a real Panda through pylibfranka, whose 1 kHz "
                         "control cycle paces the loop (needs --robot-ip and the franka extra)")
@@ -132,6 +133,8 @@ def run(args) -> int:
                       live=args.live, log=args.log, robot=args.robot, robot_ip=args.robot_ip,
                       robot_interface=args.robot_interface, uncertainty=args.uncertainty,
                       monitor_parts=args.monitor_parts, z_d_along=args.z_d_along)
+    if args.z_d_along == "normal":
+        note(Z_D_ALONG_NORMAL_WARNING)
     if args.live:
         until = f"for {args.duration:g} s" if args.duration else "until Ctrl-C"
         note(f"run live on the devices of {args.cell} {until}")

@@ -56,3 +56,12 @@ def test_a_full_disk_is_reported_as_a_failed_recording_not_an_internal_error(cap
     err = capsys.readouterr().err.strip().splitlines()
     assert code == EXIT_RECORDING, err
     assert "recording failed" in err[-1] and "No space left on device" in err[-1] and "internal" not in err[-1]
+
+
+def test_z_d_along_the_normal_runs_with_a_warning_that_it_is_not_safe(tmp_path, capsys):
+    """Its campaign found a violation (docs/campaign-evidence/nearfield-10k-zd-normal-v2): a run still
+    works, for study, and says so first."""
+    code = main(["run", "--scenario", "lunge", "--duration", "0.5", "--z-d-along", "normal", "--no-plot",
+                 "--out", str(tmp_path / "r.mcap")])
+    err = capsys.readouterr().err.splitlines()
+    assert code == 0 and err[0].startswith("WARNING: --z-d-along normal is not safe for use")
