@@ -105,4 +105,3 @@ def output_path(value: str, what: str = "output file") -> Path:
 Z_D_ALONG_NORMAL_WARNING = ("WARNING: --z-d-along normal is not safe for use: its 10^4-run campaign found a "
                             "violation (the estimate 0.7 m off while its covariance pointed elsewhere); "
                             "kept for study (docs/robot_bridge.md)")
-
