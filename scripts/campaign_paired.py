@@ -5,8 +5,8 @@
 Rows pair on (scenario, method, index): the same drawn world. Per scenario and campaign, the campaign
 report's numbers (`campaign.report.group_stats`: runs, runs with a violation or a contact, the smallest
 margin to S_p in m, Z_d outside pooled over the monitor ticks, mean stopped fraction, mean speed scale:
-the productivity of every run, `campaign.report`), the runs that completed a cycle, and how many paired
-runs had the smaller true margin of the two.
+the productivity of every run, `campaign.report`; the runs that completed a cycle, which are the runs
+with a task time ratio), and how many paired runs had the smaller true margin of the two.
 """
 from __future__ import annotations
 
@@ -38,8 +38,7 @@ def _stats(rows: list[dict]) -> dict:
     g = group_stats(rows)
     return {"runs": g["runs"], "violations": g["runs_with_violation"], "contacts": g["runs_with_contact"],
             "min_margin": g["min_margin_m"]["min"], "zd_outside": g["zd_outside_fraction"] or 0.0,
-            "stopped": g["stopped_fraction"], "mean_scale": g["mean_scale"],
-            "with_cycle": sum((r.get("cycles_completed") or 0) > 0 for r in rows)}
+            "stopped": g["stopped_fraction"], "mean_scale": g["mean_scale"], "with_cycle": g["runs_with_ratio"]}
 
 
 def paired_table(base: dict, other: dict, labels: tuple[str, str]) -> list[str]:

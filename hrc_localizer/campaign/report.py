@@ -75,7 +75,7 @@ def _ratio(g: dict) -> str:
     in rows since 24 Dec 2026): their mean bounds the mean ratio of those runs from below."""
     text = (f"no cycle in {g['runs']} runs" if not g["runs_with_ratio"]
             else f"{g['task_time_ratio']:.2f} ({g['runs_with_ratio']} of {g['runs']} runs)")
-    if g.get("ratio_lower_bound") is not None:
+    if g["ratio_lower_bound"] is not None:
         text += f"; {'those' if not g['runs_with_ratio'] else 'the others'} >= {g['ratio_lower_bound']:.2f}"
     return text
 

@@ -13,7 +13,8 @@ spec.loader.exec_module(paired)
 def _row(scenario, index, margin, stopped, violations=0, cycles=0, outside=0.0):
     return {"scenario": scenario, "requested": "recommended", "index": index, "min_margin_m": margin,
             "stopped_fraction": stopped, "mean_scale": 0.5 * (1.0 - stopped), "violations": violations,
-            "contacts": 0, "cycles_completed": cycles, "zd_outside_fraction": outside, "zd_ticks": 1000}
+            "contacts": 0, "cycles_completed": cycles, "task_time_ratio": 2.0 if cycles else None,
+            "zd_outside_fraction": outside, "zd_ticks": 1000}
 
 
 def test_only_worlds_both_finished_are_paired_and_each_side_is_counted(tmp_path):
