@@ -123,6 +123,16 @@ class Ema:
         return self.value
 
 
+def specific_force_world(s: ImuSample) -> np.ndarray:
+    """The sample's specific force (m/s^2) rotated into the world frame by its attitude quaternion (sensor
+    to world; the sample must have one): about (0, 0, +g) at rest."""
+    w, x, y, z = s.quat_wxyz
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return rot @ np.asarray(s.acc_mps2, dtype=float)
+
+
 class VerticalSpeed:
     """Vertical speed estimate v_z (m/s) from IMU vertical acceleration and barometric height rate."""
 
@@ -142,14 +152,10 @@ class VerticalSpeed:
         """Gravity-removed acceleration as (horizontal magnitude, vertical), m/s^2: through the quaternion
         when the sample has one, else against the low-passed gravity direction (which absorbs slow
         accelerations and is disturbed by fast rotations)."""
-        acc = np.asarray(s.acc_mps2, dtype=float)
         if s.quat_wxyz is not None:
-            w, x, y, z = s.quat_wxyz
-            rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-            world = rot @ acc
+            world = specific_force_world(s)
             return float(math.hypot(world[0], world[1])), float(world[2]) - G_MPS2
+        acc = np.asarray(s.acc_mps2, dtype=float)
         if self._gravity is None:
             self._gravity = acc.copy()
         else:

@@ -66,6 +66,7 @@ import numpy as np
 
 from hrc_localizer.cell import Cell
 from hrc_localizer.estimate import Estimate, Status
+from hrc_localizer.estimators.accel_input import AccelInput
 from hrc_localizer.estimators.wls import gauss_newton, mirror_inflated, start_point
 from hrc_localizer.frontend import RangeObs, TickInputs
 from hrc_localizer.height import G_MPS2, HeightParams, VerticalSpeed
@@ -115,6 +116,10 @@ class RobustEkfParams:
     still_acc_mps2: float = 0.4
     vertical_accel_gain: float = 2.0      # vertical process noise sd = gain x rms vertical acceleration (IMU)
     horizontal_from_imu: bool = True      # the same for the horizontal axes while moving
+    accel_input: bool = False             # IMU acceleration drives the horizontal prediction (accel_input.py)
+    accel_input_highpass_s: float = 2.0   # ... its bias removed by a high-pass of this time constant
+    accel_input_sd_min_mps2: float = 0.3  # ... and the process noise then covers only its errors: this floor
+    accel_input_sd_gain: float = 0.25     # ... plus this share of the rms acceleration (20 Hz sampling of pulses)
     velocity_tau_s: float = 1.5           # velocity damping time constant
     coast_s: float = 0.5                  # without an accepted range for this long the filter holds still
     baro_bias_rw_dual: float = 0.005      # barometer bias random walk, m/sqrt(s), dual barometers
@@ -197,6 +202,8 @@ class RobustEkf:
         self._accel_var_h = self._accel_var_z = params.accel_sd_no_imu_mps2 ** 2
         self._vertical = VerticalSpeed(HeightParams())  # only for its gravity-removed acceleration
         self._last_imu_ns: int | None = None
+        self._accel = AccelInput(params.accel_input_highpass_s) if params.accel_input else None
+        self._pending_imu: list = []  # this tick's IMU samples not yet taken by the prediction (time order)
         self._history: deque[tuple[int, str, bool]] = deque()  # (t_ns, anchor, accepted)
         self._nis: deque[tuple[int, float]] = deque()           # (t_ns, normalised innovation squared)
         self._last_accept_ns: int | None = None
@@ -211,16 +218,31 @@ class RobustEkf:
 
     # --- model ------------------------------------------------------------------------------------------
     def _predict(self, t_ns: int) -> None:
+        """Propagate to `t_ns`; with the acceleration input, in steps at this tick's IMU samples up to it."""
+        pending = self._pending_imu
+        while pending and pending[0].t_ns <= t_ns:
+            s = pending.pop(0)
+            if s.t_ns > self.t_ns:
+                self._propagate(s.t_ns)
+            self._accel.feed(s)
+        self._propagate(t_ns)
+
+    def _propagate(self, t_ns: int) -> None:
         dt = (t_ns - self.t_ns) * 1e-9
         if dt <= 0.0:
             return
         self.t_ns = t_ns
-        damp = math.exp(-dt / self.p.velocity_tau_s)
+        tau = self.p.velocity_tau_s
+        damp = math.exp(-dt / tau)
         x, P = self.x, self.P
         # F = I except p += c v and v *= damp; P <- F P F^T applied to the rows, then the columns (O(n^2))
-        c = self.p.velocity_tau_s * (1.0 - damp)
+        c = tau * (1.0 - damp)
         x[:3] += c * x[3:6]
         x[3:6] *= damp
+        a = self._accel.value if self._accel is not None else None
+        if a is not None:  # v' = -v / tau + a with a held over the step (an input: P is unchanged by it)
+            x[:2] += a * (tau * (dt - c))
+            x[3:5] += a * c
         P[:3, :] += c * P[3:6, :]
         P[3:6, :] *= damp
         P[:, :3] += c * P[:, 3:6]
@@ -339,6 +361,9 @@ class RobustEkf:
         sd_z = min(max(gain * float(a_z_rms), lo), hi)
         self._accel_var_z = sd_z * sd_z
         if self.p.horizontal_from_imu and not still:
+            if self._accel is not None and self._accel.value is not None:
+                # the input carries the acceleration: the process noise covers only its errors
+                lo, gain = self.p.accel_input_sd_min_mps2, self.p.accel_input_sd_gain
             sd_h = min(max(gain * float(a_h_rms), lo), hi)
             self._accel_var_h = sd_h * sd_h
 
@@ -430,7 +455,13 @@ class RobustEkf:
         if inputs.height is not None:
             self._mode = inputs.height.mode
         self._set_process_noise(inputs)
+        if self._accel is not None:
+            # (only samples with an attitude can move the input: without, the propagation is not split)
+            self._pending_imu = sorted((s for s in inputs.new_imu if s.quat_wxyz is not None), key=lambda s: s.t_ns)
         if not self.initialised:
+            for s in self._pending_imu:  # (the bias estimate starts before the first fix)
+                self._accel.feed(s)
+            self._pending_imu = []
             if not self._initialise(inputs):
                 why = "waiting for the barometric height" if inputs.height is None and self.expects_height else "no least-squares fix yet"
                 return Estimate.lost(t, self.method, f"initialising: {why}")
