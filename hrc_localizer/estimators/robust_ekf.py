@@ -30,6 +30,11 @@ synthetic circle with slow errors of the measured size: 0.148 m and 0.81 coverag
 0.114 m and 0.98 with the slow errors modelled). Estimating the offsets freely was tried on the real UTIL
 log: they absorbed NLOS and motion errors and walked 10 sigma away.
 
+Motion: a damped constant velocity (a hand does not coast) with white-noise acceleration set from the IMU's
+rms acceleration. With `accel_input` and an attitude quaternion in the IMU samples, the world-frame
+acceleration drives the horizontal prediction instead and the process noise covers only its errors
+(`accel_input.py`: a lunge the ranges cannot follow is not trailed by 0.6-0.9 m).
+
 Robustness, knowing that NLOS errors are positive and heavy-tailed:
 - asymmetric gating of the normalised innovation: a range far longer than predicted (the NLOS case) is
   rejected beyond `gate_long`, a range far shorter beyond `gate_short`;
