@@ -284,12 +284,35 @@ class LearnedGuard:
         return True, ""
 
 
+@dataclass(frozen=True)
+class FusionParams:
+    """How the fused estimate's uncertainty is reported.
+
+    protection_from_filter: give the fused estimate a protection covariance (`Estimate.protection_cov_m2`,
+    what the monitor sizes Z_d from) no smaller on its largest axis than the filter's own covariance about
+    the fused point, P_f + d d^T. Why: the network sees the same ranges as the filter, and its calibrated
+    covariance is the average of its validation residuals; where a range is biased (an anchor behind the
+    body) both are pulled the same way, the network by more than its average says (0.2-0.26 m off with
+    a 4.3 cm sd in task3 of held-out seeds 101-103, the filter 0.2 m off with a 0.1 m sd), and the
+    intersection trusts the network's sd. The filter's covariance is the one whose consistency is
+    checked online (NIS, NLOS flags). The estimate's own covariance (the honest spread, its ellipse
+    coverage 0.96) is left as it is. Off by default until its campaign (docs/NOTES.md)."""
+
+    protection_from_filter: bool = False
+
+
+def _largest_eigenvalue(cov_m2: np.ndarray) -> float:
+    return float(np.linalg.eigvalsh(cov_m2)[-1])
+
+
 class EkfWithLearned:
     """The supervised robust EKF with a learned model fused at the output under `LearnedGuard`."""
 
-    def __init__(self, ekf, learned, guard: LearnedGuard | None = None, gate_chi2: float | None = None) -> None:
+    def __init__(self, ekf, learned, guard: LearnedGuard | None = None, gate_chi2: float | None = None,
+                 params: FusionParams = FusionParams()) -> None:
         self.ekf = ekf
         self.learned = learned
+        self.params = params
         if guard is None:
             params = GuardParams() if gate_chi2 is None else GuardParams(gate_chi2=gate_chi2)
             guard = guard_for(learned, params)
@@ -328,7 +351,13 @@ class EkfWithLearned:
                 note = _join(note, f"a range from {unusual} unlike any in this cell's training: NLOS?")
             return Estimate(e.t_ns, e.p_m, e.cov_m2, status, self.method, _join(e.reason, note))
         p, cov = covariance_intersection(e.p_m, e.cov_m2, g.p_m, g.cov_m2)
-        return Estimate(e.t_ns, p, admitting_shift(cov, p, e.p_m), e.status, self.method, e.reason)
+        cov = admitting_shift(cov, p, e.p_m)
+        protection = None
+        if self.params.protection_from_filter:
+            filter_about_p = admitting_shift(e.cov_m2, p, e.p_m)
+            if _largest_eigenvalue(filter_about_p) > _largest_eigenvalue(cov):
+                protection = filter_about_p
+        return Estimate(e.t_ns, p, cov, e.status, self.method, e.reason, protection)
 
 
 def admitting_shift(cov_m2: np.ndarray, p_m: np.ndarray, filter_p_m: np.ndarray) -> np.ndarray:

@@ -33,16 +33,23 @@ def worsened(estimate: Estimate, report: IntegrityReport, params: IntegrityParam
     check asks for is added to the z variance in every case."""
     failed = report.failed
     status = worst(estimate.status, report.status)
-    cov = estimate.cov_m2 if np.all(np.isfinite(estimate.cov_m2)) else np.zeros((3, 3))
-    if status is Status.LOST:
-        cov = cov + np.eye(3) * LOST_VARIANCE_M2
-    else:
-        scale = max(c.cov_scale for c in failed)
-        add = max(max(c.var_add_m2 for c in failed), params.degraded_sd_add_m ** 2)
-        cov = cov * scale + np.eye(3) * add
-    cov = _widened_z(cov, report.z_var_add_m2)
+
+    def inflated(cov: np.ndarray) -> np.ndarray:
+        cov = cov if np.all(np.isfinite(cov)) else np.zeros((3, 3))
+        if status is Status.LOST:
+            cov = cov + np.eye(3) * LOST_VARIANCE_M2
+        else:
+            scale = max(c.cov_scale for c in failed)
+            add = max(max(c.var_add_m2 for c in failed), params.degraded_sd_add_m ** 2)
+            cov = cov * scale + np.eye(3) * add
+        return _widened_z(cov, report.z_var_add_m2)
+
+    # a lost hand is anywhere: no protection bound beyond that
+    protection = (None if estimate.protection_cov_m2 is None or status is Status.LOST
+                  else inflated(estimate.protection_cov_m2))
     reason = "; ".join(r for r in (estimate.reason, "integrity: " + report.reason) if r)
-    return Estimate(estimate.t_ns, estimate.p_m, cov, status, estimate.method, reason)
+    return Estimate(estimate.t_ns, estimate.p_m, inflated(estimate.cov_m2), status, estimate.method, reason,
+                    protection)
 
 
 def _widened_z(cov_m2: np.ndarray, z_var_add_m2: float) -> np.ndarray:
@@ -89,7 +96,9 @@ class IntegrityMonitor:
             z_add = report.z_var_add_m2
             if z_add <= 0.0:
                 return estimate, report
-            return dataclasses.replace(estimate, cov_m2=_widened_z(estimate.cov_m2, z_add)), report
+            protection = estimate.protection_cov_m2
+            return dataclasses.replace(estimate, cov_m2=_widened_z(estimate.cov_m2, z_add),
+                                       protection_cov_m2=None if protection is None else _widened_z(protection, z_add)), report
         return worsened(estimate, report, self.params), report
 
     def step(self, inputs: TickInputs, estimate: Estimate) -> Estimate:

@@ -75,10 +75,14 @@ class UncertaintyCalibration:
         return factor ** 2 * np.asarray(cov_m2, dtype=float) + floor ** 2 * np.eye(3)
 
     def apply(self, estimate, status: str):
-        """`estimate` (an `Estimate`) with its covariance calibrated for a hand of `status` (the status the
-        monitor will see: the estimator's made worse by the watchdog)."""
-        cov = self.covariance(estimate.cov_m2, status)
-        return estimate if cov is estimate.cov_m2 else dataclasses.replace(estimate, cov_m2=cov)
+        """`estimate` (an `Estimate`) with the covariance the monitor sizes Z_d from (`Estimate.bound_cov_m2`:
+        its protection covariance when it has one) calibrated for a hand of `status` (the status the
+        monitor will see: the estimator's made worse by the watchdog). The result carries no protection
+        covariance: its `cov_m2` is the monitor's."""
+        cov = self.covariance(estimate.bound_cov_m2, status)
+        if cov is estimate.cov_m2:
+            return estimate
+        return dataclasses.replace(estimate, cov_m2=cov, protection_cov_m2=None)
 
 
 IDENTITY = UncertaintyCalibration()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hrc_localizer.estimate import Estimate, Status
-from hrc_localizer.estimators.fused import EkfWithLearned, GuardParams, LearnedGuard, SnapshotSupervisor
+from hrc_localizer.estimators.fused import EkfWithLearned, FusionParams, GuardParams, LearnedGuard, SnapshotSupervisor
 from hrc_localizer.estimators.robust_ekf import RobustEkf
 from hrc_localizer.evaluate import Track, metrics
 from hrc_localizer.methods import recommended_estimator
@@ -125,6 +125,60 @@ def test_a_fused_estimate_admits_the_shift_the_network_caused():
         assert np.linalg.norm(d) > 1e-3  # the network did move it
         assert d @ np.linalg.solve(b.cov_m2, d) <= 1.0 + 1e-9
         assert np.linalg.eigvalsh(b.cov_m2 - np.outer(d, d)).min() > -1e-12
+
+
+def test_the_protection_covariance_covers_the_filter_about_the_fused_point_and_changes_nothing_else():
+    """`FusionParams.protection_from_filter`: the same estimates and covariances as without it, plus a
+    protection covariance (what Z_d is sized from) whose largest axis is at least that of the filter's own
+    covariance about the fused point; without the option there is none. A network 5 mm sure of itself is
+    where this matters: the intersection then reports about the network's spread."""
+    cell = _cell()
+    recs = S.generate(S.PAPER_ANCHORS, TRAJ, CFG)
+    support = _support_around(TRAJ, np.arange(0.0, 30.0, 0.1))
+
+    def fused(protect):
+        return EkfWithLearned(RobustEkf(cell), _Learned(offset_m=(0.05, 0.0, 0.0), sd_m=0.005),
+                              LearnedGuard(support, None, (), 1.0, GuardParams(gate_chi2=1e9, gate_chi2_healthy=1e9)),
+                              params=FusionParams(protection_from_filter=protect))
+
+    alone = _run(RobustEkf(cell), cell, recs)
+    plain, protected = _run(fused(False), cell, recs), _run(fused(True), cell, recs)
+    assert all(e.protection_cov_m2 is None for e in plain)
+    bounded = 0
+    for a, b, c in zip(alone, plain, protected):
+        assert np.array_equal(b.p_m, c.p_m, equal_nan=True) and np.array_equal(b.cov_m2, c.cov_m2)
+        if " not used: " in c.reason or c.status is Status.LOST:
+            assert c.protection_cov_m2 is None  # the filter's own estimate: nothing to protect against
+            continue
+        d = c.p_m - a.p_m
+        lam_bound = np.linalg.eigvalsh(c.bound_cov_m2)[-1]
+        assert lam_bound >= np.linalg.eigvalsh(a.cov_m2 + np.outer(d, d))[-1] - 1e-15
+        assert lam_bound >= np.linalg.eigvalsh(c.cov_m2)[-1]
+        bounded += c.protection_cov_m2 is not None
+    assert bounded > 100
+
+
+def test_the_uncertainty_calibration_and_the_integrity_monitor_carry_the_protection_covariance():
+    from hrc_localizer.integrity import CheckResult, IntegrityParams, IntegrityReport, worsened
+    from hrc_localizer.uncertainty import UncertaintyCalibration
+    honest, bound = np.eye(3) * 0.01, np.diag([0.04, 0.02, 0.01])
+    e = Estimate(1, np.zeros(3), honest, Status.OK, "m", "", bound)
+    # the monitor's covariance is the calibrated protection covariance, and it protects nothing further
+    calibrated = UncertaintyCalibration("m", factor=2.0, floor_m=0.1).apply(e, "ok")
+    assert np.allclose(calibrated.cov_m2, 4.0 * bound + 0.01 * np.eye(3)) and calibrated.protection_cov_m2 is None
+    same = UncertaintyCalibration("m").apply(e, "ok")
+    assert np.array_equal(same.cov_m2, bound) and same.protection_cov_m2 is None
+    # a degraded verdict inflates both the same way; a lost one leaves no bound but "anywhere"
+    params = IntegrityParams()
+    for status in (Status.DEGRADED, Status.LOST):
+        report = IntegrityReport(1, (CheckResult("c", status, 1.0, 0.5, "m", "r", cov_scale=3.0),))
+        w = worsened(e, report, params)
+        if status is Status.DEGRADED:
+            add = params.degraded_sd_add_m ** 2
+            assert np.allclose(w.cov_m2, 3.0 * honest + add * np.eye(3))
+            assert np.allclose(w.protection_cov_m2, 3.0 * bound + add * np.eye(3))
+        else:
+            assert w.protection_cov_m2 is None and w.cov_m2[0, 0] > 100.0
 
 
 def test_guard_falls_back_where_the_network_never_trained_and_says_so():
