@@ -41,7 +41,7 @@ class Estimate:
 
     `protection_cov_m2` (3, 3, m^2, or None: `cov_m2`): the covariance the safety monitor sizes Z_d from,
     where an estimator knows that the tail of its error is heavier than `cov_m2` describes (the fused
-    estimate: `fused.FusionParams.protection_from_filter`). `cov_m2` stays the honest spread (its ellipse
+    estimate: `fused.FusionParams.protection_covariance`). `cov_m2` stays the honest spread (its ellipse
     coverage is what the benchmarks score); the protection covariance is the integrity bound, in the
     sense of GNSS protection levels. The runtime's uncertainty calibration turns it into the monitor's
     covariance (`uncertainty.UncertaintyCalibration.apply`); the estimate CSV does not carry it."""

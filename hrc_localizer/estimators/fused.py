@@ -288,17 +288,22 @@ class LearnedGuard:
 class FusionParams:
     """How the fused estimate's uncertainty is reported.
 
-    protection_from_filter: give the fused estimate a protection covariance (`Estimate.protection_cov_m2`,
-    what the monitor sizes Z_d from) no smaller on its largest axis than the filter's own covariance about
-    the fused point, P_f + d d^T. Why: the network sees the same ranges as the filter, and its calibrated
-    covariance is the average of its validation residuals; where a range is biased (an anchor behind the
-    body) both are pulled the same way, the network by more than its average says (0.2-0.26 m off with
-    a 4.3 cm sd in task3 of held-out seeds 101-103, the filter 0.2 m off with a 0.1 m sd), and the
-    intersection trusts the network's sd. The filter's covariance is the one whose consistency is
-    checked online (NIS, NLOS flags). The estimate's own covariance (the honest spread, its ellipse
-    coverage 0.96) is left as it is. Off by default until its campaign (docs/NOTES.md)."""
+    protection_covariance: give the estimate a protection covariance (`Estimate.protection_cov_m2`, what
+    the monitor sizes Z_d from; the estimate's own covariance, the honest spread whose ellipse coverage
+    the benchmarks score, stays as it is) that covers both opinions:
+    - where the network is fused: no smaller on its largest axis than the filter's own covariance about
+      the fused point, P_f + d d^T (d = p - p_f). The network sees the same ranges as the filter and its
+      covariance is the mean of its validation residuals; where a range is biased (an anchor behind the
+      body) both are pulled the same way, the network by more than its mean says (task3 of held-out
+      seeds 101-103: 0.2-0.26 m off with a 4.3 cm sd, the filter 0.2 m off with a 0.1 m sd), and the
+      intersection trusts the network's sd. The filter's covariance is the one checked online (NIS,
+      NLOS flags);
+    - where the guard refuses the network: P_f + d d^T with d = p_n - p_f, the disagreement. A refused
+      second opinion is still doubt: on held-out seeds 104-113 the filter alone was 0.3-0.6 m off with a
+      0.11 m sd in task1 while the network it refused was within 0.05-0.1 m.
+    Off by default until its campaign (docs/NOTES.md)."""
 
-    protection_from_filter: bool = False
+    protection_covariance: bool = False
 
 
 def _largest_eigenvalue(cov_m2: np.ndarray) -> float:
@@ -341,6 +346,7 @@ class EkfWithLearned:
             return Estimate(e.t_ns, e.p_m, e.cov_m2, e.status, self.method, e.reason)
         healthy = getattr(self.ekf, "healthy", None)
         use, why = self.guard.check(inputs, e, g, bool(healthy and healthy(inputs.t_ns)))
+        protect = self.params.protection_covariance
         if not use:
             self.fallback_ticks += 1
             note = f"{self.learned.method} not used: {why}"
@@ -349,11 +355,12 @@ class EkfWithLearned:
             if unusual and status is Status.OK:
                 status = Status.DEGRADED
                 note = _join(note, f"a range from {unusual} unlike any in this cell's training: NLOS?")
-            return Estimate(e.t_ns, e.p_m, e.cov_m2, status, self.method, _join(e.reason, note))
+            protection = admitting_shift(e.cov_m2, g.p_m, e.p_m) if protect else None  # the refused opinion too
+            return Estimate(e.t_ns, e.p_m, e.cov_m2, status, self.method, _join(e.reason, note), protection)
         p, cov = covariance_intersection(e.p_m, e.cov_m2, g.p_m, g.cov_m2)
         cov = admitting_shift(cov, p, e.p_m)
         protection = None
-        if self.params.protection_from_filter:
+        if protect:
             filter_about_p = admitting_shift(e.cov_m2, p, e.p_m)
             if _largest_eigenvalue(filter_about_p) > _largest_eigenvalue(cov):
                 protection = filter_about_p

@@ -128,10 +128,10 @@ def test_a_fused_estimate_admits_the_shift_the_network_caused():
 
 
 def test_the_protection_covariance_covers_the_filter_about_the_fused_point_and_changes_nothing_else():
-    """`FusionParams.protection_from_filter`: the same estimates and covariances as without it, plus a
-    protection covariance (what Z_d is sized from) whose largest axis is at least that of the filter's own
-    covariance about the fused point; without the option there is none. A network 5 mm sure of itself is
-    where this matters: the intersection then reports about the network's spread."""
+    """`FusionParams.protection_covariance`, where the network is fused: the same estimates and covariances
+    as without it, plus a protection covariance (what Z_d is sized from) whose largest axis is at least that
+    of the filter's own covariance about the fused point; without the option there is none. A network 5 mm
+    sure of itself is where this matters: the intersection then reports about the network's spread."""
     cell = _cell()
     recs = S.generate(S.PAPER_ANCHORS, TRAJ, CFG)
     support = _support_around(TRAJ, np.arange(0.0, 30.0, 0.1))
@@ -139,7 +139,7 @@ def test_the_protection_covariance_covers_the_filter_about_the_fused_point_and_c
     def fused(protect):
         return EkfWithLearned(RobustEkf(cell), _Learned(offset_m=(0.05, 0.0, 0.0), sd_m=0.005),
                               LearnedGuard(support, None, (), 1.0, GuardParams(gate_chi2=1e9, gate_chi2_healthy=1e9)),
-                              params=FusionParams(protection_from_filter=protect))
+                              params=FusionParams(protection_covariance=protect))
 
     alone = _run(RobustEkf(cell), cell, recs)
     plain, protected = _run(fused(False), cell, recs), _run(fused(True), cell, recs)
@@ -148,7 +148,6 @@ def test_the_protection_covariance_covers_the_filter_about_the_fused_point_and_c
     for a, b, c in zip(alone, plain, protected):
         assert np.array_equal(b.p_m, c.p_m, equal_nan=True) and np.array_equal(b.cov_m2, c.cov_m2)
         if " not used: " in c.reason or c.status is Status.LOST:
-            assert c.protection_cov_m2 is None  # the filter's own estimate: nothing to protect against
             continue
         d = c.p_m - a.p_m
         lam_bound = np.linalg.eigvalsh(c.bound_cov_m2)[-1]
@@ -156,6 +155,25 @@ def test_the_protection_covariance_covers_the_filter_about_the_fused_point_and_c
         assert lam_bound >= np.linalg.eigvalsh(c.cov_m2)[-1]
         bounded += c.protection_cov_m2 is not None
     assert bounded > 100
+
+
+def test_the_protection_covariance_of_a_refused_network_covers_its_position_too():
+    """Where the guard refuses the network (here 0.5 m off, where it never trained), the estimate is the
+    filter's alone, and with `FusionParams.protection_covariance` its protection covariance admits the
+    refused position: P_f + d d^T, d the disagreement (a second opinion refused is still doubt)."""
+    cell = _cell()
+    recs = S.generate(S.PAPER_ANCHORS, TRAJ, CFG)
+    support = _support_around(TRAJ, np.arange(0.0, 10.0, 0.1))
+    network = _Learned(offset_m=(0.5, 0.0, 0.0))
+    fused = EkfWithLearned(RobustEkf(cell), network, LearnedGuard(support, None, (), 1.0),
+                           params=FusionParams(protection_covariance=True))
+    refused = [e for e in _run(fused, cell, recs) if " not used: " in e.reason and e.status is not Status.LOST]
+    assert len(refused) > 100
+    for e in refused:
+        d = network.step(type("T", (), {"t_ns": e.t_ns})()).p_m - e.p_m
+        assert np.linalg.norm(d) > 0.3
+        assert d @ np.linalg.solve(e.protection_cov_m2, d) <= 1.0 + 1e-9
+        assert np.linalg.eigvalsh(e.protection_cov_m2 - e.cov_m2).min() > -1e-12
 
 
 def test_the_uncertainty_calibration_and_the_integrity_monitor_carry_the_protection_covariance():
