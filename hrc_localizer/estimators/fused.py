@@ -303,7 +303,7 @@ class FusionParams:
       0.11 m sd in task1 while the network it refused was within 0.05-0.1 m.
     Off by default until its campaign (docs/NOTES.md)."""
 
-    protection_covariance: bool = False
+    protection_covariance: bool = True
 
 
 def _largest_eigenvalue(cov_m2: np.ndarray) -> float:
