@@ -319,8 +319,8 @@ class EkfWithLearned:
         self.learned = learned
         self.params = params
         if guard is None:
-            params = GuardParams() if gate_chi2 is None else GuardParams(gate_chi2=gate_chi2)
-            guard = guard_for(learned, params)
+            guard_params = GuardParams() if gate_chi2 is None else GuardParams(gate_chi2=gate_chi2)
+            guard = guard_for(learned, guard_params)
         self.guard = guard
         self.method = f"{ekf.method}+{learned.method}"
         self.fallback_ticks = 0
