@@ -233,14 +233,15 @@ def test_swapped_barometers_are_lost_once_the_hand_moves_vertically(seed):
 
 
 def within_3_sd(judged: list[Tick], records) -> tuple[float, float]:
-    """Fractions of the `judged` ticks whose true error is within 3 sd on the covariance's largest axis (as Z_d):
+    """Fractions of the `judged` ticks whose true error is within 3 sd on the largest axis of the covariance Z_d is
+    sized from (`Estimate.bound_cov_m2`):
     of the estimator's own estimate and of the monitor's."""
     truth = [r for r in records if isinstance(r, TruthSample)]
     t = [k.out.t_ns for k in judged]
     true_p = np.array([np.interp(t, [r.t_ns for r in truth], [r.p_m[i] for r in truth]) for i in range(3)]).T
 
     def covered(estimates) -> float:
-        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.cov_m2)[-1], 0.0))
+        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.bound_cov_m2)[-1], 0.0))
                               for e, p in zip(estimates, true_p)]))
 
     return covered([k.raw for k in judged]), covered([k.out for k in judged])
