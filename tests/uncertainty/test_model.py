@@ -52,7 +52,8 @@ def test_the_shipped_file_calibrates_the_recommended_estimator_and_wls():
     shipped = load_calibration(SHIPPED_PATH)
     for name in ("robust-ekf+snapshot+geo-lstm", "wls"):
         cal = shipped.for_method(name)
-        assert not cal.is_identity and cal.factor >= 1.0
+        # calibrated from the shipped file (a fit that needs no widening, 1.0x + 0 mm, is a result too)
+        assert cal.source.startswith("uncertainty.toml sha256 ") and cal.factor >= 1.0
         prov = shipped.provenance[name]
         # the numbers say where they came from, and not from the seeds the benchmark reports on (101..)
         assert prov["command"].startswith("hrc-localizer calibrate-uncertainty") and prov["date"]
