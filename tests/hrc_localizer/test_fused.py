@@ -170,7 +170,7 @@ def test_the_protection_covariance_of_a_refused_network_covers_its_position_too(
     refused = [e for e in _run(fused, cell, recs) if " not used: " in e.reason and e.status is not Status.LOST]
     assert len(refused) > 100
     for e in refused:
-        d = network.step(type("T", (), {"t_ns": e.t_ns})()).p_m - e.p_m
+        d = TRAJ.position(e.t_ns * 1e-9) + network.offset - e.p_m  # the refused network's position - the filter's
         assert np.linalg.norm(d) > 0.3
         assert d @ np.linalg.solve(e.protection_cov_m2, d) <= 1.0 + 1e-9
         assert np.linalg.eigvalsh(e.protection_cov_m2 - e.cov_m2).min() > -1e-12
