@@ -44,12 +44,18 @@ def worsened(estimate: Estimate, report: IntegrityReport, params: IntegrityParam
             cov = cov * scale + np.eye(3) * add
         return _widened_z(cov, report.z_var_add_m2)
 
-    # a lost hand is anywhere: no protection bound beyond that
-    protection = (None if estimate.protection_cov_m2 is None or status is Status.LOST
-                  else inflated(estimate.protection_cov_m2))
+    if status is Status.LOST:  # a lost hand is anywhere: no protection bound beyond that
+        estimate = dataclasses.replace(estimate, protection_cov_m2=None)
     reason = "; ".join(r for r in (estimate.reason, "integrity: " + report.reason) if r)
-    return Estimate(estimate.t_ns, estimate.p_m, inflated(estimate.cov_m2), status, estimate.method, reason,
-                    protection)
+    return _with_covariances(estimate, inflated, status=status, reason=reason)
+
+
+def _with_covariances(estimate: Estimate, transform, **changes) -> Estimate:
+    """`estimate` with `transform` applied alike to its covariance and, when it has one, its protection
+    covariance (and any other field `changes` names)."""
+    protection = estimate.protection_cov_m2
+    return dataclasses.replace(estimate, cov_m2=transform(estimate.cov_m2),
+                               protection_cov_m2=None if protection is None else transform(protection), **changes)
 
 
 def _widened_z(cov_m2: np.ndarray, z_var_add_m2: float) -> np.ndarray:
@@ -96,9 +102,7 @@ class IntegrityMonitor:
             z_add = report.z_var_add_m2
             if z_add <= 0.0:
                 return estimate, report
-            protection = estimate.protection_cov_m2
-            return dataclasses.replace(estimate, cov_m2=_widened_z(estimate.cov_m2, z_add),
-                                       protection_cov_m2=None if protection is None else _widened_z(protection, z_add)), report
+            return _with_covariances(estimate, lambda cov: _widened_z(cov, z_add)), report
         return worsened(estimate, report, self.params), report
 
     def step(self, inputs: TickInputs, estimate: Estimate) -> Estimate:

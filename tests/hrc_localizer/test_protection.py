@@ -5,16 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import scenarios
 from firmware_io.records import TruthSample
-from hrc_localizer.cell import load_cell
 from hrc_localizer.estimators.fused import EkfWithLearned, FusionParams, SnapshotSupervisor
 from hrc_localizer.estimators.robust_ekf import RobustEkf, RobustEkfParams
 from hrc_localizer.learned import make_learned
 from hrc_localizer.methods import resolve
 from hrc_localizer.pipeline import localize
-from hrc_localizer.scenario_bridge import to_cell_spec
 from robot_bridge.ssm import SsmParams
+from tests.hrc_localizer.test_integrity_e2e import simulated  # the default cell calibrated as the simulation did
 
 pytest.importorskip("onnxruntime")
 
@@ -24,14 +22,13 @@ def _outside_ticks(protect: bool) -> tuple[int, int]:
     Z_d is sized from, ticks scored) for the recommended estimator with the IMU's acceleration as input,
     task1 seed 104 (held out: never trained, tuned or calibrated on), its first 20 s. No floor and no age
     term: stricter than the monitor's Z_d."""
-    base = load_cell(scenarios.default_cell_path())
-    run = scenarios.simulate("task1", 104, to_cell_spec(base), duration_s=20.0)
-    cell = base.with_offsets({a: (o, run.calibration_sd_m, run.range_sd_m) for a, o in run.calibrated_offsets_m.items()})
+    cell, records = simulated("task1", 104, 20.0)
     ekf = SnapshotSupervisor(RobustEkf(cell, RobustEkfParams(accel_input=True)))
     fused = EkfWithLearned(ekf, make_learned("geo-lstm", cell, resolve("recommended", cell).model_path),
                            params=FusionParams(protection_covariance=protect))
-    sensor = [r for r in run.records if not isinstance(r, TruthSample)]
-    tt, tp = run.truth
+    sensor = [r for r in records if not isinstance(r, TruthSample)]
+    truth = [r for r in records if isinstance(r, TruthSample)]
+    tt, tp = np.array([r.t_ns for r in truth]), np.array([r.p_m for r in truth])
     k = SsmParams().z_d_k
     outside = scored = 0
     for e in localize(sensor, cell, fused):
