@@ -61,24 +61,44 @@ def mahalanobis2(err_m: np.ndarray, cov_m2: np.ndarray) -> np.ndarray:
                          for e, c in zip(err_m, cov_m2)])
 
 
-def checked_distances(log: SensorLog, cell: Cell, window_ns: tuple[int, int]) -> np.ndarray:
-    """Squared Mahalanobis distances of the true position under the supervised robust EKF's covariance (its
-    own: `cell`'s `[covariance]` is left out), on the ticks in [t0, t1) with truth that are not `lost`; the
-    estimator runs over the whole log."""
+def supervised_run(log: SensorLog, cell: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The supervised robust EKF (the recommended estimator without a learned model, and without `cell`'s
+    `[covariance]`) over the whole log: tick times (K,) ns, positions (K, 3), covariances (K, 3, 3) and a
+    mask of the `lost` ticks (K,)."""
     from hrc_localizer.estimators.fused import SnapshotSupervisor
     from hrc_localizer.estimators.robust_ekf import RobustEkf
     from hrc_localizer.pipeline import localize
 
     plain = replace(cell, covariance=None)
     out = localize(log.records, plain, SnapshotSupervisor(RobustEkf(plain)))
-    t = np.array([e.t_ns for e in out], dtype=np.int64)
-    p = np.array([e.p_m for e in out], dtype=float).reshape(-1, 3)
-    cov = np.array([e.cov_m2 for e in out], dtype=float).reshape(-1, 3, 3)
+    return (np.array([e.t_ns for e in out], dtype=np.int64),
+            np.array([e.p_m for e in out], dtype=float).reshape(-1, 3),
+            np.array([e.cov_m2 for e in out], dtype=float).reshape(-1, 3, 3),
+            np.array([e.status is Status.LOST for e in out], dtype=bool))
+
+
+def checked_distances(log: SensorLog, cell: Cell, window_ns: tuple[int, int]) -> np.ndarray:
+    """Squared Mahalanobis distances of the true position under the supervised robust EKF's covariance
+    (`supervised_run`), on the ticks in [t0, t1) with truth that are not `lost`."""
+    t, p, cov, lost = supervised_run(log, cell)
     truth, known = interpolate_truth(t, *log.truth())
-    usable = (known & (t >= window_ns[0]) & (t < window_ns[1])
-              & np.array([e.status is not Status.LOST for e in out], dtype=bool)
+    usable = (known & (t >= window_ns[0]) & (t < window_ns[1]) & ~lost
               & np.isfinite(p).all(axis=1) & np.isfinite(cov).all(axis=(1, 2)))
     return mahalanobis2(p[usable] - truth[usable], cov[usable])
+
+
+def ranged_halves(log: SensorLog, window_ns: tuple[int, int] | None = None) -> tuple[int, int, int] | str:
+    """(t0, mid, t1) ns: the halves of the part of `window_ns` (default: the whole log) that has ranges, or
+    why there are none worth checking on (each half shorter than `MIN_HALF_S`)."""
+    t0, t1 = window_ns or (int(log.records[0].t_ns), int(log.records[-1].t_ns) + 1)
+    # a log whose ranging starts late (the RCV logs start it when the tag takes off) would otherwise leave
+    # one half with too few ranges to calibrate
+    ranged = [r.t_ns for r in log.records if isinstance(r, RangeFrame) and t0 <= r.t_ns < t1]
+    if ranged:
+        t0, t1 = max(t0, int(ranged[0])), min(t1, int(ranged[-1]) + 1)
+    if (t1 - t0) * 1e-9 < 2 * MIN_HALF_S:
+        return f"the log's ranges span {(t1 - t0) * 1e-9:.1f} s, need {2 * MIN_HALF_S:.0f} s"
+    return t0, (t0 + t1) // 2, t1
 
 
 def fit_covariance(log: SensorLog, base_cell: Cell, name: str = "",
@@ -88,16 +108,10 @@ def fit_covariance(log: SensorLog, base_cell: Cell, name: str = "",
     in turn and checked on the other half (module docstring). `name`: the log as `fitted_on` names it."""
     from hrc_localizer.calibrate import calibrate, calibrated_cell
 
-    t0, t1 = window_ns or (int(log.records[0].t_ns), int(log.records[-1].t_ns) + 1)
-    # halves of the part that has ranges: a log whose ranging starts late (the RCV logs start it when the
-    # tag takes off) would otherwise leave one half with too few ranges to calibrate
-    ranged = [r.t_ns for r in log.records if isinstance(r, RangeFrame) and t0 <= r.t_ns < t1]
-    if ranged:
-        t0, t1 = max(t0, int(ranged[0])), min(t1, int(ranged[-1]) + 1)
-    if (t1 - t0) * 1e-9 < 2 * MIN_HALF_S:
-        return None, (f"covariance: not checked (the log's ranges span {(t1 - t0) * 1e-9:.1f} s, "
-                      f"need {2 * MIN_HALF_S:.0f} s)")
-    mid = (t0 + t1) // 2
+    halves = ranged_halves(log, window_ns)
+    if isinstance(halves, str):
+        return None, f"covariance: not checked ({halves})"
+    t0, mid, t1 = halves
     m2 = []
     for fit_on, check_on in (((t0, mid), (mid, t1)), ((mid, t1), (t0, mid))):
         half = replace(log, records=tuple(r for r in log.records if fit_on[0] <= r.t_ns < fit_on[1]))

@@ -111,6 +111,7 @@ class Fold:
     t1_ns: int
     calibration_csv: Path | None = None
     calibrated_cell: Path | None = None
+    anchor_frame: str = ""  # what `frame_fit.check_shift` measured and chose on the calibration half
 
 
 @dataclass
@@ -174,6 +175,7 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
     from hrc_localizer.calibrate import calibrate, calibrated_cell
     from hrc_localizer.cell import load_cell
     from hrc_localizer.covariance_fit import fit_covariance
+    from hrc_localizer.frame_fit import check_shift, shifted
     from hrc_localizer.sensor_log import SensorLog, read_sensor_log, write_sensor_log
 
     try:
@@ -211,6 +213,9 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
             cal_log = read_sensor_log(csv_path, cell0)
         try:
             base = with_tag_offset(cell0, calibrate_barometer(cal_log, cell0, str(csv_path or cal_name)))
+            frame, frame_line = check_shift(log, base, (c0, c1))
+            if frame is not None:
+                base = shifted(base, frame.shift_m)
             cals = calibrate(cal_log, base)
         except InputError as exc:
             return Refused(rec, f"calibration on the {cal_name} failed: {exc}")
@@ -220,7 +225,7 @@ def prepare(rec: Recording, work_dir: str | Path | None = None) -> Prepared | Re
         cell = replace(cell, covariance=fit)
         if cell_path is not None:
             cell_path.write_text(f"# calibrated on the {cal_name} of {rec.log_path}\n" + cell.to_toml(), encoding="utf-8")
-        folds.append(Fold(cal_name, score_name, cell, *halves[score_name], csv_path, cell_path))
+        folds.append(Fold(cal_name, score_name, cell, *halves[score_name], csv_path, cell_path, frame_line))
     ft, fp, still = fill_still_gaps(tt, tp)
     baros = "dual" if log.has_base_baro else ("single" if log.has_tag_baro else "none")
     return Prepared(rec, [r for r in log.records if not isinstance(r, TruthSample)], ft, fp, still, folds,
@@ -394,6 +399,7 @@ def run_real_logs(datasets_dir: str | Path = DEFAULT_DATASETS, work_dir: str | P
                  "rows": rows, "descriptions": descriptions,
                  "covariance_factors": {f.calibrated_on: f.cell.covariance.factor if f.cell.covariance else None
                                         for f in prep.folds},
+                 "anchor_frame": {f.calibrated_on: f.anchor_frame for f in prep.folds},
                  "files": [{"calibration_csv": str(f.calibration_csv), "calibrated_cell": str(f.calibrated_cell),
                             "scored_on": f.scored_on} for f in prep.folds if f.calibration_csv is not None]}
         if {"plain", "wls", "recommended"} <= set(rows):
@@ -437,6 +443,8 @@ def table_lines(res: RealLogsResult) -> list[str]:
         if any(factors.values()):
             lines.append("- covariance factor `calibrate` fitted (applied to recommended only): " + ", ".join(
                 f"calibrated on the {half} {'x%.4g' % f if f else 'none'}" for half, f in factors.items()))
+        for half, frame in r.get("anchor_frame", {}).items():
+            lines.append(f"- calibrated on the {half}: {frame}")
         notes = r["rows"].get("recommended", {}).get("notes")
         if notes:
             lines.append("- recommended: " + ", ".join(f"{k} on {v} ticks" for k, v in notes.items()))

@@ -9,6 +9,7 @@ from hrc_localizer.calibrate import calibrate, calibrated_cell
 from hrc_localizer.cell import load_cell
 from hrc_localizer.cli._common import load_inputs, note, output_path
 from hrc_localizer.covariance_fit import fit_covariance
+from hrc_localizer.frame_fit import check_shift, shifted
 from hrc_localizer.still_points import calibrate_still_points, read_points
 
 COMMAND = "calibrate"
@@ -25,7 +26,9 @@ Impossible data is refused with the anchor named: more than 10 % impossible rang
 +-1 m, a residual spread beyond 0.5 m (the log does not belong to this cell).
 With two barometers, the tag barometer's offset against the base one is measured too, against the
 truth or the points' heights (barometer.tag_offset_m, written beyond 0.10 m; refused when the height
-moves against the truth: barometers swapped). With motion capture the recommended estimator's covariance
+moves against the truth: barometers swapped). With motion capture the anchor frame is aligned to the truth's frame: one shift of every anchor, kept only
+when it makes the positions on the half of the log it was not fitted on at least 2 % better. Then the
+recommended estimator's covariance
 is then checked against the truth, with offsets
 calibrated on one half of the log and checked on the other, both ways: where fewer than 95 % of the ticks
 fall inside its 95 % ellipsoid, the cell gets a [covariance] factor that widens it until they do; where
@@ -48,8 +51,12 @@ def run(args) -> int:
     if points is None:
         baro = calibrate_barometer(log, cell, args.log)  # first: the range fits and the covariance check use it
         cell = with_tag_offset(cell, baro)
+        frame, frame_line = check_shift(log, cell)
+        if frame is not None:
+            cell = shifted(cell, frame.shift_m)
         cals = calibrate(log, cell)
     else:
+        frame = frame_line = None
         if len(log.truth()[0]):
             note(f"note: {args.log}: the log's ground truth is not used (calibrating from {args.points})")
         cals, windows = calibrate_still_points(log, cell, points, args.points)
@@ -65,6 +72,8 @@ def run(args) -> int:
                   f"{drift:>8s} {imu:>9s} {w.mismatch_m:9.3f}")
     if baro is not None:
         print(baro.line())
+    if frame_line is not None:
+        print(frame_line)
     print(f"{'anchor':8s} {'offset_m':>9s} {'sd_m':>7s} {'noise_m':>8s} {'n':>6s} {'outliers':>9s} {'impossible':>10s}")
     for c in cals:
         print(f"{c.anchor_id:8s} {c.offset_m:+9.3f} {c.offset_sd_m:7.3f} {c.range_sd_m:8.3f} {c.n_ranges:6d} "
@@ -75,6 +84,9 @@ def run(args) -> int:
         print(line)
         calibrated = replace(calibrated, covariance=fit)
     source = args.log + (f" with still points {args.points}" if points is not None else "")
-    out.write_text(f"# calibrated by hrc-localizer calibrate from {source}\n" + calibrated.to_toml(), encoding="utf-8")
+    header = f"# calibrated by hrc-localizer calibrate from {source}\n"
+    if frame is not None:
+        header += f"# the anchors are shifted by {frame.shift_m} m from {args.cell}'s positions (docs/calibration.md)\n"
+    out.write_text(header + calibrated.to_toml(), encoding="utf-8")
     note(f"wrote {out}")
     return 0
