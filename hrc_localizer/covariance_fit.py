@@ -87,17 +87,18 @@ def checked_distances(log: SensorLog, cell: Cell, window_ns: tuple[int, int]) ->
     return mahalanobis2(p[usable] - truth[usable], cov[usable])
 
 
-def ranged_halves(log: SensorLog, window_ns: tuple[int, int] | None = None) -> tuple[int, int, int] | str:
+def ranged_halves(log: SensorLog, window_ns: tuple[int, int] | None = None,
+                  min_half_s: float = MIN_HALF_S) -> tuple[int, int, int] | str:
     """(t0, mid, t1) ns: the halves of the part of `window_ns` (default: the whole log) that has ranges, or
-    why there are none worth checking on (each half shorter than `MIN_HALF_S`)."""
+    why there are none worth checking on (each half shorter than `min_half_s`)."""
     t0, t1 = window_ns or (int(log.records[0].t_ns), int(log.records[-1].t_ns) + 1)
     # a log whose ranging starts late (the RCV logs start it when the tag takes off) would otherwise leave
     # one half with too few ranges to calibrate
     ranged = [r.t_ns for r in log.records if isinstance(r, RangeFrame) and t0 <= r.t_ns < t1]
     if ranged:
         t0, t1 = max(t0, int(ranged[0])), min(t1, int(ranged[-1]) + 1)
-    if (t1 - t0) * 1e-9 < 2 * MIN_HALF_S:
-        return f"the log's ranges span {(t1 - t0) * 1e-9:.1f} s, need {2 * MIN_HALF_S:.0f} s"
+    if (t1 - t0) * 1e-9 < 2 * min_half_s:
+        return f"the log's ranges span {(t1 - t0) * 1e-9:.1f} s, need {2 * min_half_s:.0f} s"
     return t0, (t0 + t1) // 2, t1
 
 

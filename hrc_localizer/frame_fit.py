@@ -43,6 +43,7 @@ CORRELATION_S = 2.0     # real range errors last 1-5 s: one independent residual
 HUBER_K = 1.5           # Huber threshold in robust sd (NLOS ranges are long-tailed)
 MIN_GAIN = 0.02         # keep the shift when the other half's RMSE falls by at least this fraction
 MAX_SHIFT_M = 0.5       # a larger shift is not a survey error: the cell or the truth is wrong (refused)
+MIN_HALF_S = 15.0       # each half of the cross-check at least this long (it compares RMSEs, not a 95th percentile)
 MIN_RANGES = 50         # ranges with truth needed to fit a shift at all
 N_ITER = 10
 
@@ -130,7 +131,7 @@ def check_shift(log: SensorLog, base_cell: Cell, window_ns: tuple[int, int] | No
     from hrc_localizer.calibrate import calibrate, calibrated_cell
     from hrc_localizer.covariance_fit import ranged_halves
 
-    halves = ranged_halves(log, window_ns)
+    halves = ranged_halves(log, window_ns, MIN_HALF_S)
     if isinstance(halves, str):
         return None, f"anchor frame: not checked ({halves})"
     t0, mid, t1 = halves

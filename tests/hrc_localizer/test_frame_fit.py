@@ -13,7 +13,7 @@ import pytest
 from hrc_localizer.anchor_line import horizontally_collinear
 from hrc_localizer.cell import RoomBox, load_cell, parse_cell
 from hrc_localizer.cli import main
-from hrc_localizer.frame_fit import MIN_GAIN, check_shift, fit_shift, shifted
+from hrc_localizer.frame_fit import MIN_GAIN, MIN_HALF_S, check_shift, fit_shift, shifted
 from hrc_localizer.sensor_log import SensorLog, read_sensor_log, write_sensor_log
 from tests.hrc_localizer import synth as S
 
@@ -53,7 +53,8 @@ def test_a_survey_that_is_right_is_kept_as_it_is(log):
 
 
 def test_a_log_too_short_for_the_cross_check_is_not_shifted(log):
-    short = SensorLog("short.csv", tuple(r for r in log.records if r.t_ns < 40e9), log.anchor_ids, (), True, True, False)
+    short = SensorLog("short.csv", tuple(r for r in log.records if r.t_ns < 25e9), log.anchor_ids, (), True, True, False)
+    assert 25.0 < 2 * MIN_HALF_S
     shift, line = check_shift(short, SURVEYED)
     assert shift is None and "not checked" in line
 
