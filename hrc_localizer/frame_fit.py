@@ -2,17 +2,18 @@
 motion-capture truth, kept only where it makes the positions better on data it was not fitted on.
 
 Why. The anchors' surveyed positions and the frame the truth (and the robot) are given in do not agree
-exactly, and the range errors of a real tag depend on its direction from the anchor. Both make the range
-residual (raw range - true distance) a function of the unit vector u from the anchor to the tag, which a
-per-anchor offset cannot absorb. Measured on the real logs (each half's fit, the robust fit below):
-- RCV seq1: every anchor's own fit moves it +0.11..+0.18 m in x, in both halves alike; one common shift
-  fitted on one half makes the other half's range residuals 10-30 % smaller (rms);
+exactly, a tag's antenna sits some centimetres from the tracked body's origin, and the range errors of a
+real tag depend on its direction from the anchor. All of these make the range residual (raw range - true
+distance) a function of the unit vector u from the anchor to the tag, which a per-anchor offset cannot
+absorb. Measured on the real logs, each half fitted on its own:
+- RCV seq1: every anchor's own fit moves it +0.11..+0.18 m in x, in both halves alike, and makes the other
+  half's range residuals 10-30 % smaller (rms);
 - UTIL, RCV seq2 / seq5: per-anchor fits are unstable (up to several metres where the tag saw an anchor
   from few directions), a common shift is not (the halves agree within 0.05 m).
 So the model is the smallest one that captures it, a common translation T of the anchor frame:
     residual_ij = b_j - u_ij . T + e_ij
 with a per-anchor change of offset b_j. A translation keeps the anchors' geometry (anchors on one line stay
-on it: a per-anchor shift broke RCV seq5's line and its localisation, 4.4 m RMSE).
+on it: per-anchor shifts broke RCV seq5's line and its localisation, 4.4 m RMSE).
 
 Fit: Huber-weighted least squares (iterated, the scale from the MAD), with a prior N(0, PRIOR_SD_M^2) on
 each coordinate of T. Real range errors stay for seconds, so the data count as one independent sample per
@@ -21,10 +22,10 @@ anchor per `CORRELATION_S`, not one per range: the prior is weighed against what
 Kept only where it helps, cross-validated in time as the covariance factor is (`covariance_fit`): on each
 half of the log, T fitted and the offsets calibrated with and without it; the supervised robust EKF run
 over the whole log and scored against the truth on the other half; T is kept when the pooled 3-D RMSE is
-at least `MIN_GAIN` lower with it, then fitted again on the whole log. On UTIL's 8 anchors the common
-shift fits the ranges better but makes the positions worse (+10..+37 % RMSE on the other half): there the
-check refuses it. Only with motion capture: a handful of still points sees each anchor from too few
-directions to tell a shift from an offset.
+at least `MIN_GAIN` lower with it, then fitted again on the whole log. A shift can fit the ranges better
+and the positions worse, so the check is on positions. Only with motion capture: a handful of still points
+sees each anchor from too few directions to tell a shift from an offset. docs/calibration.md has what it
+did on every real log.
 """
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ PRIOR_SD_M = 0.1        # prior sd of each coordinate of the shift (survey error
 CORRELATION_S = 2.0     # real range errors last 1-5 s: one independent residual per anchor per this long
 HUBER_K = 1.5           # Huber threshold in robust sd (NLOS ranges are long-tailed)
 MIN_GAIN = 0.02         # keep the shift when the other half's RMSE falls by at least this fraction
-MAX_SHIFT_M = 0.5       # a larger shift is not a survey error: the cell or the truth is wrong (refused)
+MAX_SHIFT_M = 0.5       # a larger shift is not a survey error: the cell or the truth is wrong (not applied)
 MIN_HALF_S = 15.0       # each half of the cross-check at least this long (it compares RMSEs, not a 95th percentile)
 MIN_RANGES = 50         # ranges with truth needed to fit a shift at all
 N_ITER = 10
@@ -50,12 +51,11 @@ N_ITER = 10
 
 @dataclass(frozen=True)
 class FrameShift:
-    """A fitted shift of the anchor frame (m) and what the cross-check measured (RMSE in m; None when not
-    checked)."""
+    """A fitted shift of the anchor frame (m) and the cross-check's RMSE without and with it (m)."""
 
     shift_m: tuple[float, float, float]
-    rmse_without_m: float | None = None
-    rmse_with_m: float | None = None
+    rmse_without_m: float
+    rmse_with_m: float
 
     def line(self) -> str:
         s = ", ".join(f"{v:+.3f}" for v in self.shift_m)

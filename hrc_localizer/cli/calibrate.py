@@ -26,10 +26,10 @@ Impossible data is refused with the anchor named: more than 10 % impossible rang
 +-1 m, a residual spread beyond 0.5 m (the log does not belong to this cell).
 With two barometers, the tag barometer's offset against the base one is measured too, against the
 truth or the points' heights (barometer.tag_offset_m, written beyond 0.10 m; refused when the height
-moves against the truth: barometers swapped). With motion capture the anchor frame is aligned to the truth's frame: one shift of every anchor, kept only
-when it makes the positions on the half of the log it was not fitted on at least 2 % better. Then the
-recommended estimator's covariance
-is then checked against the truth, with offsets
+moves against the truth: barometers swapped). With motion capture the anchor frame is aligned to the
+truth's: one shift of every anchor, kept only when it makes the positions on the half of the log it was
+not fitted on at least 2 % better. Then the recommended estimator's covariance is checked against the
+truth, with offsets
 calibrated on one half of the log and checked on the other, both ways: where fewer than 95 % of the ticks
 fall inside its 95 % ellipsoid, the cell gets a [covariance] factor that widens it until they do; where
 more than 98 % do, one that narrows it (by at most half) to 95 % (docs/calibration.md)."""
