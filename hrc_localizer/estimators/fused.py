@@ -301,9 +301,10 @@ class FusionParams:
     - where the guard refuses the network: P_f + d d^T with d = p_n - p_f, the disagreement. A refused
       second opinion is still doubt: on held-out seeds 104-113 the filter alone was 0.3-0.6 m off with a
       0.11 m sd in task1 while the network it refused was within 0.05-0.1 m.
-    Off by default until its campaign (docs/NOTES.md)."""
+    On by default since its 10^4-run campaign with the acceleration input
+    (docs/campaign-evidence/nearfield-10k-protection/)."""
 
-    protection_covariance: bool = False
+    protection_covariance: bool = True
 
 
 def _largest_eigenvalue(cov_m2: np.ndarray) -> float:

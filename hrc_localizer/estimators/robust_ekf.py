@@ -121,7 +121,7 @@ class RobustEkfParams:
     still_acc_mps2: float = 0.4
     vertical_accel_gain: float = 2.0      # vertical process noise sd = gain x rms vertical acceleration (IMU)
     horizontal_from_imu: bool = True      # the same for the horizontal axes while moving
-    accel_input: bool = False             # IMU acceleration drives the horizontal prediction (accel_input.py)
+    accel_input: bool = True              # IMU acceleration drives the horizontal prediction (accel_input.py)
     accel_input_highpass_s: float = 2.0   # ... its bias removed by a high-pass of this time constant
     accel_input_sd_min_mps2: float = 0.3  # ... and the process noise then covers only its errors: this floor
     accel_input_sd_gain: float = 0.25     # ... plus this share of the rms acceleration (20 Hz sampling of pulses)

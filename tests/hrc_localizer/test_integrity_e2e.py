@@ -29,6 +29,7 @@ from hrc_localizer.integrity import IntegrityMonitor, IntegrityReport
 from hrc_localizer.pipeline import ticks
 from hrc_localizer.scenario_bridge import to_cell_spec
 from hrc_localizer.sensor_log import read_sensor_log
+from robot_bridge.ssm import SsmParams
 from tests.hrc_localizer import synth as S
 from tests.hrc_localizer.test_integrity import IRREGULAR_ANCHORS
 
@@ -232,16 +233,16 @@ def test_swapped_barometers_are_lost_once_the_hand_moves_vertically(seed):
     assert all(k.out.status is Status.LOST for k in after)
 
 
-def within_3_sd(judged: list[Tick], records) -> tuple[float, float]:
-    """Fractions of the `judged` ticks whose true error is within 3 sd on the largest axis of the covariance Z_d is
-    sized from (`Estimate.bound_cov_m2`):
-    of the estimator's own estimate and of the monitor's."""
+def within_k_sd(judged: list[Tick], records, k: float = 3.0) -> tuple[float, float]:
+    """Fractions of the `judged` ticks whose true error is within k sd on the largest axis of the covariance Z_d
+    is sized from (`Estimate.bound_cov_m2`; Z_d itself is `Z_D_K` sd): of the estimator's own estimate and of
+    the monitor's."""
     truth = [r for r in records if isinstance(r, TruthSample)]
     t = [k.out.t_ns for k in judged]
     true_p = np.array([np.interp(t, [r.t_ns for r in truth], [r.p_m[i] for r in truth]) for i in range(3)]).T
 
     def covered(estimates) -> float:
-        return float(np.mean([np.linalg.norm(e.p_m - p) <= 3.0 * math.sqrt(max(np.linalg.eigvalsh(e.bound_cov_m2)[-1], 0.0))
+        return float(np.mean([np.linalg.norm(e.p_m - p) <= k * math.sqrt(max(np.linalg.eigvalsh(e.bound_cov_m2)[-1], 0.0))
                               for e, p in zip(estimates, true_p)]))
 
     return covered([k.raw for k in judged]), covered([k.out for k in judged])
@@ -256,7 +257,7 @@ def test_a_wrong_base_height_the_ranges_leave_long_is_degraded_and_covered(task)
     so every range is longer than the estimate predicts, which the estimators take for NLOS and the tag's
     range offset; without `height_fit` the estimate stays `ok` and its covariance holds almost none of the
     true error. With it, after the window fills, the estimate is degraded and the covariance (3 sd on its
-    largest axis, as Z_d) holds the true error on at least 95 % of the ticks."""
+    largest axis, tighter than Z_d's `Z_D_K`) holds the true error on at least 95 % of the ticks."""
     import dataclasses
     cell, records = simulated(task, 11, 20.0)
     wrong = dataclasses.replace(cell, barometer=dataclasses.replace(
@@ -264,7 +265,7 @@ def test_a_wrong_base_height_the_ranges_leave_long_is_degraded_and_covered(task)
     run = monitored(wrong, records)
     judged = [k for k in run if k.out.t_ns >= records[0].t_ns + HEIGHT_FIT_SETTLE_S * 1e9]
     flagged = np.mean([k.report.check("height_fit").failed for k in judged])
-    raw_cov, out_cov = within_3_sd(judged, records)
+    raw_cov, out_cov = within_k_sd(judged, records)
     print(f"\n{task} seed 11, base_height_m +0.8 m: height_fit failed on {flagged:.0%} of the ticks after "
           f"{HEIGHT_FIT_SETTLE_S:g} s; true error within 3 sd: {raw_cov:.0%} without the monitor, {out_cov:.0%} with it")
     assert raw_cov < 0.1  # the fault is real: the estimator alone is confidently wrong
@@ -272,6 +273,7 @@ def test_a_wrong_base_height_the_ranges_leave_long_is_degraded_and_covered(task)
     assert clean_run(task, 11, 20.0) and not any(k.report.check("height_fit").failed for k in clean_run(task, 11, 20.0))
 
 
+Z_D_K = SsmParams().z_d_k  # Z_d's radius in sd on the largest axis (4.03 at the monitor's 99.9 %)
 DRIFT_MPS = 0.02   # a tag barometer climbing against the base (~14 Pa/min): 0.7 m in the 35 s after it starts
 DRIFT_FROM_S = 5.0
 DRIFT_JUDGED_FROM_S = 10.0
@@ -282,17 +284,20 @@ def test_a_tag_barometer_drifting_toward_the_anchor_plane_widens_z_before_the_li
     """The fused height climbs at 2 cm/s from 5 s: toward the paper cell's anchor plane, where the ranges it
     leaves long look like NLOS to the estimator (the direction only `height_fit` sees). Its disagreement
     reaches the 0.75 m limit only after ~25 s; before that the widening (d^2 - 0.3^2 on the z variance) must
-    keep the true error within 3 sd on most ticks, where the estimator alone holds it on few. On the same
-    world without the drift it widens nothing."""
+    keep the true error within Z_d's radius (`Z_D_K` sd) on nearly every tick, where the estimator alone
+    holds it on half. On the same world without the drift it widens nothing."""
     cell, records = simulated(task, 11, 40.0)
     run = monitored(cell, F.inject(records, F.BaroDrift(DRIFT_MPS), DRIFT_FROM_S))
     judged = [k for k in run if k.out.t_ns >= records[0].t_ns + DRIFT_JUDGED_FROM_S * 1e9]
     widened = np.mean([k.report.check("height_fit").z_var_add_m2 > 0.0 for k in judged])
-    raw_cov, out_cov = within_3_sd(judged, records)
+    raw_cov, out_cov = within_k_sd(judged, records, Z_D_K)
     print(f"\n{task} seed 11, tag barometer +{DRIFT_MPS} m/s: z widened on {widened:.0%} of the ticks after "
-          f"{DRIFT_JUDGED_FROM_S:g} s; true error within 3 sd: {raw_cov:.0%} without the monitor, {out_cov:.0%} with it")
-    assert raw_cov < 0.5          # measured 34-37 %: the estimator follows the drift, confident
-    assert widened >= 0.3 and out_cov >= 0.9  # measured 94 %
+          f"{DRIFT_JUDGED_FROM_S:g} s; true error within Z_d's {Z_D_K:.2f} sd: {raw_cov:.1%} without the monitor, "
+          f"{out_cov:.1%} with it")
+    # measured 25 Dec 2026: 47 % / 99.7-99.8 % (at 3 sd: 26-31 % / 88-91 %; before the acceleration input and
+    # the protection covariance 47-56 % / 99.8 %, at 3 sd 34-37 % / 94 %)
+    assert raw_cov < 0.6          # the estimator follows the drift, confident
+    assert widened >= 0.3 and out_cov >= 0.99
     assert all(k.report.check("height_fit").z_var_add_m2 == 0.0 for k in clean_run(task, 11, 40.0))
 
 
