@@ -152,11 +152,11 @@ def check_shift(log: SensorLog, base_cell: Cell, window_ns: tuple[int, int] | No
     if min(n for _, n in sums.values()) == 0:
         return None, "anchor frame: not checked (no tick with truth in a half)"
     without, with_ = (math.sqrt(sums[k][0] / sums[k][1]) for k in (False, True))
-    window = replace(log, records=tuple(r for r in log.records if t0 <= r.t_ns < t1))
-    shift = fit_shift(window, base_cell)
     what = f"on the half not fitted on, the supervised EKF's RMSE {without:.3f} m as surveyed, {with_:.3f} m shifted"
     if with_ > (1.0 - MIN_GAIN) * without:
         return None, f"anchor frame: as surveyed ({what}; a shift is kept only {100 * MIN_GAIN:.0f} % better)"
+    window = replace(log, records=tuple(r for r in log.records if t0 <= r.t_ns < t1))
+    shift = fit_shift(window, base_cell)  # only for a shift that is kept: refitted on the whole window
     if shift is None or float(np.linalg.norm(shift)) > MAX_SHIFT_M:
         size = "-" if shift is None else f"{float(np.linalg.norm(shift)):.2f} m"
         return None, (f"anchor frame: as surveyed (the shift fitted on the whole log, {size}, is beyond "
